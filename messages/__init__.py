@@ -1,0 +1,1 @@
+"""Wire messages of agv-nav: frozen msgspec Structs, key expressions, codec."""

@@ -1,0 +1,1 @@
+"""agv-nav services: global planner, local DWA, shared node plumbing, benchmarks."""

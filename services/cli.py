@@ -1,0 +1,82 @@
+"""``agv-nav``: one console script, one sub-command per module.
+
+Each command lives in its own module exposing ``add_arguments(parser)`` and
+``main(args) -> int``; heavy imports (zenoh, rerun, numba kernels) stay inside
+``main`` so that ``agv-nav --help`` and light commands start fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# command -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "plan": ("services.global_planner.cli", "plan a global path on a map"),
+    "run": ("sim.runner", "run the hybrid A*-DWA in one process and print its metrics"),
+    "router": ("services.common.router", "run the embedded Zenoh router"),
+    "planner": ("services.global_planner.node", "run the global-planner service"),
+    "dwa": ("services.local_dwa.node", "run the local DWA service"),
+    "sim": ("sim.node", "run the AGV simulator service"),
+    "goal": ("services.common.goal", "publish a goal for a robot"),
+    "demo": ("services.demo", "start router, planner, DWA and simulator; drive one mission"),
+    "schema": ("messages.schema", "print the JSON Schema of every message"),
+    "fuzz": ("services.fuzz", "send malformed messages to running services"),
+}
+
+# agv-nav bench <name>
+BENCHES: dict[str, tuple[str, str]] = {
+    "planners": ("services.bench.planners", "global planners and peers on the benchmark maps"),
+    "paper": ("services.bench.paper", "the paper's Tables 4 and 5, with figures"),
+    "dwa": ("services.bench.dwa", "DWA control-cycle time against a plain-loop baseline"),
+    "e2e": ("services.bench.e2e", "multi-process lockstep speed and real-time latency"),
+}
+
+
+def _load(module: str):
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:  # a command whose module is not there yet
+        if exc.name and module.startswith(exc.name):
+            return None
+        raise
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="agv-nav", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_) in COMMANDS.items():
+        mod = _load(module)
+        if mod is None:
+            continue
+        p = sub.add_parser(name, help=help_, description=help_)
+        mod.add_arguments(p)
+        p.set_defaults(_main=mod.main)
+    bench = sub.add_parser("bench", help="benchmarks (print figures, never assert timings)")
+    bsub = bench.add_subparsers(dest="bench", metavar="BENCH")
+    for name, (module, help_) in BENCHES.items():
+        mod = _load(module)
+        if mod is None:
+            continue
+        p = bsub.add_parser(name, help=help_, description=help_)
+        mod.add_arguments(p)
+        p.set_defaults(_main=mod.main)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    fn = getattr(args, "_main", None)
+    if fn is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(fn(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Zenoh plumbing shared by every node: config, session lifecycle, liveliness."""

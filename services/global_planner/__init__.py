@@ -1,0 +1,1 @@
+"""Global path planning: traditional A*, the paper's improved key-point A*, Theta*."""

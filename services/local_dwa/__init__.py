@@ -1,0 +1,1 @@
+"""Local planning: the Dynamic Window Approach of the paper's Section 3."""

@@ -1,0 +1,1 @@
+"""AGV simulator: kinematics, world with random obstacles, range sensor, collisions."""
