@@ -1,0 +1,35 @@
+import pytest
+
+from services.global_planner.errors import (
+    ERROR_CODES,
+    BadRequest,
+    GoalOccupied,
+    NoPath,
+    OutOfBounds,
+    PlanningError,
+    StartOccupied,
+)
+
+
+@pytest.mark.parametrize(
+    ("cls", "code"),
+    [
+        (OutOfBounds, "out_of_bounds"),
+        (StartOccupied, "start_occupied"),
+        (GoalOccupied, "goal_occupied"),
+        (NoPath, "no_path"),
+        (BadRequest, "bad_request"),
+    ],
+)
+def test_each_error_has_its_code_and_message(cls, code):
+    exc = cls("why it failed")
+    assert isinstance(exc, PlanningError)
+    assert exc.code == code and str(exc) == "why it failed"
+    assert exc.to_dict() == {"error": code, "message": "why it failed"}
+    assert ERROR_CODES[code] is cls
+
+
+def test_catching_the_base_class_and_overriding_the_code():
+    with pytest.raises(PlanningError, match="nope"):
+        raise NoPath("nope")
+    assert PlanningError("x", code="custom").code == "custom"

@@ -1,0 +1,162 @@
+import math
+
+import numpy as np
+import pytest
+
+from services.global_planner import (
+    BadRequest,
+    GlobalPlanner,
+    GoalOccupied,
+    Grid,
+    NoPath,
+    OutOfBounds,
+    StartOccupied,
+    inflate,
+    load_map,
+)
+from services.global_planner.planner import count_turning_points
+
+SQ2 = math.sqrt(2.0)
+
+
+def _corridor() -> Grid:
+    """10 x 6 m at 0.5 m/cell, origin (-1, 2): a wall at column 9 with a gap at row 10."""
+    b = np.zeros((12, 20), bool)
+    b[:, 9] = True
+    b[10, 9] = False
+    return Grid(b, resolution=0.5, origin_x=-1.0, origin_y=2.0)
+
+
+def test_astar_plan_in_metres_starts_and_ends_at_the_exact_points():
+    g = _corridor()
+    p = GlobalPlanner(g, algorithm="astar", heuristic="octile")
+    res = p.plan((-0.8, 2.1), (8.7, 2.3))
+    wp = res.waypoints
+    assert wp.shape[1] == 2 and tuple(wp[0]) == (-0.8, 2.1) and tuple(wp[-1]) == (8.7, 2.3)
+    assert not wp.flags.writeable
+    # every interior waypoint is a cell centre of the grid and a real turning point
+    inner = (wp[1:-1] - (g.origin_x, g.origin_y)) / g.resolution - 0.5
+    np.testing.assert_allclose(inner, np.round(inner), atol=1e-9)
+    assert res.turning_points == count_turning_points(wp) == len(wp) - 2
+    assert res.length == pytest.approx(np.hypot(*np.diff(wp, axis=0).T).sum())
+    # it went through the gap: some waypoint lies in the gap cell's row band at the wall
+    assert any(abs(y - (2.0 + 10.5 * 0.5)) < 1e-9 for _, y in wp)
+    assert res.algorithm == "astar" and res.expanded > 0 and res.planning_time_ms >= 0
+    d = res.to_dict()
+    assert d["ok"] is True and d["waypoints"][0] == [-0.8, 2.1] and isinstance(d["length"], float)
+
+
+def test_collinear_steps_are_compressed():
+    p = GlobalPlanner(Grid(np.zeros((5, 9), bool)), algorithm="astar", heuristic="octile")
+    res = p.plan((0.5, 2.5), (8.5, 2.5))
+    np.testing.assert_array_equal(res.waypoints, [[0.5, 2.5], [8.5, 2.5]])
+    assert res.turning_points == 0 and res.length == 8.0
+
+
+def test_paper25_manhattan_vs_octile():
+    grid = load_map("paper25")
+    man = GlobalPlanner(grid, algorithm="astar", heuristic="manhattan").plan((1.5, 1.5), (23.5, 23.5))
+    octi = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
+    assert octi.length <= man.length + 1e-9
+    assert man.expanded < octi.expanded  # the inadmissible heuristic is greedier
+
+
+def test_typed_errors():
+    g = _corridor()
+    p = GlobalPlanner(g, algorithm="astar", robot_radius=0.3)
+    with pytest.raises(OutOfBounds, match=r"start \(-1\.5, 3\) m is outside the map \[-1, 9\) x \[2, 8\) m"):
+        p.plan((-1.5, 3.0), (0.0, 3.0))
+    with pytest.raises(OutOfBounds, match="goal"):
+        p.plan((0.0, 3.0), (0.0, 8.0))
+    with pytest.raises(StartOccupied, match=r"start \(3.7, 3\) m is in an obstacle"):
+        p.plan((3.7, 3.0), (0.0, 3.0))
+    # next to the wall: free in the raw map, blocked after inflation by 0.3 m
+    with pytest.raises(GoalOccupied, match="closer than the robot radius 0.3 m"):
+        p.plan((0.0, 3.0), (3.3, 3.0))
+    with pytest.raises(BadRequest, match="finite"):
+        p.plan((math.nan, 3.0), (0.0, 3.0))
+    with pytest.raises(BadRequest, match="shape"):
+        p.plan((1.0, 2.0, 3.0), (0.0, 3.0))
+    with pytest.raises(BadRequest, match="two numbers"):
+        p.plan("here", (0.0, 3.0))
+    b = np.zeros((3, 5), bool)
+    b[:, 2] = True
+    with pytest.raises(NoPath):
+        GlobalPlanner(Grid(b), algorithm="astar").plan((0.5, 0.5), (4.5, 0.5))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"algorithm": "dijkstra"}, "unknown algorithm 'dijkstra'"),
+        ({"heuristic": "zero"}, "unknown heuristic 'zero'"),
+        ({"keypoints": "all"}, "unknown keypoints mode 'all'"),
+        ({"robot_radius": -0.1}, "robot_radius"),
+        ({"robot_radius": "wide"}, "robot_radius"),
+    ],
+)
+def test_bad_construction(kwargs, match):
+    with pytest.raises(BadRequest, match=match):
+        GlobalPlanner(_corridor(), **({"algorithm": "astar"} | kwargs))
+
+
+def test_update_reinflates_locally_and_equals_a_full_inflation():
+    rng = np.random.default_rng(11)
+    raw = rng.random((40, 50)) < 0.08
+    g = Grid(raw.copy(), resolution=0.1)
+    p = GlobalPlanner(g, algorithm="astar", robot_radius=0.23)
+    np.testing.assert_array_equal(p.inflated.blocked, inflate(raw, 0.23, 0.1))
+    for _ in range(15):
+        add = np.stack([rng.integers(0, 50, 3), rng.integers(0, 40, 3)], axis=1)
+        free_ = np.argwhere(raw)[rng.choice(int(raw.sum()), 2)][:, ::-1]
+        before = p.inflated.blocked.copy()
+        changed = p.update(blocked=add, freed=free_)
+        raw[free_[:, 1], free_[:, 0]] = False
+        raw[add[:, 1], add[:, 0]] = True
+        expected = inflate(raw, 0.23, 0.1)
+        np.testing.assert_array_equal(p.grid.blocked, raw)
+        np.testing.assert_array_equal(p.inflated.blocked, expected)
+        flipped = np.argwhere(before != expected)[:, ::-1]
+        assert sorted(map(tuple, changed.tolist())) == sorted(map(tuple, flipped.tolist()))
+    assert not np.shares_memory(g.blocked, p.grid.blocked)  # the caller's grid is untouched
+
+
+def test_update_changes_the_next_plan_and_validates_cells():
+    b = np.zeros((5, 9), bool)
+    p = GlobalPlanner(Grid(b), algorithm="astar", heuristic="octile")
+    assert p.plan((0.5, 2.5), (8.5, 2.5)).length == 8.0
+    p.update(blocked=[[4, 1], [4, 2], [4, 3]])
+    detour = p.plan((0.5, 2.5), (8.5, 2.5))
+    assert detour.length > 8.0 and detour.turning_points >= 2
+    p.update(freed=np.array([[4, 2]]))
+    assert p.plan((0.5, 2.5), (8.5, 2.5)).length == 8.0
+    assert len(p.update(blocked=[[4, 1]])) == 0  # already blocked: nothing changes
+    with pytest.raises(OutOfBounds, match=r"blocked cell \(9, 0\) is outside"):
+        p.update(blocked=[[9, 0]])
+    with pytest.raises(BadRequest, match=r"\(K, 2\)"):
+        p.update(freed=[1, 2, 3])
+    with pytest.raises(BadRequest, match="integer"):
+        p.update(freed=[[1.5, 2]])
+
+
+def test_count_turning_points():
+    assert count_turning_points([[0, 0], [1, 0], [2, 0]]) == 0
+    assert count_turning_points([[0, 0], [1, 0], [1, 1], [2, 2]]) == 2
+    assert count_turning_points([[0, 0], [0, 0]]) == 0
+
+
+def test_improved_and_theta_through_the_facade():
+    pytest.importorskip("services.global_planner.improved")
+    pytest.importorskip("services.global_planner.theta")
+    grid = load_map("paper25")
+    octile = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
+    for kw in ({"algorithm": "improved", "keypoints": "cells"}, {"algorithm": "improved", "keypoints": "corners"},
+               {"algorithm": "theta"}):
+        p = GlobalPlanner(grid, heuristic="euclidean", **kw)
+        res = p.plan((1.5, 1.5), (23.5, 23.5))
+        assert tuple(res.waypoints[0]) == (1.5, 1.5) and tuple(res.waypoints[-1]) == (23.5, 23.5)
+        assert res.length <= octile.length + 1e-9
+        assert res.turning_points < octile.turning_points
+        from services.global_planner.los import path_free
+
+        assert path_free(grid.blocked, res.waypoints / grid.resolution)
