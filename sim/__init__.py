@@ -1,1 +1,42 @@
 """AGV simulator: kinematics, world with random obstacles, range sensor, collisions."""
+
+from sim.kinematics import State
+from sim.metrics import Metrics, Trace, compute_metrics
+from sim.obstacles import (
+    CellObstacle,
+    DiscObstacle,
+    Obstacle,
+    Scenario,
+    ScenarioError,
+    goal_reachable,
+    load_scenario,
+    random_obstacles,
+    save_scenario,
+)
+from sim.params import SensorParams, SimParams
+from sim.sensors import RangeSensor, Scan
+from sim.simulator import Collision, Simulator
+from sim.world import World
+
+__all__ = [
+    "CellObstacle",
+    "Collision",
+    "DiscObstacle",
+    "Metrics",
+    "Obstacle",
+    "RangeSensor",
+    "Scan",
+    "Scenario",
+    "ScenarioError",
+    "SensorParams",
+    "SimParams",
+    "Simulator",
+    "State",
+    "Trace",
+    "World",
+    "compute_metrics",
+    "goal_reachable",
+    "load_scenario",
+    "random_obstacles",
+    "save_scenario",
+]

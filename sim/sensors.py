@@ -1,0 +1,117 @@
+"""A planar range sensor ray-cast against the true world, all beams at once.
+
+Cells are traversed exactly with the grid DDA of Amanatides and Woo (1987), vectorised over
+the beams: each iteration moves every live beam to the next cell boundary it crosses (the
+nearer of the next vertical and horizontal one) and stops those that enter a blocked cell or
+leave the map. Discs (random obstacles, other robots) are intersected in closed form. The
+ranges are exact up to floating point; the hit points are what the DWA sees.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from sim.params import SensorParams
+from sim.world import World
+
+__all__ = ["Scan", "RangeSensor", "cast_grid", "cast_discs"]
+
+
+class Scan(NamedTuple):
+    """One sweep. ``ranges[k]`` along world angle ``angles[k]``; misses read ``max_range``."""
+
+    ranges: np.ndarray  # (B,) [m]
+    angles: np.ndarray  # (B,) [rad] world frame
+    hit: np.ndarray  # (B,) bool: the beam hit something within max_range
+    points_xy: np.ndarray  # (K, 2) [m] world coordinates of the hits (K = hit.sum())
+
+
+def cast_grid(blocked: np.ndarray, res: float, origin: tuple[float, float], x: float, y: float,
+              angles: np.ndarray, max_range: float) -> np.ndarray:
+    """Range [m] along each angle to the first blocked cell or the map edge (``inf`` if none in range).
+
+    Plain reading, per beam: start in the cell containing ``(x, y)``; ``t_x`` is the distance
+    along the beam to the next vertical cell boundary, ``t_y`` to the next horizontal one;
+    repeatedly step into the neighbour across the nearer boundary, ``t = min(t_x, t_y)``, until
+    the cell is blocked or off the map (range ``t``), or ``t > max_range``.
+    """
+    h, w = blocked.shape
+    dx, dy = np.cos(angles), np.sin(angles)
+    fx, fy = (x - origin[0]) / res, (y - origin[1]) / res  # position in cell units
+    i = np.full(angles.shape, math.floor(fx), dtype=np.int64)
+    j = np.full(angles.shape, math.floor(fy), dtype=np.int64)
+    si, sj = np.where(dx > 0, 1, -1), np.where(dy > 0, 1, -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tdx = np.where(dx != 0, 1.0 / np.abs(dx), np.inf)  # cell units of t per cell in x
+        tdy = np.where(dy != 0, 1.0 / np.abs(dy), np.inf)
+        tx = np.where(dx != 0, (np.where(dx > 0, i + 1 - fx, fx - i)) * tdx, np.inf)
+        ty = np.where(dy != 0, (np.where(dy > 0, j + 1 - fy, fy - j)) * tdy, np.inf)
+    rng = np.full(angles.shape, np.inf)
+    t = np.zeros(angles.shape)
+    live = np.ones(angles.shape, dtype=bool)
+    limit = max_range / res
+    while live.any():
+        inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
+        stop = live & (~inside | blocked[np.clip(j, 0, h - 1), np.clip(i, 0, w - 1)])
+        rng[stop] = t[stop]
+        live &= ~stop & (t <= limit)
+        if not live.any():
+            break
+        step_x = live & (tx < ty)
+        step_y = live & ~step_x
+        t = np.where(step_x, tx, np.where(step_y, ty, t))
+        i = np.where(step_x, i + si, i)
+        tx = np.where(step_x, tx + tdx, tx)
+        j = np.where(step_y, j + sj, j)
+        ty = np.where(step_y, ty + tdy, ty)
+    r = rng * res
+    r[r > max_range] = np.inf
+    return r
+
+
+def cast_discs(discs: np.ndarray, x: float, y: float, angles: np.ndarray) -> np.ndarray:
+    """Range [m] along each angle to the nearest disc (K, 3) surface; ``inf`` if none; 0 inside."""
+    if len(discs) == 0:
+        return np.full(angles.shape, np.inf)
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (B, 2)
+    m = discs[None, :, :2] - np.array([x, y])[None, None, :]  # (1, D, 2)
+    b = (d[:, None, :] * m).sum(axis=2)  # (B, D) projection of the centre on the beam
+    c = (m**2).sum(axis=2) - discs[None, :, 2] ** 2  # (1, D) < 0 when inside the disc
+    disc = b**2 - c
+    with np.errstate(invalid="ignore"):
+        t = b - np.sqrt(disc)
+    t = np.where((disc >= 0) & (t >= 0), t, np.inf)
+    t = np.where(np.broadcast_to(c < 0, t.shape), 0.0, t)
+    return t.min(axis=1)
+
+
+class RangeSensor:
+    """Ray-casts ``params.beams`` beams over ``params.fov`` centred on the heading."""
+
+    def __init__(self, params: SensorParams | None = None) -> None:
+        self.params = params or SensorParams()
+        p = self.params
+        full = p.fov >= 2 * math.pi - 1e-9
+        n = p.beams
+        # a full circle: B beams evenly spaced, no duplicate at +-pi; otherwise both ends included
+        self.offsets = (np.arange(n) * (2 * math.pi / n) - math.pi if full
+                        else np.linspace(-p.fov / 2, p.fov / 2, n) if n > 1 else np.zeros(1))
+
+    def scan(self, world: World, x: float, y: float, theta: float, extra_discs: np.ndarray | None = None,
+             rng: np.random.Generator | None = None) -> Scan:
+        """One sweep from the pose against static cells, obstacles, the map edge and ``extra_discs``."""
+        p = self.params
+        ang = theta + self.offsets
+        g = world.grid
+        r = cast_grid(world.truth, g.resolution, (g.origin_x, g.origin_y), x, y, ang, p.max_range)
+        discs = world.discs if extra_discs is None else np.vstack([world.discs, np.reshape(extra_discs, (-1, 3))])
+        r = np.minimum(r, cast_discs(discs, x, y, ang))
+        hit = r <= p.max_range
+        if p.range_noise > 0 and rng is not None:
+            r = np.where(hit, np.maximum(r + rng.normal(0.0, p.range_noise, r.shape), 0.0), r)
+        r = np.where(hit, r, p.max_range)
+        pts = np.stack([x + r[hit] * np.cos(ang[hit]), y + r[hit] * np.sin(ang[hit])], axis=1)
+        return Scan(r, ang, hit, pts)

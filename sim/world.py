@@ -1,0 +1,68 @@
+"""The true world: the static map plus random obstacles the planner does not know.
+
+Geometry is exact: blocked cells are squares of the grid resolution, random obstacles are
+cell blocks (merged into the true occupancy) or discs, and the map's outer edge is a wall.
+Distances are measured from a point to the nearest obstacle surface, so a disc footprint
+of radius ``r`` at ``p`` is in collision exactly when ``distance(p) < r``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from services.global_planner.grid import Grid
+from sim.obstacles import DiscObstacle, Obstacle, blocked_with
+
+__all__ = ["World"]
+
+
+class World:
+    """Static grid + random obstacles (cells or discs), queried by the simulator and sensor."""
+
+    def __init__(self, grid: Grid, obstacles: Sequence[Obstacle] = ()) -> None:
+        self.grid = grid
+        self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
+        self.truth = blocked_with(grid, self.obstacles)  # bool (H, W): static + cell obstacles
+        discs = [(o.x, o.y, o.r) for o in self.obstacles if isinstance(o, DiscObstacle)]
+        self.discs = np.array(discs, dtype=float).reshape(-1, 3)  # (D, 3): x, y, r [m]
+        res = grid.resolution
+        self._lo = np.array([grid.origin_x, grid.origin_y])
+        self._hi = self._lo + np.array([grid.width, grid.height]) * res
+
+    def contains(self, x: float, y: float) -> bool:
+        """True when the point lies on the map."""
+        return self.grid.contains(x, y)
+
+    def distance(self, points: np.ndarray, extra_discs: np.ndarray | None = None, reach: float = 1.0) -> np.ndarray:
+        """Distance [m] from each point (N, 2) to the nearest obstacle surface, capped at ``reach``.
+
+        Obstacles: blocked cells of the true occupancy (distance to the cell square), discs
+        (``|p - c| - r``), ``extra_discs`` (K, 3) such as other robots, and the map edge.
+        0 for points inside an obstacle or off the map. Only cells within ``reach`` of the
+        points' bounding box are examined, so values above ``reach`` come back as ``reach``.
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        g = self.grid
+        res = g.resolution
+        # the map edge as a wall: distance to the boundary from inside, 0 outside
+        d = np.minimum((p - self._lo).min(axis=1), (self._hi - p).min(axis=1))
+        d = np.clip(d, 0.0, reach)
+        if len(p) == 0:
+            return d
+        i0, j0 = g.world_to_cell(*(p.min(axis=0) - reach))
+        i1, j1 = g.world_to_cell(*(p.max(axis=0) + reach))
+        i0, j0, i1, j1 = max(i0, 0), max(j0, 0), min(i1, g.width - 1), min(j1, g.height - 1)
+        if i0 <= i1 and j0 <= j1:
+            jj, ii = np.nonzero(self.truth[j0 : j1 + 1, i0 : i1 + 1])
+            if len(ii):
+                cx, cy = g.cell_center(ii + i0, jj + j0)
+                dx = np.maximum(np.abs(p[:, :1] - cx[None, :]) - res / 2, 0.0)
+                dy = np.maximum(np.abs(p[:, 1:] - cy[None, :]) - res / 2, 0.0)
+                d = np.minimum(d, np.hypot(dx, dy).min(axis=1))
+        discs = self.discs if extra_discs is None else np.vstack([self.discs, np.reshape(extra_discs, (-1, 3))])
+        if len(discs):
+            dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
+            d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))
+        return d
