@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
 
-__all__ = ["HEURISTICS", "astar", "astar_python", "compress_path", "path_length"]
+__all__ = ["HEURISTICS", "astar", "astar_python", "compress_path", "path_length", "warm_up"]
 
 HEURISTICS: dict[str, int] = {"manhattan": 0, "euclidean": 1, "octile": 2}
 SQRT2 = math.sqrt(2.0)
@@ -199,6 +199,11 @@ def astar(
     return _backtrack(parent, sj * blocked.shape[1] + si, gj * blocked.shape[1] + gi, blocked.shape[1]), int(
         expanded
     )
+
+
+def warm_up() -> None:
+    """Load the compiled kernel (about 0.2 s from numba's cache) so the first plan is not slow."""
+    astar(np.zeros((1, 2), dtype=bool), (0, 0), (1, 0))
 
 
 def _backtrack(parent: np.ndarray, start: int, goal: int, wid: int) -> np.ndarray:

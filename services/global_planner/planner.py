@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from .astar import HEURISTICS, astar, compress_path, path_length
+from .astar import HEURISTICS, astar, compress_path, path_length, warm_up
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
 from .grid import Grid, inflation_kernel
 
@@ -135,6 +135,8 @@ class GlobalPlanner:
             from .improved import KeyPointGraph  # the key-point module is optional at import time
 
             self._graph = KeyPointGraph(self._infl, mode=keypoints)
+        elif algorithm == "astar":
+            warm_up()
         self.preprocessing_ms = (time.perf_counter() - t0) * 1e3
 
     # -- state ----------------------------------------------------------------------------------
