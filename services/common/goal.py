@@ -1,0 +1,71 @@
+"""``agv-nav goal --robot ID X Y [--wait]``: publish a Goal; with ``--wait`` follow the status.
+
+With ``--wait`` the command subscribes to ``agv/<robot>/status`` *before* publishing, prints
+each state change, and exits 0 on ``reached``, 1 on ``failed``, 3 on ``--timeout``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .config import add_zenoh_arguments
+
+    parser.add_argument("--robot", "-r", default="agv1", metavar="ID", help="robot id (default agv1)")
+    parser.add_argument("x", type=float, help="goal x [m]")
+    parser.add_argument("y", type=float, help="goal y [m]")
+    parser.add_argument("--algorithm", default="", help="planner algorithm (default: the planner's)")
+    parser.add_argument("--wait", action="store_true", help="follow the status until reached or failed")
+    parser.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                        help="with --wait: give up after SECONDS (exit 3)")
+    add_zenoh_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    from messages import Goal, NavStatus, valid_robot_id
+
+    from .pubsub import RELIABLE, declare_publisher, subscribe
+    from .session import Service
+    from .slots import LatestSlot
+
+    if not valid_robot_id(args.robot):
+        print(f"agv-nav goal: invalid robot id {args.robot!r} (letters, digits, '_', '.', '-')", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.x) and math.isfinite(args.y)):
+        print("agv-nav goal: X and Y must be finite numbers of metres", file=sys.stderr)
+        return 2
+    with Service("goal", args, health=False) as svc:
+        slot: LatestSlot[NavStatus] = LatestSlot()
+        sub = subscribe(svc.session, svc.keys.status(args.robot), NavStatus, slot.put, svc.rejections,
+                        keys=svc.keys) if args.wait else None
+        pub = declare_publisher(svc.session, svc.keys.goal(args.robot), Goal, RELIABLE)
+        goal = Goal(stamp_ns=time.time_ns(), robot_id=args.robot, x=args.x, y=args.y, algorithm=args.algorithm)
+        # give the router a moment to propagate our declarations before the one-shot put
+        time.sleep(0.1)
+        pub.put(goal)
+        print(f"goal sent: {args.robot} -> ({args.x:g}, {args.y:g}) on {svc.keys.goal(args.robot)}", flush=True)
+        if sub is None:
+            return 0
+        deadline = None if args.timeout is None else time.monotonic() + args.timeout
+        version, last_state = 0, None
+        while svc.running:
+            remaining = None if deadline is None else deadline - time.monotonic()
+            if remaining is not None and remaining <= 0:
+                print(f"agv-nav goal: no result within {args.timeout:g} s", file=sys.stderr)
+                return 3
+            status, version = slot.wait_newer(version, 0.2 if remaining is None else min(0.2, remaining))
+            if status is None or status.stamp_ns < goal.stamp_ns and status.step < 0:
+                continue  # a status from before our goal (wall-clock stamped)
+            if (status.state, status.reason) != last_state:
+                last_state = (status.state, status.reason)
+                why = f" ({status.reason})" if status.reason else ""
+                print(f"{status.robot_id}: {status.state}{why}", flush=True)
+            if status.state == "reached":
+                return 0
+            if status.state == "failed":
+                return 1
+    return 130

@@ -1,0 +1,166 @@
+"""Session lifecycle of a node: logging, signals, open with retry, health token, clean close.
+
+```python
+from services.common import Service, add_zenoh_arguments
+def main(args):
+    with Service("planner", args) as svc:          # waits for the router, SIGTERM-safe
+        sub = subscribe(svc.session, svc.keys.map(), OccupancyGrid, on_map, svc.rejections)
+        while svc.running:                          # False after SIGTERM / SIGINT
+            svc.stop.wait(0.1)
+    return 0
+```
+SIGTERM and SIGINT set ``svc.stop`` and raise ``SystemExit(0)`` in the main thread, so
+``with`` blocks and ``finally`` clauses run and the process leaves within a second; the
+session is always closed on the way out (without that, zenoh callback threads hang the
+interpreter at exit, STACK_NOTES 1.8).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from types import FrameType, TracebackType
+from typing import Any
+
+from messages.keys import Keys
+
+from .config import ConfigError, ZenohSettings, build_config, settings_from_args
+from .rejections import Rejections
+
+log = logging.getLogger("agv_nav.session")
+
+__all__ = ["Service", "open_session", "install_signal_handlers", "setup_logging", "SessionTimeout"]
+
+
+class SessionTimeout(RuntimeError):
+    """No router answered within ``--connect-timeout``."""
+
+
+def setup_logging(service: str, level: int | str = logging.INFO) -> None:
+    """One readable stderr format for our logs; zenoh's own logs at error level, no colours.
+
+    Zenoh logs to stdout; ``NO_COLOR`` keeps ANSI codes out of anything that parses it.
+    """
+    os.environ.setdefault("NO_COLOR", "1")
+    import zenoh
+
+    zenoh.init_log_from_env_or("error")
+    root = logging.getLogger("agv_nav")
+    if not root.handlers:
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter(f"%(asctime)s agv-nav {service} %(levelname)s %(message)s",
+                                         "%H:%M:%S"))
+        root.addHandler(h)
+        root.setLevel(level)
+        root.propagate = False
+
+
+def install_signal_handlers(stop: threading.Event, *, raise_exit: bool = True) -> bool:
+    """SIGTERM/SIGINT -> set ``stop`` (and raise ``SystemExit(0)`` once, when ``raise_exit``).
+
+    Further signals while shutting down are ignored, except that a third one exits at once.
+    Returns False (and installs nothing) outside the main thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    hits = [0]
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        hits[0] += 1
+        stop.set()
+        if hits[0] >= 3:
+            os._exit(128 + signum)
+        if hits[0] == 1 and raise_exit:
+            raise SystemExit(0)
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    return True
+
+
+def open_session(conf: Any, *, stop: threading.Event | None = None, timeout: float | None = None,
+                 what: str = "router") -> Any:
+    """``zenoh.open`` retried until it connects, ``stop`` is set or ``timeout`` [s] passes.
+
+    Each attempt is bounded (``connect/timeout_ms`` of ``build_config``), so signals are
+    handled between attempts. The first failure is logged once.
+    """
+    import zenoh
+
+    deadline = None if timeout is None else time.monotonic() + timeout
+    logged = False
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError as exc:
+            if not logged:
+                log.warning("waiting for the %s: %s", what, str(exc).split(" at ", 1)[0])
+                logged = True
+            if deadline is not None and time.monotonic() >= deadline:
+                raise SessionTimeout(f"no {what} answered within {timeout} s: {exc}") from exc
+            if stop is not None and stop.wait(0.05):
+                raise SystemExit(0) from None
+
+
+class Service:
+    """Context manager owning a node's session, health token, stop event and rejection counters."""
+
+    def __init__(self, name: str, args: argparse.Namespace | None = None, *,
+                 settings: ZenohSettings | None = None, health: bool = True, signals: bool = True,
+                 raise_exit: bool = True, log_level: int | str = logging.INFO) -> None:
+        self.name = name
+        self.settings = settings if settings is not None else settings_from_args(args or argparse.Namespace())
+        self.keys = Keys(self.settings.prefix)
+        self.stop = threading.Event()
+        self.rejections = Rejections(name)
+        self.session: Any = None
+        self.token: Any = None
+        self._health = health
+        self._signals = signals
+        self._raise_exit = raise_exit
+        self._log_level = log_level
+        self.started = time.monotonic()
+
+    @property
+    def running(self) -> bool:
+        return not self.stop.is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until stopped (True) or ``timeout`` (False)."""
+        return self.stop.wait(timeout)
+
+    def __enter__(self) -> Service:
+        setup_logging(self.name, self._log_level)
+        if self._signals:
+            install_signal_handlers(self.stop, raise_exit=self._raise_exit)
+        try:
+            conf = build_config(self.settings)
+        except ConfigError as exc:
+            raise SystemExit(f"agv-nav {self.name}: {exc}") from exc
+        self.session = open_session(conf, stop=self.stop, timeout=self.settings.connect_timeout)
+        try:
+            if self._health:
+                from .health import declare_health_token
+
+                self.token = declare_health_token(self.session, self.keys, self.name)
+        except BaseException:
+            self.session.close()
+            raise
+        log.info("%s up (zid %s) in %.2f s", self.name, self.session.zid(), time.monotonic() - self.started)
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop.set()
+        if self.session is not None:
+            try:
+                if self.token is not None:
+                    self.token.undeclare()
+            finally:
+                self.session.close()
+                self.session = None
