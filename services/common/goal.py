@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
@@ -43,7 +44,9 @@ def main(args: argparse.Namespace) -> int:
         sub = subscribe(svc.session, svc.keys.status(args.robot), NavStatus, slot.put, svc.rejections,
                         keys=svc.keys) if args.wait else None
         pub = declare_publisher(svc.session, svc.keys.goal(args.robot), Goal, RELIABLE)
-        goal = Goal(stamp_ns=time.time_ns(), robot_id=args.robot, x=args.x, y=args.y, algorithm=args.algorithm)
+        mission = f"goal-{os.getpid()}-{time.time_ns()}"
+        goal = Goal(stamp_ns=time.time_ns(), robot_id=args.robot, x=args.x, y=args.y, algorithm=args.algorithm,
+                    mission_id=mission)
         # give the router a moment to propagate our declarations before the one-shot put
         time.sleep(0.1)
         pub.put(goal)
@@ -51,15 +54,20 @@ def main(args: argparse.Namespace) -> int:
         if sub is None:
             return 0
         deadline = None if args.timeout is None else time.monotonic() + args.timeout
-        version, last_state = 0, None
+        version, last_state, started = 0, None, False
         while svc.running:
             remaining = None if deadline is None else deadline - time.monotonic()
             if remaining is not None and remaining <= 0:
                 print(f"agv-nav goal: no result within {args.timeout:g} s", file=sys.stderr)
                 return 3
             status, version = slot.wait_newer(version, 0.2 if remaining is None else min(0.2, remaining))
-            if status is None or status.stamp_ns < goal.stamp_ns and status.step < 0:
-                continue  # a status from before our goal (wall-clock stamped)
+            if status is None or (status.mission_id and status.mission_id != mission):
+                continue  # nothing yet, or another mission's status
+            terminal = status.state in ("reached", "failed")
+            if not terminal:
+                started = True
+            elif not status.mission_id and not started:
+                continue  # a result without mission id, seen before our mission started: a stale one
             if (status.state, status.reason) != last_state:
                 last_state = (status.state, status.reason)
                 why = f" ({status.reason})" if status.reason else ""
