@@ -2,8 +2,8 @@
 
 The simulator advances each robot by one fixed step ``dt`` with constant ``(v, w)`` exactly
 as eq. 4 states it (the heading used for the displacement is the one at the start of the
-step). The DWA's rollouts use the same equation, so the controller predicts precisely what
-the simulator then does.
+step), through ``services.local_dwa.motion.propagate``: the DWA's rollouts use the same
+function, so the controller predicts precisely what the simulator then does.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from services.local_dwa.motion import propagate
 from sim.params import SimParams
 
 __all__ = ["State", "clamp_command", "brake_command", "integrate", "wrap_angle"]
@@ -63,6 +64,8 @@ def brake_command(v: float, w: float, p: SimParams) -> tuple[float, float]:
 def integrate(x: float, y: float, theta: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
     """Eq. 4 with ``v_x = v``, ``v_y = 0``: the pose after ``dt`` at constant ``(v, w)``.
 
-    ``x' = x + v dt cos(theta)``, ``y' = y + v dt sin(theta)``, ``theta' = theta + w dt``.
+    ``x' = x + v dt cos(theta)``, ``y' = y + v dt sin(theta)``, ``theta' = theta + w dt``;
+    computed by the DWA's own ``propagate`` so that there is one motion model, heading wrapped.
     """
-    return x + v * dt * math.cos(theta), y + v * dt * math.sin(theta), wrap_angle(theta + w * dt)
+    x1, y1, th1 = propagate(x, y, theta, v, w, dt)
+    return float(x1), float(y1), wrap_angle(float(th1))

@@ -39,6 +39,10 @@ class Metrics(msgspec.Struct, kw_only=True):
     var_w: float = float("nan")  # [(rad/s)^2] Table 5
     min_clearance: float = float("nan")  # [m] footprint edge to the nearest true obstacle
     wall_time_s: float = 0.0  # [s] the whole run on the wall clock (the paper's "planning time")
+    planner: str = ""  # global planner algorithm
+    seed: int | None = None
+    obstacles: int = 0  # random obstacles in the world
+    goal_reachable: bool | None = None  # in the true world (None = not checked)
 
 
 @dataclass

@@ -1,0 +1,73 @@
+import json
+
+import numpy as np
+import pytest
+
+from services.cli import build_parser
+from services.global_planner import load_map
+from sim import CellObstacle, Trace
+from sim.runner import main, run_mission
+
+
+@pytest.fixture(scope="module")
+def paper25():
+    return load_map("paper25")
+
+
+def test_short_run_is_deterministic_and_fills_the_trace(paper25):
+    obs = [CellObstacle(i=6, j=3)]
+    runs = []
+    for _ in range(2):
+        tr = Trace()
+        m = run_mission(paper25, obstacles=obs, planner="astar", max_time=3.0, seed=4, trace=tr)
+        runs.append((m, tr))
+    (m1, t1), (m2, t2) = runs
+    assert m1.status == "timeout" and not m1.reached and m1.time_to_goal is None
+    assert m1.steps == 30 and len(t1.t) == 31 and len(t1.cycle_ms) == 30
+    assert t1.x == t2.x and t1.theta == t2.theta and m1.driven_length == m2.driven_length
+    assert 0.0 < m1.driven_length < 3.0  # from rest at 0.2 m/s^2: at most 0.9 m in 3 s
+    assert m1.min_clearance >= 0.0 and m1.collisions == 0
+    assert m1.obstacles == 1 and m1.goal_reachable and m1.planner == "astar"
+    assert len(t1.paths) >= 1 and np.allclose(t1.paths[0][0], (1.5, 1.5))
+
+
+def test_unplannable_goal_fails_with_the_planners_code(paper25):
+    m = run_mission(paper25, goal=(3.5, 3.5), planner="astar")  # a blocked cell of paper25
+    assert not m.reached and m.status == "failed" and m.reason == "goal_occupied"
+
+
+def test_cli_json_and_scenario_round_trip(tmp_path, capsys):
+    f = tmp_path / "sc.json"
+    args = build_parser().parse_args(
+        [
+            "run",
+            "--planner",
+            "astar",
+            "--random-obstacles",
+            "4",
+            "--seed",
+            "2",
+            "--max-time",
+            "1",
+            "--save-scenario",
+            str(f),
+            "--json",
+        ]
+    )
+    assert main(args) == 1  # not reached within 1 s
+    first = json.loads(capsys.readouterr().out)
+    assert first["obstacles"] == 4 and first["status"] == "timeout"
+    assert len(json.loads(f.read_text())["obstacles"]) == 4
+    args = build_parser().parse_args(
+        ["run", "--planner", "astar", "--scenario", str(f), "--max-time", "1", "--json"]
+    )
+    main(args)
+    again = json.loads(capsys.readouterr().out)
+    assert again["driven_length"] == first["driven_length"] and again["obstacles"] == 4
+
+
+def test_cli_reports_a_bad_scenario_file(tmp_path, capsys):
+    f = tmp_path / "bad.json"
+    f.write_text('{"obstacles": [{"kind": "cell", "i": 1}]}')
+    assert main(build_parser().parse_args(["run", "--scenario", str(f)])) == 2
+    assert "bad.json" in capsys.readouterr().err
