@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
 
-__all__ = ["HEURISTICS", "astar", "astar_python", "compress_path", "path_length", "warm_up"]
+__all__ = ["HEURISTICS", "astar", "astar_free", "astar_python", "compress_path", "path_length", "warm_up"]
 
 HEURISTICS: dict[str, int] = {"manhattan": 0, "euclidean": 1, "octile": 2}
 SQRT2 = math.sqrt(2.0)
@@ -164,6 +164,23 @@ def _search(free, si, sj, gi, gj, kind, di, dj, cost):  # pragma: no cover - com
     return parent, -1.0, expanded
 
 
+@numba.njit(cache=True)
+def _backtrack(parent, start, goal, wid):  # pragma: no cover - compiled
+    """Follow parent pointers from the goal; ``(M, 2)`` int64 ``(i, j)`` cells, start first."""
+    m = 1
+    node = goal
+    while node != start:
+        node = parent[node]
+        m += 1
+    out = np.empty((m, 2), dtype=np.int64)
+    node = goal
+    for k in range(m - 1, -1, -1):
+        out[k, 0] = node % wid
+        out[k, 1] = node // wid
+        node = parent[node]
+    return out
+
+
 def _check(blocked: np.ndarray, start_ij, goal_ij, heuristic: str) -> tuple[int, int, int, int, int]:
     if heuristic not in HEURISTICS:
         raise BadRequest(f"unknown heuristic {heuristic!r}; expected one of {', '.join(HEURISTICS)}")
@@ -192,26 +209,26 @@ def astar(
     """
     blocked = np.asarray(blocked, dtype=bool)
     si, sj, gi, gj, kind = _check(blocked, start_ij, goal_ij, heuristic)
-    free = np.ascontiguousarray(~blocked, dtype=np.uint8)
+    return astar_free(np.ascontiguousarray(~blocked, dtype=np.uint8), (si, sj), (gi, gj), kind)
+
+
+def astar_free(free: np.ndarray, start_ij: tuple[int, int], goal_ij: tuple[int, int], kind: int) -> tuple[np.ndarray, int]:
+    """``astar`` without the checks, on a C-contiguous uint8 ``free`` grid (1 = free).
+
+    For callers that keep the free grid between queries (the planner facade); ``kind`` is
+    ``HEURISTICS[name]``; start and goal must be free cells.
+    """
+    (si, sj), (gi, gj) = start_ij, goal_ij
+    wid = free.shape[1]
     parent, cost, expanded = _search(free, si, sj, gi, gj, kind, _DI, _DJ, _COST)
     if cost < 0:
         raise NoPath(f"no path from cell ({si}, {sj}) to cell ({gi}, {gj}) ({expanded} nodes expanded)")
-    return _backtrack(parent, sj * blocked.shape[1] + si, gj * blocked.shape[1] + gi, blocked.shape[1]), int(
-        expanded
-    )
+    return _backtrack(parent, sj * wid + si, gj * wid + gi, wid), int(expanded)
 
 
 def warm_up() -> None:
     """Load the compiled kernel (about 0.2 s from numba's cache) so the first plan is not slow."""
     astar(np.zeros((1, 2), dtype=bool), (0, 0), (1, 0))
-
-
-def _backtrack(parent: np.ndarray, start: int, goal: int, wid: int) -> np.ndarray:
-    chain = [goal]
-    while chain[-1] != start:
-        chain.append(int(parent[chain[-1]]))
-    idx = np.array(chain[::-1], dtype=np.int64)
-    return np.stack([idx % wid, idx // wid], axis=1)
 
 
 def astar_python(
@@ -269,21 +286,29 @@ def astar_python(
 
 
 def compress_path(points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """Drop interior points that lie on the straight line through their neighbours.
+    """Drop repeated points and interior points on the straight line through their neighbours.
 
-    Keeps the first and last point; the result is start, turning points, goal.
+    Keeps the first and last point; the result is start, turning points, goal. A point is
+    kept when the cross product of its incoming and outgoing steps is non-zero (relative to
+    their lengths) or when the path reverses there.
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) <= 2:
         return pts.copy()
-    keep = [0]
-    for k in range(1, len(pts) - 1):
-        a, b, c = pts[keep[-1]], pts[k], pts[k + 1]
-        u, v = b - a, c - b
-        cross = u[0] * v[1] - u[1] * v[0]
-        if abs(cross) > tol * max(1.0, np.hypot(*u) * np.hypot(*v)) or float(u @ v) < 0:
-            keep.append(k)
-    keep.append(len(pts) - 1)
+    step = np.diff(pts, axis=0)
+    moving = np.any(step != 0.0, axis=1)
+    if not moving.all():  # repeated points: keep the first of each run, and the last point
+        keep = np.concatenate([[True], moving])
+        keep[-1] = True
+        pts = pts[keep]
+        if len(pts) <= 2:
+            return pts.copy()
+        step = np.diff(pts, axis=0)
+    u, v = step[:-1], step[1:]
+    cross = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    scale = np.maximum(1.0, np.hypot(u[:, 0], u[:, 1]) * np.hypot(v[:, 0], v[:, 1]))
+    turn = (np.abs(cross) > tol * scale) | (np.einsum("ij,ij->i", u, v) < 0)
+    keep = np.concatenate([[True], turn, [True]])
     return pts[keep]
 
 

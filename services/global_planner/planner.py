@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from .astar import HEURISTICS, astar, compress_path, path_length, warm_up
+from .astar import HEURISTICS, astar_free, compress_path, path_length, warm_up
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
 from .grid import Grid, inflation_kernel
 
@@ -129,6 +129,7 @@ class GlobalPlanner:
         self._grid = grid.with_blocked(self._raw)
         self._infl = np.ascontiguousarray(self._inflate(self._raw))
         self._inflated = grid.with_blocked(self._infl)
+        self._free = np.ascontiguousarray(~self._infl, dtype=np.uint8)  # A*'s view, kept in step
         self._graph: Any = None
         t0 = time.perf_counter()
         if algorithm == "improved":
@@ -193,7 +194,7 @@ class GlobalPlanner:
             pts[0], pts[-1] = s, g
         else:
             if self.algorithm == "astar":
-                cells, expanded = astar(self._infl, sij, gij, self.heuristic)
+                cells, expanded = astar_free(self._free, sij, gij, HEURISTICS[self.heuristic])
                 centres = np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5
             else:
                 from .theta import theta_star  # returns cell-centre points already
@@ -274,6 +275,7 @@ class GlobalPlanner:
             jj, ii = np.nonzero(new != old)
             if len(jj):
                 old[jj, ii] = new[jj, ii]
+                self._free[j0:j1, i0:i1][jj, ii] = ~new[jj, ii]
                 out.append(np.stack([ii + i0, jj + j0], axis=1))
         if not out:
             return np.zeros((0, 2), dtype=np.int64)
