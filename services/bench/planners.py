@@ -137,6 +137,10 @@ class Runner:
     def query(self, start: tuple[float, float], goal: tuple[float, float]) -> tuple[np.ndarray | None, int | None]:
         raise NotImplementedError
 
+    def time_updates(self, rng: np.random.Generator, rounds: int = 3) -> float:
+        """Median [ms] of a map update of 3 random cells (blocked, then freed again); NaN if none."""
+        return math.nan
+
 
 class OursRunner(Runner):
     def __init__(self, label: str, algorithm: str, keypoints: str, heuristic: str) -> None:
@@ -155,6 +159,17 @@ class OursRunner(Runner):
         except PlanningError:
             return None, None
         return np.asarray(res.waypoints), res.expanded
+
+    def time_updates(self, rng: np.random.Generator, rounds: int = 3) -> float:
+        free = np.argwhere(~self.planner.grid.blocked)[:, ::-1]
+        times = []
+        for _ in range(rounds):
+            cells = free[rng.choice(len(free), 3, replace=False)]
+            for kw in ({"blocked": cells}, {"freed": cells}):
+                t0 = time.perf_counter()
+                self.planner.update(**kw)
+                times.append((time.perf_counter() - t0) * 1e3)
+        return float(np.median(times))
 
 
 class PyAstar2dRunner(Runner):
@@ -237,6 +252,7 @@ class Stats:
     collision_free: list[bool] = field(default_factory=list)
     turning: list[int] = field(default_factory=list)
     expanded: list[int] = field(default_factory=list)
+    update_ms: float = math.nan
     error: str = ""
 
     def summary(self) -> dict[str, Any]:
@@ -257,6 +273,7 @@ class Stats:
             "collision_free": mean(self.collision_free),
             "turning_points_mean": mean(self.turning),
             "expanded_mean": mean(self.expanded),
+            "update_ms": self.update_ms,
             "error": self.error,
         }
 
@@ -299,6 +316,10 @@ def run_case(case: MapCase, runners: list[Runner], bar: Any, path_free: Any) -> 
             if expanded is not None:
                 st.expanded.append(int(expanded))
         bar.advance(len(case.queries) - len(queries))
+        try:  # after the queries: an update changes the map the next runner would see
+            st.update_ms = r.time_updates(np.random.default_rng(0))
+        except Exception as exc:  # recorded, not fatal
+            st.error = f"update: {type(exc).__name__}: {exc}"
         out[r.label] = st.summary()
     return out
 
@@ -332,8 +353,8 @@ def _pct(v: float) -> str:
 def markdown(report: dict[str, Any]) -> str:
     lines = [
         "| map | planner | prep ms | median ms | p95 ms | success | length / octile opt (mean, max) "
-        "| collision-free | turning pts | expanded |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| collision-free | turning pts | expanded | update ms |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for m in report["maps"]:
         for label, s in m["planners"].items():
@@ -345,7 +366,7 @@ def markdown(report: dict[str, Any]) -> str:
                 f"| {_f(s['p95_ms'], '.2f')} | {_pct(s['success'])} "
                 f"| {_f(s['length_ratio_mean'], '.4f')}, {_f(s['length_ratio_max'], '.4f')} "
                 f"| {_pct(s['collision_free'])} | {_f(s['turning_points_mean'], '.1f')} "
-                f"| {_f(s['expanded_mean'], '.0f')} |"
+                f"| {_f(s['expanded_mean'], '.0f')} | {_f(s['update_ms'], '.2f')} |"
             )
     lines += ["", "Same-run ratios (median query time; turning points as relative change):", ""]
     lines += ["| map | ratio | value |", "| --- | --- | ---: |"]
