@@ -46,7 +46,7 @@ class MessageError(ValueError):
 
 
 _ENCODER = msgspec.msgpack.Encoder()
-_BOUND = f"{FINITE_MAX:g}".replace("e+", "e+")  # as msgspec prints it: 1e+15
+_BOUND = f"{FINITE_MAX:g}"
 _SIZE_FIELDS = ("width", "height", "n_candidates", "n_points")
 
 
@@ -81,7 +81,8 @@ def classify(text: str) -> str:
         return "malformed"
     if "missing required field" in text:
         return "missing_field"
-    if f">= -{_BOUND}" in text or f"<= {_BOUND}" in text:
+    m = re.match(r"Expected `float` (?:>=|<=) (-?[0-9.e+]+)", text)
+    if m and abs(float(m.group(1))) == FINITE_MAX:
         return "not_finite"
     if re.search(r"of length <= \d+", text) or "exceeds the limit" in text:
         return "too_large"

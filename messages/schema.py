@@ -42,7 +42,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"agv-nav schema: unknown message {args.message!r}; known: {', '.join(doc['messages'])}",
                   file=sys.stderr)
             return 2
-        doc = {"$ref": doc["messages"][args.message], "components": {"schemas": schemas}}
+        doc = {"$ref": doc["messages"][args.message]["$ref"], "components": {"schemas": schemas}}
     text = json.dumps(doc, indent=2, sort_keys=False) + "\n"
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
