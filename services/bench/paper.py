@@ -1,0 +1,507 @@
+"""``agv-nav bench paper``: the paper's Tables 4 and 5 (and Figs. 11, 12) reproduced.
+
+{obstacle-free, random obstacles} x {traditional A* + DWA, Theta* + DWA (standing in for the
+paper's unnamed Reference [18]), improved A* + DWA} on paper25 from (1.5, 1.5) to
+(23.5, 23.5). The obstacle-free runs are deterministic, so each hybrid runs once there. With
+random obstacles every seed draws 5 to 20 cell obstacles (``--obstacles``) near the routes of
+all three planners (the same obstacles for the three, unknown to their planners); seeds whose
+goal is unreachable in the true world are reported apart. Statistics are mean and standard
+deviation over the reachable seeds, printed next to the paper's own numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+
+import msgspec
+import numpy as np
+
+__all__ = ["PAPER_TABLE4", "PAPER_TABLE5", "PLANNERS", "add_arguments", "main", "run_suite"]
+
+PLANNERS = {
+    "astar": "Traditional A* + DWA",
+    "theta": "Theta* + DWA (for Ref. [18])",
+    "improved": "Improved A* + DWA (this paper)",
+}
+PAPER_ROW = {"astar": "Traditional", "theta": "Reference [18]", "improved": "This paper"}
+ENVS = ("obstacle-free", "random obstacles")
+# Table 4: planning time [s] (MATLAB wall time of the whole run), path length [m]
+PAPER_TABLE4 = {
+    "obstacle-free": {"astar": (14.65, 33.19), "theta": (12.70, 31.92), "improved": (11.90, 33.07)},
+    "random obstacles": {"astar": (20.21, 33.92), "theta": (18.92, 32.70), "improved": (12.76, 33.70)},
+}
+# Table 5: variances of heading angle, linear velocity, angular velocity
+PAPER_TABLE5 = {
+    "obstacle-free": {
+        "astar": (0.3147, 0.0165, 0.0135),
+        "theta": (0.2463, 0.0146, 0.0103),
+        "improved": (0.3110, 0.0119, 0.0149),
+    },
+    "random obstacles": {
+        "astar": (0.3999, 0.0290, 0.0176),
+        "theta": (0.3494, 0.0300, 0.0156),
+        "improved": (0.3502, 0.0118, 0.0176),
+    },
+}
+START, GOAL = (1.5, 1.5), (23.5, 23.5)
+STAT_FIELDS = (
+    "time_to_goal",
+    "driven_length",
+    "wall_time_s",
+    "planning_time_ms",
+    "turning_points",
+    "var_heading",
+    "var_v",
+    "var_w",
+    "min_clearance",
+    "replans",
+    "dwa_cycle_median_ms",
+    "dwa_cycle_p95_ms",
+    "path_length",
+)
+
+PLAN_FIELDS = ("planning_time_ms", "turning_points", "path_length")
+
+_GRIDS: dict = {}
+
+
+def _grid(name: str):
+    if name not in _GRIDS:
+        from services.global_planner import load_map
+
+        _GRIDS[name] = load_map(name)
+    return _GRIDS[name]
+
+
+def _run_task(task: tuple) -> tuple:
+    """Worker: one mission. ``task = (key, map, planner, obstacles_json, seed, max_time, keep_trace)``."""
+    from sim.metrics import Trace
+    from sim.obstacles import Obstacle
+    from sim.runner import run_mission
+
+    key, map_name, planner, obs_json, seed, max_time, keep = task
+    obstacles = msgspec.json.decode(obs_json, type=list[Obstacle])
+    tr = Trace()
+    try:
+        m = run_mission(
+            _grid(map_name),
+            START,
+            GOAL,
+            obstacles=obstacles,
+            planner=planner,
+            seed=seed,
+            max_time=max_time,
+            trace=tr,
+        )
+        out = msgspec.to_builtins(m)
+    except Exception as exc:  # a broken planner or controller must not stop the suite: report it
+        out = {
+            "reached": False,
+            "status": "error",
+            "reason": f"{type(exc).__name__}: {exc}",
+            "collisions": 0,
+            "planner": planner,
+            "seed": seed,
+            "obstacles": len(obstacles),
+            "goal_reachable": None,
+        }
+    return key, out, (tr if keep else None)
+
+
+def _scenarios(grid, seeds: int, lo: int, hi: int, kind: str, size: float) -> list[tuple[int, list]]:
+    """Per seed: the random obstacles near the three planners' obstacle-free routes."""
+    from services.global_planner import GlobalPlanner, PlanningError
+    from sim.obstacles import random_obstacles
+    from sim.params import SimParams
+
+    r = SimParams().robot_radius
+    routes = []
+    for name in PLANNERS:
+        try:
+            routes.append(
+                np.asarray(GlobalPlanner(grid, algorithm=name, robot_radius=r).plan(START, GOAL).waypoints)
+            )
+        except (PlanningError, ImportError):
+            continue
+    if not routes:
+        raise RuntimeError("no planner could plan the obstacle-free route to place obstacles on")
+    out = []
+    for seed in range(seeds):
+        n = int(np.random.default_rng(seed).integers(lo, hi + 1))
+        out.append(
+            (
+                seed,
+                random_obstacles(
+                    grid,
+                    routes,
+                    n,
+                    seed=seed,
+                    start_xy=START,
+                    goal_xy=GOAL,
+                    kind=kind,
+                    size=size,
+                    robot_radius=r,
+                ),
+            )
+        )
+    return out
+
+
+def run_suite(
+    map_name: str,
+    seeds: int,
+    lo: int,
+    hi: int,
+    *,
+    kind: str = "cell",
+    size: float = 1.0,
+    workers: int = 2,
+    max_time: float = 200.0,
+    figure_seed: int = 0,
+    progress: bool = True,
+):
+    """Run every mission; returns ``(records, traces, scenarios)``.
+
+    ``records``: list of dicts (metrics + ``env``); ``traces[(env, planner)]``: the traces of
+    the figure seed (and of the obstacle-free runs); ``scenarios``: ``[(seed, obstacles)]``.
+    """
+    grid = _grid(map_name)
+    scen = _scenarios(grid, seeds, lo, hi, kind, size)
+    tasks = [(("obstacle-free", p, None), map_name, p, b"[]", 0, max_time, True) for p in PLANNERS]
+    for seed, obs in scen:
+        enc = msgspec.json.encode(obs)
+        tasks += [
+            (("random obstacles", p, seed), map_name, p, enc, seed, max_time, seed == figure_seed)
+            for p in PLANNERS
+        ]
+    records, traces = [], {}
+    bar = _progress(len(tasks), progress)
+    if workers > 1:
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers) as pool:
+            results = pool.imap_unordered(_run_task, tasks, chunksize=1)
+            for res in results:
+                _collect(res, records, traces, bar)
+    else:
+        for t in tasks:
+            _collect(_run_task(t), records, traces, bar)
+    bar.close()
+    records.sort(key=lambda r: (r["env"], r["planner"], -1 if r["seed"] is None else r["seed"]))
+    return records, traces, scen
+
+
+def _collect(res, records, traces, bar) -> None:
+    (env, planner, seed), out, tr = res
+    out = dict(out, env=env, planner=planner, seed=seed)
+    records.append(out)
+    if tr is not None:
+        traces[(env, planner)] = tr
+    bar.advance(note=f"{env} {planner} seed {seed}: {out['status']}")
+
+
+def _progress(total: int, enabled: bool):
+    try:
+        from services.bench.progress import Progress
+    except ImportError:  # pragma: no cover - the shared bar is part of the repo
+        Progress = None
+    if Progress is not None:
+        return Progress(total=total, label="bench paper", enabled=enabled)
+
+    class _Plain:  # minimal fallback
+        def advance(self, note: str = "") -> None: ...
+        def close(self) -> None: ...
+
+    return _Plain()
+
+
+# -- statistics and the report ---------------------------------------------------------------------
+def _stats(rows: list[dict], field: str) -> tuple[float, float, int]:
+    vals = [r[field] for r in rows if isinstance(r.get(field), int | float) and r.get(field) is not None]
+    vals = [float(v) for v in vals if math.isfinite(float(v))]
+    if not vals:
+        return math.nan, math.nan, 0
+    return float(np.mean(vals)), float(np.std(vals)), len(vals)
+
+
+def summarise(records: list[dict]) -> dict:
+    """Per (env, planner): counts, outcome shares and mean/std of each metric."""
+    out: dict = {}
+    for env in ENVS:
+        for p in PLANNERS:
+            rows = [r for r in records if r["env"] == env and r["planner"] == p]
+            solvable = [r for r in rows if r.get("goal_reachable") is not False]
+            unreach = [r for r in rows if r.get("goal_reachable") is False]
+            reached = [r for r in solvable if r["reached"]]
+            s = {
+                "runs": len(rows),
+                "solvable": len(solvable),
+                "unreachable": len(unreach),
+                "reached": len(reached),
+                "collisions": int(sum(r.get("collisions", 0) for r in rows)),
+                "failures": [
+                    (r["seed"], r["status"], r.get("reason", "")) for r in solvable if not r["reached"]
+                ],
+                "unreachable_outcomes": [(r["seed"], r["status"], r.get("reason", "")) for r in unreach],
+            }
+            clear = [
+                r["min_clearance"]
+                for r in rows
+                if isinstance(r.get("min_clearance"), float) and math.isfinite(r["min_clearance"])
+            ]
+            s["min_clearance_min"] = min(clear) if clear else math.nan
+            for f in STAT_FIELDS:
+                # global-plan figures over every solvable run, the rest over the reached ones
+                s[f] = _stats(solvable if f in PLAN_FIELDS else reached, f)
+            out[(env, p)] = s
+    return out
+
+
+def _ms(st: tuple[float, float, int], fmt: str = ".2f") -> str:
+    m, sd, n = st
+    if n == 0 or math.isnan(m):
+        return "-"
+    return f"{m:{fmt}}" if n == 1 else f"{m:{fmt}} ± {sd:{fmt}}"
+
+
+def _rel(new: float, old: float) -> str:
+    if not (math.isfinite(new) and math.isfinite(old)) or old == 0:
+        return "-"
+    return f"{100.0 * (new - old) / old:+.1f}%"
+
+
+def report(
+    summary: dict,
+    scen: list,
+    command: str,
+    seeds: int,
+    lo: int,
+    hi: int,
+    bound: float,
+    figures: list[str],
+    elapsed: float,
+) -> str:
+    """The Markdown report (docs/bench-paper.md)."""
+    today = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    L = [
+        f"# Tables 4 and 5 of the paper, reproduced ({today})",
+        "",
+        f"Command: `{command}`  ",
+        f"Suite wall time: {elapsed:.0f} s.",
+        "",
+        "Map paper25 (25 x 25 cells of 1 m), start (1.5, 1.5), goal (23.5, 23.5), AGV of Table 2, "
+        "DWA weights of Table 3, disc footprint 0.3 m, dt 0.1 s. Obstacle-free runs are deterministic "
+        f"(one run each). Random obstacles: {seeds} seeds, {lo} to {hi} single-cell obstacles per seed "
+        "near the "
+        "three planners' routes, unknown to the planners; the same obstacles for all three hybrids. "
+        "Means ± standard deviations are over the reached runs of seeds whose goal is reachable.",
+        "",
+        'The paper\'s "planning time" is the MATLAB wall time of the whole simulated run; ours is given as '
+        "wall time of the whole run (Python, this machine) and separately as the global planning time; "
+        "the simulated time to goal is what the AGV would take.",
+        "",
+    ]
+    L += [
+        "## Table 4: time and path length",
+        "",
+        "| environment | hybrid | reached | time to goal [s] | driven length [m] | run wall time [s] | "
+        "global planning [ms] | turning points | paper: planning time [s] | paper: path length [m] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for env in ENVS:
+        for p, label in PLANNERS.items():
+            s = summary[(env, p)]
+            pt, pl = PAPER_TABLE4[env][p]
+            L.append(
+                f"| {env} | {label} | {s['reached']}/{s['solvable']} | {_ms(s['time_to_goal'])} | "
+                f"{_ms(s['driven_length'])} | {_ms(s['wall_time_s'])} | "
+                f"{_ms(s['planning_time_ms'], '.3f')} | "
+                f"{_ms(s['turning_points'], '.1f')} | {pt:.2f} | {pl:.2f} |"
+            )
+    L += [
+        "",
+        "## Table 5: variances of the motion",
+        "",
+        "| environment | hybrid | heading [rad²] | v [(m/s)²] | w [(rad/s)²] | "
+        "paper: heading | paper: v | paper: w |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for env in ENVS:
+        for p, label in PLANNERS.items():
+            s = summary[(env, p)]
+            h, v, w = PAPER_TABLE5[env][p]
+            L.append(
+                f"| {env} | {label} | {_ms(s['var_heading'], '.4f')} | {_ms(s['var_v'], '.4f')} | "
+                f"{_ms(s['var_w'], '.4f')} | {h:.4f} | {v:.4f} | {w:.4f} |"
+            )
+    L += [
+        "",
+        "## Safety and robustness",
+        "",
+        "| environment | hybrid | solvable seeds reached | collisions | min clearance [m] | replans (mean) | "
+        "DWA cycle median / p95 [ms] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for env in ENVS:
+        for p, label in PLANNERS.items():
+            s = summary[(env, p)]
+            L.append(
+                f"| {env} | {label} | {s['reached']}/{s['solvable']} | {s['collisions']} | "
+                f"{s['min_clearance_min']:.3f} | {_ms(s['replans'], '.1f')} | "
+                f"{_ms(s['dwa_cycle_median_ms'])} / {_ms(s['dwa_cycle_p95_ms'])} |"
+            )
+    unreach = sorted(
+        {r[0] for p in PLANNERS for r in summary[("random obstacles", p)]["unreachable_outcomes"]}
+    )
+    L += [
+        "",
+        f"Unreachable seeds (goal walled off by the random obstacles in the true world): "
+        f"{len(unreach)} of {seeds}" + (f": {unreach}." if unreach else "."),
+    ]
+    for p, label in PLANNERS.items():
+        outs = summary[("random obstacles", p)]["unreachable_outcomes"]
+        if outs:
+            L.append(f"- {label}: " + ", ".join(f"seed {sd} -> {st} ({why})" for sd, st, why in outs))
+    fails = [(label, summary[(env, p)]["failures"]) for env in ENVS for p, label in PLANNERS.items()]
+    if any(f for _, f in fails):
+        L += ["", "Failures on solvable seeds:"]
+        for label, f in fails:
+            if f:
+                L.append(f"- {label}: " + ", ".join(f"seed {sd}: {st} ({why})" for sd, st, why in f))
+    L += [
+        "",
+        "## Improved A* + DWA against traditional A* + DWA",
+        "",
+        "| environment | quantity | paper | measured |",
+        "|---|---|---|---|",
+    ]
+    for env in ENVS:
+        a, b = summary[(env, "astar")], summary[(env, "improved")]
+        pa, pb = PAPER_TABLE4[env]["astar"], PAPER_TABLE4[env]["improved"]
+        va, vb = PAPER_TABLE5[env]["astar"], PAPER_TABLE5[env]["improved"]
+        L.append(
+            f"| {env} | turning points (global path) | -40.0% (abstract) | "
+            f"{_rel(b['turning_points'][0], a['turning_points'][0])} |"
+        )
+        L.append(
+            f"| {env} | driven path length | {_rel(pb[1], pa[1])} (abstract: -1.49%) | "
+            f"{_rel(b['driven_length'][0], a['driven_length'][0])} |"
+        )
+        L.append(
+            f"| {env} | linear-velocity variance | {_rel(vb[1], va[1])} | "
+            f"{_rel(b['var_v'][0], a['var_v'][0])} |"
+        )
+        L.append(
+            f"| {env} | time (paper: planning wall time; ours: time to goal) | {_rel(pb[0], pa[0])} | "
+            f"{_rel(b['time_to_goal'][0], a['time_to_goal'][0])} |"
+        )
+    free = summary[("obstacle-free", "improved")]["time_to_goal"][0]
+    L += [
+        "",
+        f"Kinematic bound on obstacle-free paper25 (shortest path / v_max + v_max / a): {bound:.1f} s; "
+        f"improved A* + DWA takes {free:.1f} s = {free / bound:.2f} x the bound (target <= 1.3 x)."
+        if math.isfinite(free)
+        else f"Kinematic bound: {bound:.1f} s; improved A* + DWA did not reach the goal.",
+    ]
+    if figures:
+        L += ["", "## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
+    return "\n".join(L) + "\n"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seeds", type=int, default=100, help="random-obstacle seeds (default 100)")
+    parser.add_argument("--obstacles", default="5-20", help="obstacles per seed, LO-HI (default 5-20)")
+    parser.add_argument("--obstacle-kind", choices=("cell", "disc"), default="cell")
+    parser.add_argument("--obstacle-size", type=float, default=1.0, help="cells per side or disc radius [m]")
+    parser.add_argument("--map", default="paper25")
+    parser.add_argument("--workers", type=int, default=2, help="processes (spawn); 1 = in this process")
+    parser.add_argument("--max-time", type=float, default=200.0, help="simulated time limit per mission [s]")
+    parser.add_argument("--figure-seed", type=int, default=0, help="seed drawn in the figures")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write bench-paper.md and figures/*.png into this directory (e.g. docs)",
+    )
+    parser.add_argument("--json", action="store_true", help="print every mission's metrics as JSON lines")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def _range(text: str) -> tuple[int, int]:
+    try:
+        lo, _, hi = text.partition("-")
+        lo_i, hi_i = int(lo), int(hi or lo)
+    except ValueError:
+        raise ValueError(f"--obstacles expects LO-HI, e.g. 5-20, got {text!r}") from None
+    if lo_i < 0 or hi_i < lo_i:
+        raise ValueError(f"--obstacles expects 0 <= LO <= HI, got {text!r}")
+    return lo_i, hi_i
+
+
+def main(args: argparse.Namespace) -> int:
+    from services.bench.figures import plot_fig11, plot_fig12
+    from sim.params import SimParams
+
+    try:
+        lo, hi = _range(args.obstacles)
+    except ValueError as exc:
+        print(f"agv-nav bench paper: {exc}", file=sys.stderr)
+        return 2
+    if args.seeds < 0 or args.workers < 1:
+        print("agv-nav bench paper: --seeds must be >= 0 and --workers >= 1", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    records, traces, scen = run_suite(
+        args.map,
+        args.seeds,
+        lo,
+        hi,
+        kind=args.obstacle_kind,
+        size=args.obstacle_size,
+        workers=args.workers,
+        max_time=args.max_time,
+        figure_seed=args.figure_seed,
+        progress=not args.no_progress,
+    )
+    elapsed = time.perf_counter() - t0
+    summary = summarise(records)
+    sp = SimParams()
+    lengths = [
+        r["path_length"]
+        for r in records
+        if r["env"] == "obstacle-free"
+        and isinstance(r.get("path_length"), float)
+        and math.isfinite(r["path_length"])
+    ]
+    bound = (min(lengths) / sp.v_max + sp.v_max / sp.a_v) if lengths else math.nan
+    figures: list[str] = []
+    if args.out is not None:
+        fig_dir = args.out / "figures"
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        grid = _grid(args.map)
+        obs = dict(scen).get(args.figure_seed, [])
+        free = {p: traces[("obstacle-free", p)] for p in PLANNERS if ("obstacle-free", p) in traces}
+        rand = {p: traces[("random obstacles", p)] for p in PLANNERS if ("random obstacles", p) in traces}
+        envs11 = {"obstacle-free": ([], free), f"random obstacles (seed {args.figure_seed})": (obs, rand)}
+        figures.append(str(plot_fig11(fig_dir / "paper_fig11.png", grid, envs11, PLANNERS, START, GOAL)))
+        envs12 = {"obstacle-free": free, f"random obstacles (seed {args.figure_seed})": rand}
+        figures.append(str(plot_fig12(fig_dir / "paper_fig12.png", envs12, PLANNERS)))
+    command = (
+        "agv-nav bench paper " + " ".join(a for a in sys.argv[3:])
+        if sys.argv[1:3] == ["bench", "paper"]
+        else f"agv-nav bench paper --seeds {args.seeds} --obstacles {args.obstacles}"
+    )
+    text = report(summary, scen, command.strip(), args.seeds, lo, hi, bound, figures, elapsed)
+    if args.out is not None:
+        (args.out / "bench-paper.md").write_text(text)
+    if args.json:
+        for r in records:
+            print(msgspec.json.encode(r).decode())
+    else:
+        print(text)
+    return 0

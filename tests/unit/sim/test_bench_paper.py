@@ -1,0 +1,58 @@
+import math
+
+import pytest
+
+from services.bench.paper import PAPER_TABLE4, _range, report, summarise
+
+
+def rec(env, planner, seed, reached=True, reachable=True, t=40.0, length=34.0, **kw):
+    r = {
+        "env": env,
+        "planner": planner,
+        "seed": seed,
+        "reached": reached,
+        "status": "reached" if reached else "failed",
+        "reason": "" if reached else "no_path",
+        "collisions": 0,
+        "goal_reachable": reachable,
+        "time_to_goal": t if reached else None,
+        "driven_length": length,
+        "min_clearance": 0.2,
+        "turning_points": 4,
+        "var_v": 0.01,
+        "planning_time_ms": 1.0,
+    }
+    r.update(kw)
+    return r
+
+
+def test_summary_separates_unreachable_seeds_and_averages_reached_runs():
+    records = [rec("obstacle-free", p, None) for p in ("astar", "theta", "improved")]
+    records += [
+        rec("random obstacles", "improved", 0, t=40.0),
+        rec("random obstacles", "improved", 1, t=44.0, min_clearance=0.05),
+        rec("random obstacles", "improved", 2, reached=False, reachable=False),
+        rec("random obstacles", "improved", 3, reached=False, status="timeout"),
+        rec("random obstacles", "astar", 0, turning_points=10, var_v=0.02, length=35.0),
+    ]
+    s = summarise(records)
+    imp = s[("random obstacles", "improved")]
+    assert (imp["runs"], imp["solvable"], imp["unreachable"], imp["reached"]) == (4, 3, 1, 2)
+    assert imp["time_to_goal"] == (42.0, 2.0, 2)
+    assert imp["min_clearance_min"] == pytest.approx(0.05)
+    assert imp["unreachable_outcomes"] == [(2, "failed", "no_path")]
+    assert [f[0] for f in imp["failures"]] == [3]
+    assert imp["turning_points"][2] == 3  # global-plan figures count every solvable run
+    text = report(s, [], "agv-nav bench paper --seeds 4", 4, 5, 20, 38.7, [], 1.0)
+    assert f"{PAPER_TABLE4['random obstacles']['improved'][0]:.2f}" in text
+    assert "Unreachable seeds" in text and ": [2]." in text
+    assert "-60.0%" in text  # improved 4 vs traditional 10 turning points
+    assert math.isnan(s[("random obstacles", "theta")]["time_to_goal"][0])
+
+
+def test_obstacle_range_argument():
+    assert _range("5-20") == (5, 20) and _range("7") == (7, 7)
+    with pytest.raises(ValueError, match="LO-HI"):
+        _range("a-b")
+    with pytest.raises(ValueError, match="LO <= HI"):
+        _range("9-3")
