@@ -99,12 +99,15 @@ def load_map(source: str | Path, resolution: float | None = None) -> Grid:
     ``resolution`` [m/cell] is required for plain images, optional for ``.map`` (default 1 m)
     and not allowed to contradict a ROS YAML (which carries its own).
     """
+    if resolution is not None and not (math.isfinite(resolution) and resolution > 0):
+        raise MapFormatError(f"{source}: resolution must be a positive number of metres per cell, got {resolution}")
+    res = 1.0 if resolution is None else resolution
     if isinstance(source, str) and source in BUNDLED_MAPS:
-        return load_movingai_map(bundled_path(source), resolution=resolution or 1.0, name=source)
+        return load_movingai_map(bundled_path(source), resolution=res, name=source)
     path = Path(source)
     suffix = path.suffix.lower()
     if suffix == ".map":
-        return load_movingai_map(path, resolution=resolution or 1.0)
+        return load_movingai_map(path, resolution=res)
     if suffix in (".yaml", ".yml"):
         grid = load_ros_yaml(path)
         if resolution is not None and not math.isclose(resolution, grid.resolution):

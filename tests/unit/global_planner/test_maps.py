@@ -94,6 +94,15 @@ def test_bundled_maps_resolve_and_load():
         bundled_path("nope")
 
 
+def test_resolution_option(tmp_path):
+    g = load_map("paper25", resolution=0.5)
+    assert g.resolution == 0.5 and g.size_m == (12.5, 12.5)
+    with pytest.raises(MapFormatError, match="resolution must be a positive number"):
+        load_map("paper25", resolution=0.0)
+    with pytest.raises(MapFormatError, match="resolution 0.1 given, but the YAML says 0.05"):
+        load_map(save_ros_map(Grid(np.zeros((2, 2), bool), resolution=0.05), tmp_path / "a.yaml"), resolution=0.1)
+
+
 def test_unknown_suffix_and_image_without_resolution(tmp_path):
     with pytest.raises(MapFormatError, match=r"unknown map format '\.txt'"):
         load_map(tmp_path / "a.txt")
