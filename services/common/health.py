@@ -29,7 +29,7 @@ class HealthMonitor:
     """The set of services whose health token is up, kept current by a liveliness subscriber."""
 
     def __init__(self, session: zenoh.Session, keys: Keys) -> None:
-        self._prefix = keys.health("")  # "agv/health/"
+        self._prefix = f"{keys.prefix}/health/"
         self._cond = threading.Condition()
         self._alive: set[str] = set()
         self._sub = session.liveliness().declare_subscriber(keys.health("**"), self._on_change, history=True)
@@ -77,6 +77,6 @@ class HealthMonitor:
 
 def alive_services(session: zenoh.Session, keys: Keys, timeout: float = 1.0) -> set[str]:
     """One-shot liveliness query (use on a session without a liveliness subscriber)."""
-    prefix = keys.health("")
+    prefix = f"{keys.prefix}/health/"
     return {str(r.ok.key_expr)[len(prefix):] for r in session.liveliness().get(keys.health("**"), timeout=timeout)
             if r.ok is not None}
