@@ -50,8 +50,14 @@ class _Robot:
 class Simulator:
     """Several AGVs in one ``World``; each is an obstacle to the others."""
 
-    def __init__(self, world: World, params: SimParams | None = None, robots: Mapping[str, tuple] | None = None,
-                 seed: int = 0, sensor: RangeSensor | None = None) -> None:
+    def __init__(
+        self,
+        world: World,
+        params: SimParams | None = None,
+        robots: Mapping[str, tuple] | None = None,
+        seed: int = 0,
+        sensor: RangeSensor | None = None,
+    ) -> None:
         self.world = world
         self.params = params or SimParams()
         self.sensor = sensor or RangeSensor(self.params.sensor)
@@ -77,8 +83,10 @@ class Simulator:
         r = self.params.robot_radius
         d = self.world.distance([[x, y]], self._discs(exclude=None), reach=r)[0]
         if d < r:
-            raise ValueError(f"robot {robot_id!r} at ({x:.3f}, {y:.3f}) overlaps an obstacle or the map edge "
-                             f"(clearance {d - r:.3f} m for radius {r} m)")
+            raise ValueError(
+                f"robot {robot_id!r} at ({x:.3f}, {y:.3f}) overlaps an obstacle or the map edge "
+                f"(clearance {d - r:.3f} m for radius {r} m)"
+            )
         self._robots[robot_id] = _Robot(State(float(x), float(y), float(theta), 0.0, 0.0), last_cmd_t=self.t)
         self._robots[robot_id].odom = self._noisy(self._robots[robot_id].state)
 
@@ -99,7 +107,9 @@ class Simulator:
         """Distance [m] from the footprint's edge to the nearest true obstacle (capped)."""
         s = self._robot(robot_id).state
         r = self.params.robot_radius
-        d = self.world.distance([[s.x, s.y]], self._discs(exclude=robot_id), reach=self.params.clearance_cap + r)
+        d = self.world.distance(
+            [[s.x, s.y]], self._discs(exclude=robot_id), reach=self.params.clearance_cap + r
+        )
         return float(d[0]) - r
 
     def braking(self, robot_id: str) -> bool:
@@ -163,8 +173,9 @@ class Simulator:
 
     def _discs(self, exclude: str | None) -> np.ndarray:
         r = self.params.robot_radius
-        return np.array([(b.state.x, b.state.y, r) for k, b in self._robots.items() if k != exclude],
-                        dtype=float).reshape(-1, 3)
+        return np.array(
+            [(b.state.x, b.state.y, r) for k, b in self._robots.items() if k != exclude], dtype=float
+        ).reshape(-1, 3)
 
     def _what(self, rid: str, pt: np.ndarray) -> str:
         r = self.params.robot_radius

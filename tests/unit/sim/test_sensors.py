@@ -54,3 +54,16 @@ def test_range_noise_is_seeded():
     exact = sensor.scan(world, 5.0, 5.0, 0.0).ranges
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, exact) and np.abs(a - exact).max() < 0.2
+
+
+def test_compiled_and_numpy_ray_casts_agree_on_a_random_world():
+    from sim.sensors import cast_grid_numpy
+
+    rng = np.random.default_rng(5)
+    b = rng.random((40, 30)) < 0.15
+    ang = np.linspace(-math.pi, math.pi, 97)
+    for _ in range(20):
+        x, y = rng.uniform(0.0, 6.0), rng.uniform(0.0, 8.0)
+        a = cast_grid(b, 0.2, (0.0, 0.0), x, y, ang, 3.0)
+        c = cast_grid_numpy(b, 0.2, (0.0, 0.0), x, y, ang, 3.0)
+        np.testing.assert_allclose(a, c)
