@@ -95,8 +95,10 @@ def _rasterise_discs(grid: Grid, blocked: np.ndarray, obstacles: Sequence[Obstac
             continue
         i0, j0 = grid.world_to_cell(o.x - o.r, o.y - o.r)
         i1, j1 = grid.world_to_cell(o.x + o.r, o.y + o.r)
-        ii, jj = np.meshgrid(np.arange(max(i0, 0), min(i1, grid.width - 1) + 1),
-                             np.arange(max(j0, 0), min(j1, grid.height - 1) + 1))
+        ii, jj = np.meshgrid(
+            np.arange(max(i0, 0), min(i1, grid.width - 1) + 1),
+            np.arange(max(j0, 0), min(j1, grid.height - 1) + 1),
+        )
         cx, cy = grid.cell_center(ii, jj)
         dx = np.maximum(np.abs(o.x - cx) - res / 2, 0.0)
         dy = np.maximum(np.abs(o.y - cy) - res / 2, 0.0)
@@ -208,7 +210,9 @@ def random_obstacles(
             gap = min(np.hypot(*(c - start)), np.hypot(*(c - goal))) - size
         if gap < keep_out:
             continue
-        mask = _rasterise_discs(grid, blocked_with(grid.with_blocked(np.zeros_like(occupied)), [cand]), [cand])
+        mask = _rasterise_discs(
+            grid, blocked_with(grid.with_blocked(np.zeros_like(occupied)), [cand]), [cand]
+        )
         if (mask & occupied).any():
             continue
         free = ~inflate(occupied | mask, robot_radius, res)

@@ -35,7 +35,9 @@ class World:
         """True when the point lies on the map."""
         return self.grid.contains(x, y)
 
-    def distance(self, points: np.ndarray, extra_discs: np.ndarray | None = None, reach: float = 1.0) -> np.ndarray:
+    def distance(
+        self, points: np.ndarray, extra_discs: np.ndarray | None = None, reach: float = 1.0
+    ) -> np.ndarray:
         """Distance [m] from each point (N, 2) to the nearest obstacle surface, capped at ``reach``.
 
         Obstacles: blocked cells of the true occupancy (distance to the cell square), discs
@@ -61,7 +63,9 @@ class World:
                 dx = np.maximum(np.abs(p[:, :1] - cx[None, :]) - res / 2, 0.0)
                 dy = np.maximum(np.abs(p[:, 1:] - cy[None, :]) - res / 2, 0.0)
                 d = np.minimum(d, np.hypot(dx, dy).min(axis=1))
-        discs = self.discs if extra_discs is None else np.vstack([self.discs, np.reshape(extra_discs, (-1, 3))])
+        discs = (
+            self.discs if extra_discs is None else np.vstack([self.discs, np.reshape(extra_discs, (-1, 3))])
+        )
         if len(discs):
             dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
             d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))

@@ -10,7 +10,12 @@ from sim.metrics import Trace, compute_metrics, count_turning_points, path_lengt
 def test_metrics_of_a_handmade_trajectory():
     tr = Trace()
     # an L: 3 m east at 1 m/s, then 4 m north; heading crosses nothing, w spikes once
-    pts = [(0, 0, 0.0, 0.0, 0.0), (3, 0, 0.0, 1.0, 0.0), (3, 0, math.pi / 2, 0.0, 0.5), (3, 4, math.pi / 2, 1.0, 0.0)]
+    pts = [
+        (0, 0, 0.0, 0.0, 0.0),
+        (3, 0, 0.0, 1.0, 0.0),
+        (3, 0, math.pi / 2, 0.0, 0.5),
+        (3, 4, math.pi / 2, 1.0, 0.0),
+    ]
     for k, (x, y, th, v, w) in enumerate(pts):
         tr.add(0.1 * k, State(x, y, th, v, w), clearance=1.0 - 0.2 * k)
     tr.cycle_ms.extend([1.0, 2.0, 3.0, 10.0])

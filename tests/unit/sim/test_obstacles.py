@@ -51,8 +51,17 @@ def test_start_is_never_enclosed():
     grid = Grid(b)
     route = np.array([[0.5, 0.5], [0.5, 3.5], [6.5, 3.5], [6.5, 6.5]])
     for seed in range(10):
-        obs = random_obstacles(grid, route, 6, seed=seed, start_xy=(0.5, 0.5), goal_xy=(6.5, 6.5),
-                               keep_out=0.5, min_start_region=16, spread=1.0)
+        obs = random_obstacles(
+            grid,
+            route,
+            6,
+            seed=seed,
+            start_xy=(0.5, 0.5),
+            goal_xy=(6.5, 6.5),
+            keep_out=0.5,
+            min_start_region=16,
+            spread=1.0,
+        )
         assert obs  # there is room on the far side
         # blocking the door would leave the start 14 cells: never done
         assert CellObstacle(i=2, j=3) not in obs
@@ -81,8 +90,14 @@ def test_discs_of_a_given_size(tmp_path):
 
 def test_scenario_round_trip_and_bad_files(tmp_path):
     _, obs = place(5, count=6)
-    sc = Scenario(map="paper25", start=START, goal=GOAL, seed=5, reachable=True,
-                  obstacles=[*obs, DiscObstacle(x=3.0, y=7.0, r=0.3)])
+    sc = Scenario(
+        map="paper25",
+        start=START,
+        goal=GOAL,
+        seed=5,
+        reachable=True,
+        obstacles=[*obs, DiscObstacle(x=3.0, y=7.0, r=0.3)],
+    )
     f = tmp_path / "s.json"
     save_scenario(f, sc)
     assert load_scenario(f) == sc
