@@ -1,0 +1,347 @@
+"""``agv-nav dwa``: the local DWA service of one robot (a thin Zenoh node over ``DWAController``).
+
+Inputs: ``agv/<robot>/odom`` and ``scan`` (latest only), ``plan`` (latched: a restarted DWA
+picks up the current path), the map (latched; the controller's static distance field),
+``goal`` (a new mission is starting) and the planner's ``status`` (``failed`` stops us).
+Outputs: ``cmd_vel`` (one ``Twist`` per odometry sample, echoing its ``step`` and
+``stamp_ns``: the lockstep clock), ``status``, throttled ``dwa/debug``, and, when the
+controller asks for a replan, the sensed obstacle cells on ``agv/map/updates`` followed by a
+``PlanRequest`` (``replan=True``, with the same cells) to ``agv/planner/plan``. A request that finds no planner
+waits for the planner's liveliness token and is sent again.
+
+Zero velocity whenever there is no valid command (no map, no path, blocked, failed). While
+a plan is awaited (a goal or replan is pending) the answer to the odometry is held back for
+at most ``--plan-wait`` seconds, so that in lockstep the AGV does not run on without it.
+The node holds no algorithm: ``DWAController.step`` decides every command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from messages.debug import DWADebug
+from messages.map import MapUpdate, OccupancyGrid
+from messages.motion import Odometry, Scan, Twist
+from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+
+log = logging.getLogger("agv_nav.dwa")
+
+__all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
+
+# DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
+_STATES = {"idle": "idle", "following": "following", "recovering": "recovering", "reached": "reached",
+           "blocked": "recovering", "failed": "failed", "planning": "planning"}
+
+
+def nav_state(state: str) -> str:
+    """The NavStatus state of a controller state."""
+    return _STATES.get(state, "recovering")
+
+
+def scan_points(scan: Scan) -> np.ndarray:
+    """``(K, 2)`` world points [m] of the rays of ``scan`` that hit something (range < range_max)."""
+    r = np.asarray(scan.ranges, dtype=float)
+    if len(r) == 0:
+        return np.zeros((0, 2))
+    a = scan.theta + scan.angle_min + scan.angle_increment * np.arange(len(r))
+    hit = (r < scan.range_max) & (r >= scan.range_min) & np.isfinite(r)
+    return np.column_stack([scan.x + r[hit] * np.cos(a[hit]), scan.y + r[hit] * np.sin(a[hit])])
+
+
+@dataclass
+class DWACore:
+    """The DWA service's logic, free of transport (unit-testable with plain callables).
+
+    Every public method takes the core's lock: Zenoh callbacks and the control loop call
+    them from different threads.
+    """
+
+    robot: str
+    publish_cmd: Callable[[Twist], None]
+    publish_status: Callable[[NavStatus], None]
+    publish_debug: Callable[[DWADebug], None]
+    publish_update: Callable[[MapUpdate], None]
+    request_plan: Callable[[PlanRequest], None]  # asynchronous; the answer comes to on_reply
+    robot_radius: float = 0.3  # [m] the AGV footprint (simulator default)
+    params: Any = None  # DWAParams (None: the paper's defaults)
+    debug_every: int = 5  # publish dwa/debug every N control cycles (0 = never)
+    status_every: int = 10  # re-publish an unchanged status every N cycles
+    plan_wait: float = 0.5  # [s] wall clock: longest hold of a command while a plan is awaited
+    rejected: Callable[[], dict[str, int]] = dict
+    clock: Callable[[], float] = time.monotonic
+    ctrl: Any = None
+    path: Path | None = None
+    goal: Goal | None = None
+    awaiting_since: float | None = None  # a plan is awaited since (clock)
+    replan_inflight: bool = False
+    cycles: int = 0
+    cycle_ms: list[float] = field(default_factory=list)
+    _last: tuple = ("", "", -2)
+    _lock: threading.RLock = field(default_factory=threading.RLock)
+    plan_arrived: threading.Event = field(default_factory=threading.Event)
+
+    # -- inputs -------------------------------------------------------------------------------
+    def on_map(self, msg: OccupancyGrid) -> None:
+        from services.local_dwa import DWAController, DWAParams
+
+        grid = msg.to_grid()
+        with self._lock:
+            if self.ctrl is not None:
+                self.ctrl.update_map(grid)
+            else:
+                self.ctrl = DWAController(grid, self.params or DWAParams(), robot_radius=self.robot_radius)
+            log.info("%s: map %d x %d, controller ready", self.robot, msg.width, msg.height)
+            if self.path is not None:
+                self.ctrl.set_path(self.path.waypoints_array())
+
+    def on_plan(self, path: Path) -> None:
+        with self._lock:
+            if self.path is not None and (path.stamp_ns, path.seq) == (self.path.stamp_ns, self.path.seq):
+                return  # the same plan twice (latched history, or reply + publication)
+            self.path = path
+            self.awaiting_since = None
+            self.replan_inflight = False
+            if self.ctrl is not None:
+                self.ctrl.set_path(path.waypoints_array())
+            log.info("%s: plan #%d, %d waypoints, %.2f m", self.robot, path.seq, len(path.waypoints), path.length)
+            self.plan_arrived.set()
+
+    def on_goal(self, goal: Goal) -> None:
+        with self._lock:
+            self.goal = goal
+            self.awaiting_since = self.clock()
+            self.plan_arrived.clear()
+
+    def on_planner_status(self, st: NavStatus) -> None:
+        """The planner's ``failed`` (no path, goal occupied, ...) ends the mission: stop."""
+        if st.source != "planner" or st.state != "failed":
+            return
+        with self._lock:
+            self._fail(st.reason or "no_path")
+
+    def on_reply(self, reply: PlanReply | None) -> None:
+        """Answer of a replan request (None: given up)."""
+        with self._lock:
+            self.replan_inflight = False
+            if reply is None:
+                return
+            if reply.ok and reply.path is not None:
+                self.on_plan(reply.path)
+            elif not reply.ok:
+                self._fail(reply.code or "no_path")
+
+    def _fail(self, reason: str) -> None:
+        self.awaiting_since = None
+        self.replan_inflight = False
+        if self.ctrl is not None:
+            self.ctrl.fail(reason)
+        self.plan_arrived.set()
+
+    # -- the control cycle ----------------------------------------------------------------------
+    def holding(self) -> bool:
+        """True while a plan is awaited and the hold has not run out."""
+        with self._lock:
+            return self.awaiting_since is not None and self.clock() - self.awaiting_since < self.plan_wait
+
+    def step(self, odom: Odometry, scan: Scan | None) -> Twist:
+        """One control cycle on one odometry sample: publish the command (and status, debug)."""
+        from services.local_dwa import RobotState
+
+        with self._lock:
+            self.cycles += 1
+            out = None
+            if self.ctrl is not None:
+                obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
+                debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
+                self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
+                t0 = time.perf_counter()
+                out = self.ctrl.step(RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles)
+                self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
+                if len(self.cycle_ms) > 10_000:
+                    del self.cycle_ms[:5_000]
+            v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
+            if not (math.isfinite(v) and math.isfinite(w)):
+                v, w = 0.0, 0.0
+            twist = Twist(stamp_ns=odom.stamp_ns, robot_id=self.robot, v=v, w=w, step=odom.step)
+            self.publish_cmd(twist)
+            if out is None:
+                state, reason, sub = ("idle", "no_map", -1)
+            else:
+                state, reason, sub = nav_state(out.state), str(out.reason or ""), int(out.subtarget_index)
+                if out.state == "blocked" and not reason:
+                    reason = "blocked"
+            if self.awaiting_since is not None and state in ("idle", "reached", "failed"):
+                state = "planning"
+            key = (state, reason, sub)
+            if key != self._last or self.cycles % self.status_every == 0:
+                self._last = key
+                self.publish_status(NavStatus(
+                    stamp_ns=odom.stamp_ns, robot_id=self.robot, state=state, reason=reason[:256], source="dwa",
+                    step=odom.step, plan_seq=self.path.seq if self.path else 0, subtarget_index=sub,
+                    rejected=self.rejected(), mission_id=self.goal.mission_id if self.goal else ""))
+            if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
+                self._debug(odom, out, v, w, state)
+            if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
+                self._replan(odom, out)
+            return twist
+
+    def _debug(self, odom: Odometry, out: Any, v: float, w: float, state: str) -> None:
+        cand = getattr(out, "candidates", None)
+        if cand is None:
+            return
+        try:
+            msg = DWADebug.from_arrays(
+                stamp_ns=odom.stamp_ns, robot_id=self.robot, candidates=cand,
+                totals=out.candidate_scores if out.candidate_scores is not None else np.zeros(len(cand)),
+                chosen=getattr(out, "chosen", None), v=v, w=w, step=odom.step, state=state,
+                subtarget_index=int(getattr(out, "subtarget_index", -1)),
+                scores={k: float(x) for k, x in (getattr(out, "scores", None) or {}).items() if np.isfinite(x)})
+        except (ValueError, TypeError) as exc:  # a debug message must never stop control
+            log.debug("dwa debug not sent: %s", exc)
+            return
+        self.publish_debug(msg)
+
+    def _replan(self, odom: Odometry, out: Any) -> None:
+        cells = np.asarray(getattr(out, "obstacle_cells", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
+        if len(cells):
+            self.publish_update(MapUpdate(stamp_ns=odom.stamp_ns, blocked=[tuple(map(int, c)) for c in cells],
+                                          source=f"dwa:{self.robot}", robot_id=self.robot))
+        if self.goal is not None:
+            goal = (self.goal.x, self.goal.y)
+        elif self.path is not None and self.path.waypoints:
+            goal = tuple(self.path.waypoints[-1])
+        else:
+            return
+        self.replan_inflight = True
+        self.awaiting_since = self.clock()
+        self.plan_arrived.clear()
+        log.info("%s: replan requested at (%.2f, %.2f), %d sensed cells", self.robot, odom.x, odom.y, len(cells))
+        self.request_plan(PlanRequest(robot_id=self.robot, start=(odom.x, odom.y), goal=goal,
+                                      algorithm=self.path.algorithm if self.path else "",
+                                      blocked=[tuple(map(int, c)) for c in cells], replan=True,
+                                      stamp_ns=odom.stamp_ns, reason="replan: blocked",
+                                      mission_id=self.goal.mission_id if self.goal else ""))
+
+
+# ---------------------------------------------------------------------------------------------
+# Zenoh wiring
+# ---------------------------------------------------------------------------------------------
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from services.common.config import add_zenoh_arguments
+
+    parser.add_argument("--robot", default="agv1", help="robot id to control (default: agv1)")
+    parser.add_argument("--radius", type=float, default=0.3,
+                        help="robot radius [m] (default: 0.3, the simulator's AGV)")
+    parser.add_argument("--params", metavar="FILE", help="DWA parameters (TOML/JSON, see docs/dwa.md)")
+    parser.add_argument("--debug-every", type=int, default=5,
+                        help="publish dwa/debug every N control cycles, 0 = never (default: 5)")
+    parser.add_argument("--plan-wait", type=float, default=0.5,
+                        help="hold commands at most this long [s] while a plan is awaited (default: 0.5)")
+    add_zenoh_arguments(parser)
+
+
+def _load_params(path: str | None) -> Any:
+    if not path:
+        return None
+    import services.local_dwa.params as P
+
+    loader = getattr(P, "load_params", None)
+    if loader is None:
+        raise SystemExit("agv-nav dwa: --params needs services.local_dwa.params.load_params")
+    return loader(path)
+
+
+def main(args: argparse.Namespace) -> int:
+    from messages.keys import valid_robot_id
+    from services.common.health import HealthMonitor
+    from services.common.pubsub import (
+        BEST_EFFORT,
+        LATEST,
+        declare_publisher,
+        query,
+        subscribe,
+        subscribe_latched,
+        subscribe_latest,
+    )
+    from services.common.session import Service
+
+    robot = args.robot
+    if not valid_robot_id(robot):
+        raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
+    params = _load_params(args.params)
+    with Service(f"dwa.{robot}", args) as svc:
+        s, keys, rej = svc.session, svc.keys, svc.rejections
+        cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
+        status_pub = declare_publisher(s, keys.status(robot), NavStatus)
+        debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
+        update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
+        health = HealthMonitor(s, keys)
+        requests: list[PlanRequest] = []
+        req_cond = threading.Condition()
+
+        def request_plan(req: PlanRequest) -> None:
+            with req_cond:
+                requests.append(req)
+                req_cond.notify()
+
+        core = DWACore(robot, cmd_pub.put, status_pub.put, debug_pub.put, update_pub.put, request_plan,
+                       robot_radius=args.radius, params=params, debug_every=max(0, args.debug_every),
+                       plan_wait=args.plan_wait, rejected=rej.counts)
+
+        def requester() -> None:
+            """Send replan requests; while no planner answers, wait for its token and retry."""
+            while svc.running:
+                with req_cond:
+                    if not requests:
+                        req_cond.wait(0.1)
+                        continue
+                    req = requests.pop(0)
+                while svc.running:
+                    if not health.is_alive("planner"):
+                        health.wait_for(["planner"], timeout=0.5, stop=svc.stop)
+                        continue
+                    try:
+                        reply = query(s, keys.planner_plan(), req, PlanReply, timeout=5.0)
+                    except Exception as exc:  # timeout or an undecodable reply: try again
+                        log.warning("%s: replan request failed: %s", robot, exc)
+                        time.sleep(0.2)
+                        continue
+                    if reply is None:  # the planner vanished between the check and the query
+                        time.sleep(0.05)
+                        continue
+                    core.on_reply(reply)
+                    break
+
+        threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
+        _, odom_slot = subscribe_latest(s, keys.odom(robot), Odometry, rej, keys=keys)
+        _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys)
+        subscribe_latched(s, keys.map(), OccupancyGrid, core.on_map, rej)
+        subscribe_latched(s, keys.plan(robot), Path, core.on_plan, rej, keys=keys)
+        subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
+        subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
+        log.info("dwa for %s ready", robot)
+
+        version = 0
+        while svc.running:
+            odom, v = odom_slot.wait_newer(version, timeout=0.1)
+            if odom is None or v == version:
+                continue
+            version = v
+            while core.holding() and svc.running:
+                core.plan_arrived.wait(0.005)
+            if odom.step >= 0:
+                scan = scan_slot.wait_for(lambda m, k=odom.step: m.step >= k, timeout=0.05, stop=svc.stop)
+            else:
+                scan = scan_slot.get()
+            core.step(odom, scan or scan_slot.get())
+        health.undeclare()
+    return 0
