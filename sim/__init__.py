@@ -5,6 +5,7 @@ from sim.metrics import Metrics, Trace, compute_metrics
 from sim.obstacles import (
     CellObstacle,
     DiscObstacle,
+    MovingDisc,
     Obstacle,
     Scenario,
     ScenarioError,
@@ -23,6 +24,7 @@ __all__ = [
     "Collision",
     "DiscObstacle",
     "Metrics",
+    "MovingDisc",
     "Obstacle",
     "RangeSensor",
     "Scan",

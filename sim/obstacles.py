@@ -22,6 +22,7 @@ from services.global_planner.grid import Grid, inflate
 __all__ = [
     "CellObstacle",
     "DiscObstacle",
+    "MovingDisc",
     "Obstacle",
     "Scenario",
     "random_obstacles",
@@ -49,7 +50,18 @@ class DiscObstacle(msgspec.Struct, frozen=True, kw_only=True, tag="disc", tag_fi
     r: float
 
 
-Obstacle = CellObstacle | DiscObstacle
+class MovingDisc(msgspec.Struct, frozen=True, kw_only=True, tag="moving", tag_field="kind"):
+    """A disc of radius ``r`` [m] starting at ``(x, y)`` [m] with constant velocity
+    ``(vx, vy)`` [m/s], bouncing off the map, the other obstacles and the robots."""
+
+    x: float
+    y: float
+    r: float
+    vx: float = 0.0
+    vy: float = 0.0
+
+
+Obstacle = CellObstacle | DiscObstacle | MovingDisc
 
 
 class Scenario(msgspec.Struct, frozen=True, kw_only=True):
@@ -74,6 +86,8 @@ def _check_obstacle(o: Obstacle, where: str) -> None:
             raise ScenarioError(f"{where}: cell obstacle size must be >= 1, got {o.size}")
     elif not (math.isfinite(o.x) and math.isfinite(o.y) and math.isfinite(o.r) and o.r > 0):
         raise ScenarioError(f"{where}: disc obstacle needs finite x, y and r > 0, got {o}")
+    elif isinstance(o, MovingDisc) and not (math.isfinite(o.vx) and math.isfinite(o.vy)):
+        raise ScenarioError(f"{where}: moving disc needs a finite velocity, got {o}")
 
 
 def blocked_with(grid: Grid, obstacles: Sequence[Obstacle]) -> np.ndarray:
@@ -86,12 +100,15 @@ def blocked_with(grid: Grid, obstacles: Sequence[Obstacle]) -> np.ndarray:
     return b
 
 
-def _rasterise_discs(grid: Grid, blocked: np.ndarray, obstacles: Sequence[Obstacle]) -> np.ndarray:
-    """Cells whose square touches a disc obstacle, added to ``blocked`` (for reachability)."""
+def _rasterise_discs(
+    grid: Grid, blocked: np.ndarray, obstacles: Sequence[Obstacle], moving: bool = False
+) -> np.ndarray:
+    """Cells whose square touches a disc obstacle, added to ``blocked`` (for reachability:
+    moving discs only with ``moving=True``, as they do not stay where they start)."""
     b = blocked.copy()
     res = grid.resolution
     for o in obstacles:
-        if not isinstance(o, DiscObstacle):
+        if not (isinstance(o, DiscObstacle) or (moving and isinstance(o, MovingDisc))):
             continue
         i0, j0 = grid.world_to_cell(o.x - o.r, o.y - o.r)
         i1, j1 = grid.world_to_cell(o.x + o.r, o.y + o.r)
@@ -160,6 +177,7 @@ def random_obstacles(
     goal_xy,
     kind: str = "cell",
     size: float = 1,
+    speed: float = 0.3,
     spread: float = 1.0,
     keep_out: float = 2.0,
     robot_radius: float = 0.3,
@@ -171,15 +189,16 @@ def random_obstacles(
     ``route``: the planned polyline (N, 2) metres, or a list of polylines (obstacles are then
     spread over all of them). Each obstacle is centred on a point drawn uniformly along the
     route plus a uniform offset of up to ``spread`` metres in x and y. ``kind="cell"`` makes
-    ``size x size`` cell blocks, ``kind="disc"`` discs of radius ``size`` metres. Rejected:
+    ``size x size`` cell blocks, ``kind="disc"`` discs of radius ``size`` metres,
+    ``kind="moving"`` such discs moving at ``speed`` [m/s] in a random direction. Rejected:
     overlap with the static map or another obstacle, any part closer than ``keep_out`` metres
     to the start or goal, and placements that leave the start fewer than ``min_start_region``
     free cells to move in (never enclose the start). The goal may become unreachable: check
     with ``goal_reachable``. Fewer than ``count`` obstacles come back only when ``max_tries``
     candidates were not enough.
     """
-    if kind not in ("cell", "disc"):
-        raise ValueError(f"obstacle kind must be 'cell' or 'disc', got {kind!r}")
+    if kind not in ("cell", "disc", "moving"):
+        raise ValueError(f"obstacle kind must be 'cell', 'disc' or 'moving', got {kind!r}")
     if count < 0 or size <= 0:
         raise ValueError(f"need count >= 0 and size > 0, got count={count}, size={size}")
     rng = np.random.default_rng(seed)
@@ -189,7 +208,8 @@ def random_obstacles(
     res = grid.resolution
     start, goal = np.asarray(start_xy, float), np.asarray(goal_xy, float)
     placed: list[Obstacle] = []
-    occupied = grid.blocked.copy()  # static map + placed obstacles, rasterised
+    occupied = grid.blocked.copy()  # static map + placed static obstacles, rasterised
+    taken = occupied.copy()  # ... and the moving discs' starting cells
     for _ in range(max_tries):
         if len(placed) >= count:
             break
@@ -206,20 +226,35 @@ def random_obstacles(
         else:
             if not grid.contains(*c):
                 continue
-            cand = DiscObstacle(x=float(c[0]), y=float(c[1]), r=float(size))
+            if kind == "disc":
+                cand = DiscObstacle(x=float(c[0]), y=float(c[1]), r=float(size))
+            else:
+                a = rng.uniform(-np.pi, np.pi)
+                cand = MovingDisc(
+                    x=float(c[0]),
+                    y=float(c[1]),
+                    r=float(size),
+                    vx=speed * float(np.cos(a)),
+                    vy=speed * float(np.sin(a)),
+                )
             gap = min(np.hypot(*(c - start)), np.hypot(*(c - goal))) - size
         if gap < keep_out:
             continue
         mask = _rasterise_discs(
-            grid, blocked_with(grid.with_blocked(np.zeros_like(occupied)), [cand]), [cand]
+            grid, blocked_with(grid.with_blocked(np.zeros_like(occupied)), [cand]), [cand], moving=True
         )
-        if (mask & occupied).any():
+        if (mask & taken).any():
+            continue
+        if isinstance(cand, MovingDisc):  # passes through: it never walls anything in for good
+            placed.append(cand)
+            taken |= mask
             continue
         free = ~inflate(occupied | mask, robot_radius, res)
         if _free_component(free, grid.world_to_cell(*start)).sum() < min_start_region:
             continue
         placed.append(cand)
         occupied |= mask
+        taken |= mask
     return placed
 
 

@@ -200,7 +200,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="N random obstacles on or near the planned route, unknown to the planner",
     )
-    parser.add_argument("--obstacle-kind", choices=("cell", "disc"), default="cell")
+    parser.add_argument("--obstacle-kind", choices=("cell", "disc", "moving"), default="cell")
+    parser.add_argument("--obstacle-speed", type=float, default=0.3, help="[m/s] of moving discs")
     parser.add_argument("--obstacle-size", type=float, default=1.0, help="cells per side, or disc radius [m]")
     parser.add_argument("--seed", type=int, default=0, help="seed of the obstacles and of any noise")
     parser.add_argument(
@@ -255,6 +256,7 @@ def main(args: argparse.Namespace) -> int:
             goal_xy=goal,
             kind=args.obstacle_kind,
             size=args.obstacle_size,
+            speed=args.obstacle_speed,
             robot_radius=sp.robot_radius,
         )
     if args.save_scenario:

@@ -1,6 +1,7 @@
 """The AGV simulator: fixed-step kinematics, limits, collisions, watchdog, sensing.
 
-One ``step`` advances every robot by ``dt``: the command (or the watchdog's braking) is
+One ``step`` first moves the world's moving discs (they bounce off everything, robots
+included), then advances every robot by ``dt``: the command (or the watchdog's braking) is
 clamped to the Table 2 limits (eqs. 5 and 6), the pose advances by eq. 4, and the disc
 footprint is checked along the straight displacement every ``collision_step`` metres against
 the static map, the random obstacles and the other robots. On contact the robot stays at the
@@ -125,6 +126,8 @@ class Simulator:
         if unknown:
             raise KeyError(f"commands for unknown robot(s): {sorted(unknown)}")
         t_end = (self.k + 1) * p.dt
+        if len(self.world.movers):
+            self.world.move_obstacles(p.dt, self._discs(exclude=None))
         for rid, rob in self._robots.items():
             if rid in commands:
                 v_cmd, w_cmd = commands[rid]

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from services.global_planner.grid import Grid
-from sim.obstacles import DiscObstacle, Obstacle, blocked_with
+from sim.obstacles import DiscObstacle, MovingDisc, Obstacle, blocked_with
 
 __all__ = ["World"]
 
@@ -26,22 +26,60 @@ class World:
         self.obstacles: tuple[Obstacle, ...] = tuple(obstacles)
         self.truth = blocked_with(grid, self.obstacles)  # bool (H, W): static + cell obstacles
         discs = [(o.x, o.y, o.r) for o in self.obstacles if isinstance(o, DiscObstacle)]
-        self.discs = np.array(discs, dtype=float).reshape(-1, 3)  # (D, 3): x, y, r [m]
+        self._static_discs = np.array(discs, dtype=float).reshape(-1, 3)  # (D, 3): x, y, r [m]
+        movers = [(o.x, o.y, o.r, o.vx, o.vy) for o in self.obstacles if isinstance(o, MovingDisc)]
+        self.movers = np.array(movers, dtype=float).reshape(-1, 5)  # (M, 5): x, y, r, vx, vy; mutable
         res = grid.resolution
         self._lo = np.array([grid.origin_x, grid.origin_y])
         self._hi = self._lo + np.array([grid.width, grid.height]) * res
+
+    @property
+    def discs(self) -> np.ndarray:
+        """All disc obstacles where they are now, static and moving: (D + M, 3) x, y, r [m]."""
+        if len(self.movers) == 0:
+            return self._static_discs
+        return np.vstack([self._static_discs, self.movers[:, :3]])
+
+    def move_obstacles(self, dt: float, robot_discs: np.ndarray) -> None:
+        """Advance the moving discs by ``dt`` at constant velocity, bouncing.
+
+        A disc whose next position would overlap the map, another obstacle or a robot
+        (``robot_discs`` (K, 3)) stays put this step and reverses the velocity component(s)
+        whose move alone would overlap (both if neither alone does): robots are never run into.
+        """
+        for m in range(len(self.movers)):
+            x, y, r, vx, vy = self.movers[m]
+            others = np.vstack([np.delete(self.movers, m, axis=0)[:, :3], np.reshape(robot_discs, (-1, 3))])
+            nx, ny = x + vx * dt, y + vy * dt
+            if self._free(nx, ny, r, others):
+                self.movers[m, :2] = nx, ny
+                continue
+            bx, by = not self._free(nx, y, r, others), not self._free(x, ny, r, others)
+            if bx or not by:
+                self.movers[m, 3] = -vx
+            if by or not bx:
+                self.movers[m, 4] = -vy
+
+    def _free(self, x: float, y: float, r: float, others: np.ndarray) -> bool:
+        d = self.distance([[x, y]], extra_discs=others, reach=r + 1e-6, movers=False)[0]
+        return bool(d >= r)
 
     def contains(self, x: float, y: float) -> bool:
         """True when the point lies on the map."""
         return self.grid.contains(x, y)
 
     def distance(
-        self, points: np.ndarray, extra_discs: np.ndarray | None = None, reach: float = 1.0
+        self,
+        points: np.ndarray,
+        extra_discs: np.ndarray | None = None,
+        reach: float = 1.0,
+        movers: bool = True,
     ) -> np.ndarray:
         """Distance [m] from each point (N, 2) to the nearest obstacle surface, capped at ``reach``.
 
         Obstacles: blocked cells of the true occupancy (distance to the cell square), discs
-        (``|p - c| - r``), ``extra_discs`` (K, 3) such as other robots, and the map edge.
+        (``|p - c| - r``; moving ones where they are now unless ``movers=False``), ``extra_discs``
+        (K, 3) such as other robots, and the map edge.
         0 for points inside an obstacle or off the map. Only cells within ``reach`` of the
         points' bounding box are examined, so values above ``reach`` come back as ``reach``.
         """
@@ -63,9 +101,9 @@ class World:
                 dx = np.maximum(np.abs(p[:, :1] - cx[None, :]) - res / 2, 0.0)
                 dy = np.maximum(np.abs(p[:, 1:] - cy[None, :]) - res / 2, 0.0)
                 d = np.minimum(d, np.hypot(dx, dy).min(axis=1))
-        discs = (
-            self.discs if extra_discs is None else np.vstack([self.discs, np.reshape(extra_discs, (-1, 3))])
-        )
+        discs = self.discs if movers else self._static_discs
+        if extra_discs is not None:
+            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
         if len(discs):
             dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
             d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))

@@ -9,6 +9,7 @@ from services.global_planner.grid import Grid
 from sim import (
     CellObstacle,
     DiscObstacle,
+    MovingDisc,
     Scenario,
     ScenarioError,
     goal_reachable,
@@ -84,6 +85,9 @@ def test_reachability_sees_a_blocked_passage_and_discs():
 def test_discs_of_a_given_size(tmp_path):
     grid, obs = place(3, kind="disc", size=0.4, count=8)
     assert len(obs) == 8 and all(isinstance(o, DiscObstacle) and o.r == 0.4 for o in obs)
+    _, movers = place(3, kind="moving", size=0.3, speed=0.5, count=5)
+    assert len(movers) == 5 and all(isinstance(o, MovingDisc) for o in movers)
+    assert all(np.hypot(o.vx, o.vy) == pytest.approx(0.5) for o in movers)
     with pytest.raises(ValueError, match="kind"):
         place(3, kind="triangle")
 
@@ -96,7 +100,7 @@ def test_scenario_round_trip_and_bad_files(tmp_path):
         goal=GOAL,
         seed=5,
         reachable=True,
-        obstacles=[*obs, DiscObstacle(x=3.0, y=7.0, r=0.3)],
+        obstacles=[*obs, DiscObstacle(x=3.0, y=7.0, r=0.3), MovingDisc(x=5.0, y=5.0, r=0.2, vx=0.1)],
     )
     f = tmp_path / "s.json"
     save_scenario(f, sc)

@@ -118,3 +118,26 @@ def test_deterministic_noisy_odometry_for_a_seed():
     sim.step({"a": (1.0, 0.0)})
     assert sim.odometry("a") == sim.state("a")
     assert sim.k == 1 and sim.t == pytest.approx(0.1)
+
+
+def test_moving_disc_bounces_and_is_seen_and_hit():
+    from sim import MovingDisc, RangeSensor, SensorParams
+
+    world = open_world(10, 4, obstacles=[MovingDisc(x=8.0, y=2.0, r=0.3, vx=1.0, vy=0.0)])
+    sim = Simulator(world, SimParams(), robots={"a": (1.0, 2.0, 0.0)})
+    xs = []
+    for _ in range(40):
+        sim.step({})
+        xs.append(float(world.movers[0, 0]))
+    # it reached the east edge (x = 10 - 0.3), bounced and came back west
+    assert max(xs) <= 9.7 + 1e-9 and max(xs) > 9.5
+    assert xs[-1] < xs[-10] and world.movers[0, 3] < 0
+    scan = RangeSensor(SensorParams(max_range=20.0)).scan(world, 1.0, 2.0, 0.0)
+    ahead = int(np.argmin(np.abs(scan.angles)))
+    assert scan.ranges[ahead] == pytest.approx(xs[-1] - 0.3 - 1.0)
+    # it bounces off the robot rather than running into it; the robot driving into it collides
+    for _ in range(200):
+        sim.step({"a": (1.0, 0.0)})
+    assert len(sim.collisions) >= 1
+    s = sim.state("a")
+    assert np.hypot(s.x - world.movers[0, 0], s.y - world.movers[0, 1]) >= 0.6 - 1e-9
