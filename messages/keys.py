@@ -15,6 +15,7 @@
 | ``agv/<robot>/summary``   | MissionSummary     | simulator                |
 | ``agv/planner/plan``      | queryable          | planner                  |
 | ``agv/health/<service>``  | liveliness token   | every service            |
+| ``agv/stats/<service>``   | queryable: stats   | every service            |
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 DEFAULT_PREFIX = "agv"
 PREFIX_ENV = "AGV_NAV_PREFIX"
 LATEST = "latest"  # suffix of the queryable that answers a latched key with its newest sample
-RESERVED_ROBOT_IDS = ("map", "planner", "health")  # would collide with the fixed keys
+RESERVED_ROBOT_IDS = ("map", "planner", "health", "stats")  # would collide with the fixed keys
 _CHUNK = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _PREFIX = re.compile(r"^[A-Za-z0-9_.-]{1,64}(/[A-Za-z0-9_.-]{1,64})*$")
 
@@ -98,6 +99,12 @@ class Keys:
         if service not in ("*", "**") and not _CHUNK.match(service):
             raise ValueError(f"invalid service name {service!r}")
         return f"{self.prefix}/health/{service}"
+
+    def stats(self, service: str = "*") -> str:
+        """Queryable answering a ``ServiceStats`` (rejection counters) for each service."""
+        if service not in ("*", "**") and not _CHUNK.match(service):
+            raise ValueError(f"invalid service name {service!r}")
+        return f"{self.prefix}/stats/{service}"
 
     @staticmethod
     def latest(key: str) -> str:

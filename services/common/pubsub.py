@@ -134,7 +134,7 @@ class LatchedPublisher(Generic[T]):
         with self._lock:
             last = self._last
         if last is not None:
-            query.reply(query.key_expr, last, encoding=encoding_for(self.cls))
+            query.reply(Keys.latest(self.key), last, encoding=encoding_for(self.cls))
 
     def put(self, msg: T) -> None:
         if not isinstance(msg, self.cls):
@@ -211,7 +211,7 @@ def declare_service(session: zenoh.Session, key: str, req_cls: type[T],
                 rejections.reject("handler_error", f"{type(exc).__name__}: {exc}", qkey)
                 log.debug("service handler error", exc_info=True)
                 reply = on_error("internal", f"{type(exc).__name__}: {exc}")
-        query.reply(query.key_expr, encode(reply), encoding=encoding_for(type(reply)))
+        query.reply(key, encode(reply), encoding=encoding_for(type(reply)))
 
     return session.declare_queryable(key, answer, complete=True)
 

@@ -120,6 +120,7 @@ class Service:
         self.rejections = Rejections(name)
         self.session: Any = None
         self.token: Any = None
+        self._stats: Any = None
         self._health = health
         self._signals = signals
         self._raise_exit = raise_exit
@@ -147,12 +148,29 @@ class Service:
             if self._health:
                 from .health import declare_health_token
 
+                self._stats = self.session.declare_queryable(self.keys.stats(self.name), self._answer_stats)
                 self.token = declare_health_token(self.session, self.keys, self.name)
         except BaseException:
             self.session.close()
             raise
         log.info("%s up (zid %s) in %.2f s", self.name, self.session.zid(), time.monotonic() - self.started)
         return self
+
+    def stats(self) -> Any:
+        """This service's ``ServiceStats`` (what ``agv/stats/<service>`` answers)."""
+        from messages import ServiceStats
+
+        counts = self.rejections.counts()
+        return ServiceStats(stamp_ns=time.time_ns(), service=self.name, pid=os.getpid(),
+                            uptime_s=time.monotonic() - self.started, rejected=counts,
+                            rejected_total=sum(counts.values()),
+                            zid=str(self.session.zid()) if self.session is not None else "")
+
+    def _answer_stats(self, query: Any) -> None:
+        from messages import encode, encoding_for
+
+        stats = self.stats()
+        query.reply(self.keys.stats(self.name), encode(stats), encoding=encoding_for(type(stats)))
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:

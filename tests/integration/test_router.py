@@ -138,3 +138,21 @@ def test_sigterm_stops_a_node_that_is_still_waiting_for_its_router(launcher):
     assert goal.alive() and "waiting for the router" in goal.output()
     goal.signal(signal.SIGTERM)
     assert goal.wait(timeout=1.5) == 0
+
+
+def test_every_service_answers_its_stats_with_rejection_counters(launcher):
+    from messages import ServiceStats, decode_sample
+
+    proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
+    endpoint = read_locator(proc)
+    with service("planner", endpoint) as p, service("watcher", endpoint) as w:
+        p.rejections.reject("malformed", "test")
+        stats = {}
+        for _ in range(50):
+            stats = {s.service: s for s in (decode_sample(r.ok, ServiceStats)
+                                            for r in w.session.get(w.keys.stats("*"), timeout=2.0) if r.ok)}
+            if "planner" in stats:
+                break
+            time.sleep(0.05)
+        assert stats["planner"].rejected == {"malformed": 1} and stats["planner"].rejected_total == 1
+        assert stats["watcher"].rejected_total == 0

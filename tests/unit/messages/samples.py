@@ -16,6 +16,7 @@ from messages import (
     PlanReply,
     PlanRequest,
     Scan,
+    ServiceStats,
     Twist,
 )
 
@@ -41,6 +42,8 @@ SAMPLES = {
                                    chosen=np.zeros((4, 2)), scores={"heading": 3.0}, chosen_index=2, v=0.2),
     MissionSummary: MissionSummary(stamp_ns=10, robot_id="agv1", reached=True, steps=300,
                                    metrics={"time_s": 30.0}, events=["reached"]),
+    ServiceStats: ServiceStats(stamp_ns=11, service="dwa", pid=42, uptime_s=3.5, rejected={"malformed": 3},
+                               rejected_total=3),
 }
 
 # The field names issue 4 lists: a plain msgpack map with exactly these must decode.
@@ -61,4 +64,5 @@ CONTRACT = {
     DWADebug: {"stamp_ns": 0, "robot_id": "agv1", "n_candidates": 0, "n_points": 0, "candidates": b"",
                "totals": []},
     MissionSummary: {"stamp_ns": 0, "robot_id": "agv1", "reached": False},
+    ServiceStats: {"stamp_ns": 0, "service": "planner"},
 }
