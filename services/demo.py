@@ -175,6 +175,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save the simulator's Rerun recording")
     parser.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
     parser.add_argument("--timeout", type=float, default=180.0, help="wall-clock limit of the mission [s]")
+    parser.add_argument("--max-time", type=float, default=300.0,
+                        help="simulated-time limit of the mission [s] (default 300)")
     parser.add_argument("--logs", metavar="DIR", default=None, help="keep the services' logs in DIR")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
@@ -233,7 +235,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
     sx, sy = args.start
     sim_args = ["sim", "--map", args.map, "--robot", f"{robot}:{sx},{sy}", "--goal", f"{args.goal[0]},{args.goal[1]}",
                 "--random-obstacles", str(args.random_obstacles), "--seed", str(args.seed),
-                "--planner", args.planner, "--max-time", "300"]
+                "--planner", args.planner, "--max-time", str(getattr(args, "max_time", 300.0))]
     if args.record:
         sim_args += ["--record", str(Path(args.record).resolve())]
     if args.realtime:

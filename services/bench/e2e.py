@@ -1,0 +1,155 @@
+"""``agv-nav bench e2e``: the multi-process stack's speed, latency and start-up, with references.
+
+Measured, each over ``--runs`` fresh stacks (router + planner + DWA + simulator as separate
+processes, exactly as ``agv-nav demo`` starts them):
+
+* lockstep speed: simulated seconds per wall second of a paper25 mission, from the goal's
+  arrival at the simulator to the mission's end (process start-up excluded). Reference in
+  the same run: the in-process runner (``sim.runner.run_mission``, same libraries, same
+  scenario), whose speed bounds what any transport can reach.
+* real-time latency: wall time from the simulator publishing an odometry sample to it
+  receiving the command that answers it (transport both ways + one DWA cycle), median and
+  p99, over ``--realtime-seconds`` of a real-time mission. Reference: the in-process DWA
+  cycle time of the same mission.
+* readiness: from process launch to its liveliness token (``agv/health/<service>``); the
+  simulator is started with a Rerun recording, as in the demo.
+
+Numbers are printed, never asserted (the machine is shared; see docs/bench-e2e.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_arguments", "main"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--runs", type=int, default=3, help="fresh stacks per mode (default 3)")
+    parser.add_argument("--map", default="paper25", help="map (default paper25)")
+    parser.add_argument("--random-obstacles", type=int, default=0, metavar="N", help="random obstacles (default 0)")
+    parser.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
+    parser.add_argument("--realtime-seconds", type=float, default=15.0,
+                        help="simulated (= wall) seconds of each real-time mission (default 15; 0 skips it)")
+    parser.add_argument("--no-record", action="store_true", help="lockstep runs without a Rerun recording")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _demo_args(ns: argparse.Namespace, *, realtime: bool, record: str | None) -> argparse.Namespace:
+    return argparse.Namespace(map=ns.map, random_obstacles=ns.random_obstacles, seed=ns.seed, start=(1.5, 1.5),
+                              goal=(23.5, 23.5), planner=ns.planner, record=record, realtime=realtime,
+                              timeout=240.0, max_time=ns.realtime_seconds if realtime else 300.0, logs=None,
+                              json=False)
+
+
+def _inprocess(ns: argparse.Namespace) -> Any:
+    """The same mission in one process (the reference)."""
+    from services.global_planner import GlobalPlanner, load_map
+    from sim.obstacles import random_obstacles
+    from sim.params import SimParams
+    from sim.runner import run_mission
+
+    grid = load_map(ns.map)
+    r = SimParams().robot_radius
+    obstacles = []
+    if ns.random_obstacles > 0:
+        route = GlobalPlanner(grid, algorithm=ns.planner, robot_radius=r).plan((1.5, 1.5), (23.5, 23.5)).waypoints
+        obstacles = random_obstacles(grid, route, ns.random_obstacles, seed=ns.seed, start_xy=(1.5, 1.5),
+                                     goal_xy=(23.5, 23.5), robot_radius=r)
+    return run_mission(grid, (1.5, 1.5), (23.5, 23.5), obstacles=obstacles, planner=ns.planner, seed=ns.seed)
+
+
+def _stats(xs: list[float]) -> str:
+    xs = [x for x in xs if x is not None and math.isfinite(x)]
+    if not xs:
+        return "-"
+    if len(xs) == 1:
+        return f"{xs[0]:.2f}"
+    return f"{statistics.median(xs):.2f} (min {min(xs):.2f}, max {max(xs):.2f})"
+
+
+def main(args: argparse.Namespace) -> int:
+    import msgspec
+
+    from services.demo import run_demo
+
+    out = sys.stderr
+    res: dict[str, Any] = {"lockstep": [], "realtime": [], "ready": [], "inprocess": []}
+    with tempfile.TemporaryDirectory(prefix="agv-nav-bench-e2e-") as tmp:
+        for i in range(args.runs):
+            m = _inprocess(args)
+            sim_t = m.sim_time
+            res["inprocess"].append({"speed": sim_t / m.wall_time_s if m.wall_time_s > 0 else float("nan"),
+                                     "cycle_median_ms": m.dwa_cycle_median_ms, "cycle_p95_ms": m.dwa_cycle_p95_ms,
+                                     "reached": m.reached})
+            logdir = Path(tmp) / f"lock{i}"
+            logdir.mkdir()
+            record = None if args.no_record else str(Path(tmp) / f"run{i}.rrd")
+            code, summ, ready = run_demo(_demo_args(args, realtime=False, record=record), logdir, out=_Null())
+            if summ is None:
+                out.write(f"lockstep run {i}: no summary (exit {code}); logs lost with the temp dir\n")
+                continue
+            res["lockstep"].append({"speed": summ.metrics.get("sim_speed"), "reached": summ.reached,
+                                    "sim_time": summ.metrics.get("sim_time"), "collisions": summ.collisions,
+                                    "latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
+                                    "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms")})
+            res["ready"].append(ready)
+            out.write(f"lockstep run {i + 1}/{args.runs}: {summ.metrics.get('sim_speed', float('nan')):.1f}x real "
+                      f"time (in-process {res['inprocess'][-1]['speed']:.1f}x), reached={summ.reached}\n")
+        if args.realtime_seconds > 0:
+            for i in range(args.runs):
+                logdir = Path(tmp) / f"rt{i}"
+                logdir.mkdir()
+                code, summ, ready = run_demo(_demo_args(args, realtime=True, record=None), logdir, out=_Null())
+                if summ is None:
+                    out.write(f"real-time run {i}: no summary (exit {code})\n")
+                    continue
+                res["realtime"].append({"latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
+                                        "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms"),
+                                        "steps": summ.steps})
+                out.write(f"real-time run {i + 1}/{args.runs}: odom->cmd median "
+                          f"{summ.metrics.get('cmd_latency_median_ms', float('nan')):.2f} ms, p99 "
+                          f"{summ.metrics.get('cmd_latency_p99_ms', float('nan')):.2f} ms\n")
+    if args.json:
+        print(msgspec.json.encode(res).decode())
+        return 0
+    lock, inp, rt = res["lockstep"], res["inprocess"], res["realtime"]
+    speed = [r["speed"] for r in lock]
+    ref = [r["speed"] for r in inp]
+    print(f"agv-nav bench e2e: {args.map}, {args.random_obstacles} random obstacles, seed {args.seed}, "
+          f"planner {args.planner}, {args.runs} run(s) per mode")
+    print(f"  lockstep speed, multi-process [x real time]      {_stats(speed)}   (target >= 50)")
+    print(f"  lockstep speed, in-process runner [x real time]  {_stats(ref)}")
+    if speed and ref:
+        print(f"  multi-process / in-process                       {statistics.median(speed) / statistics.median(ref):.2f}")
+    print(f"  lockstep odom->cmd median / p99 [ms]             {_stats([r['latency_median_ms'] for r in lock])} / "
+          f"{_stats([r['latency_p99_ms'] for r in lock])}")
+    print(f"  in-process DWA cycle median / p95 [ms]           {_stats([r['cycle_median_ms'] for r in inp])} / "
+          f"{_stats([r['cycle_p95_ms'] for r in inp])}")
+    if rt:
+        print(f"  real-time odom->cmd median [ms]                  {_stats([r['latency_median_ms'] for r in rt])}")
+        print(f"  real-time odom->cmd p99 [ms]                     {_stats([r['latency_p99_ms'] for r in rt])}"
+              "   (goal < 5)")
+    names = sorted({k for r in res["ready"] for k in r})
+    for n in names:
+        target = "3.0 (with Rerun)" if n == "simulator" else "1.5"
+        print(f"  ready {n:<12} [s]                          {_stats([r.get(n) for r in res['ready']])}"
+              f"   (target {target})")
+    print(f"  missions reached: lockstep {sum(r['reached'] for r in lock)}/{len(lock)}, "
+          f"collisions {sum(r['collisions'] for r in lock)}")
+    return 0
+
+
+class _Null:
+    def write(self, text: str) -> int:
+        return len(text)
+
+    def flush(self) -> None:
+        pass
