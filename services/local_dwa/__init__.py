@@ -1,1 +1,6 @@
 """Local planning: the Dynamic Window Approach of the paper's Section 3."""
+
+from .dwa import STATES, DWAController, DWAOutput, RobotState
+from .params import DWAParams, ParamsError, paper_params
+
+__all__ = ["STATES", "DWAController", "DWAOutput", "DWAParams", "ParamsError", "RobotState", "paper_params"]

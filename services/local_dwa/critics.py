@@ -1,0 +1,188 @@
+"""The evaluation function of the paper's eq. 8, one small scoring function per term.
+
+``G(v, w) = sigma [alpha head(v, w) + beta dist(v, w) + gamma vel(v, w)]`` (eq. 8), each term
+normalised over the admissible candidates before weighting (the classic DWA normalisation:
+``term_i / sum_j term_j``, so every term sums to 1 over the set and the weights alone set
+their balance). Every raw term is non-negative, larger is better. Two optional terms of ours
+(``progress``, ``path``) use the same shape; a weight of 0 disables a term.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from .motion import wrap_angle
+from .params import DWAParams
+
+__all__ = ["Context", "Critic", "Leg", "clearance_term", "critics", "heading_term", "make_context",
+           "normalise", "path_term", "progress_term", "score", "velocity_term"]
+
+
+class Leg(NamedTuple):
+    """Where the AGV is on its key-point path: the current segment and the one after."""
+
+    seg_from: tuple[float, float]  # [m] previous sub-target (start of the current segment)
+    target: tuple[float, float]  # [m] current sub-target
+    after: tuple[float, float] | None  # [m] the next sub-target, None when ``target`` is the goal
+    rem_target: float  # [m] path length from ``target`` to the goal
+    rem_after: float  # [m] path length from ``after`` to the goal
+
+
+class Context(NamedTuple):
+    """Everything a term may look at, for ``M`` candidates and ``T`` rollout steps.
+
+    ``aim_x, aim_y`` is where each rollout's end should head: the current sub-target, as the
+    paper has it, until the end comes within ``lookahead`` (along the path) of it; from there
+    the aim slides on around the corner along the next segment, ``lookahead`` ahead of the
+    end's projection on the path. The aim is continuous in the end position: with a fixed
+    sub-target every fast rollout near a corner ends beyond it, 'faces away' and scores low,
+    and the AGV crawls into every corner.
+    """
+
+    v: np.ndarray  # (M,) [m/s]
+    w: np.ndarray  # (M,) [rad/s]
+    xs: np.ndarray  # (M, T) [m] rollout positions
+    ys: np.ndarray  # (M, T) [m]
+    ths: np.ndarray  # (M, T) [rad]
+    min_clear: np.ndarray  # (M,) [m] minimum clearance along the rollout, footprint radius removed
+    target: tuple[float, float]  # [m] the current sub-target
+    aim_x: np.ndarray  # (M,) [m] each rollout's aim point
+    aim_y: np.ndarray  # (M,)
+    off_path: np.ndarray  # (M,) [m] distance from each rollout's end to the path
+    rem0: float  # [m] path length left now
+    rem_end: np.ndarray  # (M,) [m] path length left from each rollout's end
+
+
+def _on_path(px: np.ndarray, py: np.ndarray, pts: np.ndarray, cum: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length of the nearest point on the polyline ``pts`` and the distance to it [m]."""
+    best_d = np.full(px.shape, np.inf)
+    best_s = np.zeros(px.shape)
+    for k in range(len(pts) - 1):
+        (ax, ay), (bx, by) = pts[k], pts[k + 1]
+        dx, dy = bx - ax, by - ay
+        l2 = dx * dx + dy * dy
+        t = np.clip(((px - ax) * dx + (py - ay) * dy) / l2, 0.0, 1.0)
+        d = np.hypot(px - (ax + t * dx), py - (ay + t * dy))
+        better = d <= best_d + 1e-9  # ties go to the later segment: progress wins
+        best_d = np.where(better, d, best_d)
+        best_s = np.where(better, cum[k] + t * (cum[k + 1] - cum[k]), best_s)
+    return best_s, best_d
+
+
+def _point_at(s: np.ndarray, pts: np.ndarray, cum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])
+
+
+def make_context(v: np.ndarray, w: np.ndarray, xs: np.ndarray, ys: np.ndarray, ths: np.ndarray,
+                 min_clear: np.ndarray, x0: float, y0: float, leg: Leg, p: DWAParams) -> Context:
+    """Place every rollout's end on the path (current and next segment) and pick its aim point."""
+    pts = [leg.seg_from, leg.target] + ([leg.after] if leg.after is not None else [])
+    poly = np.array(pts, dtype=float)
+    seg = np.hypot(*(poly[1:] - poly[:-1]).T)
+    keep = np.concatenate([[True], seg > 1e-9])
+    poly = poly[keep]
+    if len(poly) < 2:  # degenerate leg (start on the goal): aim at the target itself
+        poly = np.array([leg.target, leg.target], dtype=float) + np.array([[0.0, 0.0], [1e-9, 0.0]])
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*(poly[1:] - poly[:-1]).T))])
+    s_target = float(cum[1]) if leg.after is not None or len(poly) == 2 else float(cum[-1])
+    rem_last = leg.rem_after if leg.after is not None else 0.0
+    xe, ye = xs[:, -1], ys[:, -1]
+    s_e, d_e = _on_path(xe, ye, poly, cum)
+    aim_s = np.where(s_target - s_e >= p.lookahead, s_target, np.minimum(s_e + p.lookahead, cum[-1]))
+    ax, ay = _point_at(aim_s, poly, cum)
+    s0, d0 = _on_path(np.array([x0]), np.array([y0]), poly, cum)
+    rem0 = float(d0[0] + (cum[-1] - s0[0]) + rem_last)
+    rem_end = d_e + (cum[-1] - s_e) + rem_last
+    return Context(v, w, xs, ys, ths, min_clear, leg.target, ax, ay, d_e, rem0, rem_end)
+
+
+def heading_term(c: Context, p: DWAParams) -> np.ndarray:
+    """``head(v, w)``: ``pi`` minus the angle between the rollout's final heading and its aim [rad].
+
+    Evaluated at the rollout's end pose, as classic DWA does (paper eq. 8, 'the angle between
+    the predicted trajectory and the target point'); the aim is the current sub-target, or,
+    within ``lookahead`` of it, the point that far along the path (``Context``). In ``[0, pi]``.
+    """
+    xe, ye, the = c.xs[:, -1], c.ys[:, -1], c.ths[:, -1]
+    bearing = np.arctan2(c.aim_y - ye, c.aim_x - xe)
+    return np.pi - np.abs(wrap_angle(bearing - the))
+
+
+def clearance_term(c: Context, p: DWAParams) -> np.ndarray:
+    """``dist(v, w)``: clearance [m] left around the footprint along the rollout, capped.
+
+    The cap is ``clearance_cap``: farther than that from obstacles all rollouts are equal.
+    """
+    return np.clip(c.min_clear, 0.0, p.clearance_cap)
+
+
+def velocity_term(c: Context, p: DWAParams) -> np.ndarray:
+    """``vel(v, w)``: the forward speed [m/s] (reverse speeds score 0)."""
+    return np.maximum(c.v, 0.0)
+
+
+def progress_term(c: Context, p: DWAParams) -> np.ndarray:
+    """Ours: how much of the path the rollout eats [m], ``rem(now) - rem(end) + v_max horizon`` (>= 0).
+
+    Breaks the stall of DWA_NOTES, where the clearance of shorter (slower) rollouts outvotes
+    the heading term near obstacles; measured along the path, so it also rewards rounding
+    a corner rather than cutting toward it.
+    """
+    return np.maximum(c.rem0 - c.rem_end + p.v_max * p.horizon, 0.0)
+
+
+def path_term(c: Context, p: DWAParams) -> np.ndarray:
+    """Ours: nearness of the rollout's end to the path, ``cap - min(distance, cap)`` [m].
+
+    Beyond ``path_cap`` the term is 0: it only pulls the AGV back toward the global path when
+    it has drifted less than that; farther away the heading term alone leads.
+    """
+    return p.path_cap - np.minimum(c.off_path, p.path_cap)
+
+
+class Critic(NamedTuple):
+    name: str
+    weight: float
+    fn: Callable[[Context, DWAParams], np.ndarray]
+
+
+def critics(p: DWAParams) -> list[Critic]:
+    """The terms of eq. 8 (heading, clearance, velocity) and ours, with their weights."""
+    return [
+        Critic("heading", p.alpha, heading_term),
+        Critic("clearance", p.beta, clearance_term),
+        Critic("velocity", p.gamma, velocity_term),
+        Critic("progress", p.progress_weight, progress_term),
+        Critic("path", p.path_weight, path_term),
+    ]
+
+
+def normalise(raw: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``raw / sum(raw over mask)`` on the masked candidates, 0 elsewhere (and everywhere if the sum is 0)."""
+    out = np.zeros_like(raw, dtype=float)
+    total = float(raw[mask].sum()) if mask.any() else 0.0
+    if total > 0.0:
+        out[mask] = raw[mask] / total
+    return out
+
+
+def score(c: Context, admissible: np.ndarray, p: DWAParams) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Eq. 8 over all candidates: ``(total (M,), {term: weighted normalised score (M,)})``.
+
+    Inadmissible candidates get ``-inf`` totals. The per-term arrays hold
+    ``sigma * weight * normalised term`` so that they add up to the total.
+    """
+    total = np.zeros(c.v.shape[0])
+    terms: dict[str, np.ndarray] = {}
+    for cr in critics(p):
+        if cr.weight == 0.0:
+            continue
+        part = p.sigma * cr.weight * normalise(cr.fn(c, p), admissible)
+        terms[cr.name] = part
+        total += part
+    total = np.where(admissible, total, -np.inf)
+    return total, terms

@@ -1,0 +1,261 @@
+"""The local DWA controller of the hybrid (paper 3, Fig. 9), with no-stuck recovery.
+
+``DWAController.step`` runs one control cycle: remember the sensed points, advance the
+sub-target, cap the window by the corner/goal speed profile, evaluate the window (eqs. 4-8,
+``evaluate.evaluate``), and choose: the best admissible command, or braking when none is
+admissible, or the recovery manoeuvre; it raises ``replan`` when the path is blocked by
+newly sensed obstacles, when the AGV is blocked, or when it makes no progress.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from services.global_planner.grid import Grid
+
+from .evaluate import Evaluation, evaluate
+from .params import DWAParams
+from .recovery import ProgressMonitor, brake_command, rotate_command
+from .repair import repair_path
+from .rollout import ObstacleModel
+from .subtargets import SubTargets
+from .window import dynamic_window
+
+__all__ = ["DWAController", "DWAOutput", "RobotState", "STATES"]
+
+STATES = ("idle", "following", "recovering", "reached", "failed")
+_NO_CELLS = np.zeros((0, 2), dtype=np.int64)
+
+
+class RobotState(NamedTuple):
+    """Pose [m, m, rad] and velocities [m/s, rad/s] (``vy`` only for the holonomic option)."""
+
+    x: float
+    y: float
+    theta: float
+    v: float = 0.0
+    w: float = 0.0
+    vy: float = 0.0
+
+
+class DWAOutput(NamedTuple):
+    v: float  # [m/s] command, within the limits and the dynamic window
+    w: float  # [rad/s]
+    state: str  # one of STATES
+    reason: str = ""
+    subtarget_index: int = 0
+    scores: dict[str, float] = {}
+    replan: bool = False
+    obstacle_cells: np.ndarray = _NO_CELLS  # (K, 2) int raw cells (i, j) newly believed blocked
+    candidates: np.ndarray | None = None  # (M, T, 2) rollouts, when debug
+    candidate_scores: np.ndarray | None = None  # (M,) totals (-inf = not admissible), when debug
+    chosen: np.ndarray | None = None  # (T, 2), when debug
+    vy: float = 0.0  # [m/s] lateral command (holonomic option only)
+
+
+class DWAController:
+    """Follows a key-point path through its sub-targets with the DWA; see the module docstring."""
+
+    def __init__(self, grid: Grid, params: DWAParams | None = None, robot_radius: float = 0.3,
+                 debug: bool = False) -> None:
+        if not (math.isfinite(robot_radius) and robot_radius > 0):
+            raise ValueError(f"robot_radius must be a positive number of metres, got {robot_radius}")
+        self.p = params if params is not None else DWAParams()
+        self.radius = float(robot_radius)
+        self.debug = debug
+        self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
+        self._reported: set[tuple[int, int]] = set()
+        self.sub: SubTargets | None = None
+        self.monitor = ProgressMonitor(self.p)
+        self.t = 0.0  # [s] controller clock: cycles * dt
+        self.state = "idle"
+        self.reason = ""
+        self._recover_until = -1.0
+        self._blocked = 0
+        self._last_replan = -math.inf
+        self._pending = False  # a path-blocking sensed cell waits for the replan period
+        self.last_eval: Evaluation | None = None
+
+    # -- inputs --------------------------------------------------------------------------------
+    @property
+    def grid(self) -> Grid:
+        return self.obstacles.grid
+
+    def update_map(self, grid: Grid) -> None:
+        """A new static map; the sensed-point memory is kept."""
+        pts = self.obstacles.points
+        self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
+        self.obstacles.add_points(pts)
+
+    def set_path(self, waypoints: np.ndarray) -> None:
+        """A new key-point path ``(N, 2)`` [m]: start, turning points, goal. Resets progress."""
+        wp = np.asarray(waypoints, dtype=float)
+        if self.p.path_clearance > 0.0 and wp.ndim == 2 and wp.shape[1:] == (2,) and np.isfinite(wp).all():
+            need = self.radius + self.p.safety_margin + self.p.path_clearance
+            wp = repair_path(wp, self.obstacles, need)
+        self.sub = SubTargets(wp, self.p)
+        self._pending = False
+        self.state = "following"
+        self.reason = ""
+        self._blocked = 0
+        self.monitor.reset(self.t)
+
+    def fail(self, reason: str) -> None:
+        """The planner says there is no path: stop and report ``failed`` with ``reason``."""
+        self.state = "failed"
+        self.reason = reason or "failed"
+
+    def clear_path(self) -> None:
+        """Forget the path: stop and go idle."""
+        self.sub = None
+        self.state = "idle"
+        self.reason = ""
+
+    # -- the control cycle ---------------------------------------------------------------------
+    def step(self, s: RobotState, obstacles_xy: np.ndarray | None = None) -> DWAOutput:
+        """One control cycle of ``dt``: the command for state ``s`` given this cycle's sensed points."""
+        self.t += self.p.dt
+        cells = self._sense(s, obstacles_xy)
+        win = dynamic_window(s.v, s.w, self.p)
+        if self.sub is None or self.state in ("idle", "failed", "reached"):
+            v, w = _stop(s, win)
+            reason = self.reason if self.state == "failed" else ""
+            return DWAOutput(v, w, self.state, reason, self.sub.index if self.sub else 0,
+                             obstacle_cells=cells)
+        sub = self.sub
+        sub.update(s.x, s.y)
+        gx, gy = sub.goal
+        if sub.is_last and math.hypot(gx - s.x, gy - s.y) <= self.p.goal_tolerance \
+                and abs(s.v) <= self.p.stop_speed:
+            self.state = "reached"
+            v, w = _stop(s, win)
+            return DWAOutput(v, w, "reached", "", sub.index, obstacle_cells=cells)
+
+        replan, reason = False, ""
+        if len(cells) and self._path_blocked(s, cells):
+            self._pending = True  # deferred, not dropped, while the replan period runs
+        if self._pending and self.t - self._last_replan >= self.p.replan_period - 1e-9:
+            replan, reason = True, "sensed obstacle on the path"
+        if self.monitor.update(self.t, sub.remaining(s.x, s.y)):
+            replan, reason = True, "no progress"
+            self._start_recovery()
+
+        cap = sub.speed_cap(s.x, s.y)
+        ev = evaluate(s.x, s.y, s.theta, s.v, s.w, dynamic_window(s.v, s.w, self.p, cap), sub.leg(),
+                      self.obstacles, self.radius, self.p, s.vy)
+        self.last_eval = ev
+        vy = 0.0
+        if ev.best >= 0 and abs(s.v) <= self.p.dec_v * self.p.dt and ev.v[ev.best] <= 0.0 \
+                and abs(ev.w[ev.best]) < 1e-9:
+            self._blocked += 1  # standing still by choice: counts as blocked too
+        elif ev.best < 0 and abs(s.v) <= self.p.dec_v * self.p.dt:
+            self._blocked += 1
+        else:
+            self._blocked = 0
+        if self._blocked >= self.p.blocked_cycles:
+            self._blocked = 0
+            replan, reason = True, "blocked: no admissible command"
+            self._start_recovery()
+
+        if self.t < self._recover_until:
+            tx, ty = sub.target
+            v, w, err = rotate_command(s.theta, s.w, math.atan2(ty - s.y, tx - s.x), win, self.p)
+            forward_ok = bool((ev.admissible & (ev.v > 0)).any())
+            if abs(err) < self.p.recovery_heading and forward_ok:
+                self._recover_until = -1.0  # aligned and free to go: back to following
+            else:
+                self.state = "recovering"
+                return self._out(v, w, 0.0, "recovering", reason or "recovery: turning toward the sub-target",
+                                 replan, cells, ev, -1)
+        if ev.best < 0:
+            v, w = brake_command(s.v, s.w, win)
+            self.state = "recovering"
+            return self._out(v, w, 0.0, "recovering", reason or "no admissible command: braking",
+                             replan, cells, ev, -1)
+        self.state = "following"
+        b = ev.best
+        v, w = float(ev.v[b]), float(ev.w[b])
+        vy = float(ev.vy[b])
+        return self._out(v, w, vy, "following", reason, replan, cells, ev, b)
+
+    # -- helpers -------------------------------------------------------------------------------
+    def _start_recovery(self) -> None:
+        self._recover_until = self.t + self.p.recovery_time
+        self.monitor.reset(self.t)
+
+    def _out(self, v: float, w: float, vy: float, state: str, reason: str, replan: bool,
+             cells: np.ndarray, ev: Evaluation, b: int) -> DWAOutput:
+        if replan:
+            self._last_replan = self.t
+            self._pending = False
+        scores: dict[str, float] = {}
+        if b >= 0:
+            scores = {k: float(a[b]) for k, a in ev.terms.items()}
+            scores["total"] = float(ev.total[b])
+        out = DWAOutput(v, w, state, reason, self.sub.index if self.sub else 0, scores, replan, cells, vy=vy)
+        if self.debug:
+            cand = np.stack([ev.xs, ev.ys], axis=-1)
+            chosen = cand[b] if b >= 0 else None
+            out = out._replace(candidates=cand, candidate_scores=ev.total.copy(), chosen=chosen)
+        return out
+
+    def _sense(self, s: RobotState, obstacles_xy: np.ndarray | None) -> np.ndarray:
+        """Remember this cycle's sensed points; return the raw cells newly believed blocked."""
+        if obstacles_xy is None:
+            return _NO_CELLS
+        xy = np.asarray(obstacles_xy, dtype=float).reshape(-1, 2)
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        if xy.size == 0:
+            return _NO_CELLS
+        rel = xy - (s.x, s.y)
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        keep = (r <= self.p.sensed_range) & (r > 1e-9)
+        xy, rel, r = xy[keep], rel[keep], r[keep]
+        g = self.grid
+        # a hit lies on an obstacle's surface. Within a hundredth of a cell of a static cell it
+        # is the static map (nothing new); otherwise nudge it away from the robot, into the
+        # obstacle, so that a hit on a cell face lands in the blocked cell, not the free one
+        eps = 1e-2 * g.resolution
+        static = np.zeros(len(xy), dtype=bool)
+        for ex, ey in ((0.0, 0.0), (eps, eps), (eps, -eps), (-eps, eps), (-eps, -eps)):
+            cij = g.world_to_cells(xy + (ex, ey))
+            inside = (cij[:, 0] >= 0) & (cij[:, 0] < g.width) & (cij[:, 1] >= 0) & (cij[:, 1] < g.height)
+            static[inside] |= g.blocked[cij[inside, 1], cij[inside, 0]]
+        ij = g.world_to_cells(xy + rel / r[:, None] * (1e-3 * g.resolution))
+        on = (ij[:, 0] >= 0) & (ij[:, 0] < g.width) & (ij[:, 1] >= 0) & (ij[:, 1] < g.height)
+        # hits on the known map add nothing; the rest are remembered as points
+        self.obstacles.add_points(xy[~static & on])
+        ij = ij[on & ~static]
+        if len(ij) == 0:
+            return _NO_CELLS
+        ij = np.unique(ij, axis=0)
+        own = g.world_to_cell(s.x, s.y)
+        new = [tuple(c) for c in ij.tolist() if tuple(c) not in self._reported and tuple(c) != own]
+        if not new:
+            return _NO_CELLS
+        self._reported.update(new)
+        return np.array(new, dtype=np.int64).reshape(-1, 2)
+
+    def _path_blocked(self, s: RobotState, cells: np.ndarray) -> bool:
+        """True when a new cell lies within the footprint (+ margin + half a cell) of the path ahead."""
+        assert self.sub is not None
+        g = self.grid
+        pts = np.vstack([[s.x, s.y], self.sub.wp[self.sub.index:]])
+        centres = g.cells_to_world(cells)
+        reach = self.radius + self.p.safety_margin + 0.75 * g.resolution
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            d = b - a
+            l2 = float(d @ d)
+            t = np.clip(((centres - a) @ d) / l2, 0.0, 1.0) if l2 > 1e-12 else np.zeros(len(centres))
+            near = np.hypot(*(centres - (a + t[:, None] * d)).T)
+            if (near < reach).any():
+                return True
+        return False
+
+
+def _stop(s: RobotState, win) -> tuple[float, float]:
+    """Brake both velocities toward 0 within the window."""
+    return min(max(0.0, win.v_lo), win.v_hi), min(max(0.0, win.w_lo), win.w_hi)

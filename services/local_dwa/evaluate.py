@@ -1,0 +1,86 @@
+"""One DWA evaluation, vectorised: sample the window, roll out, check, score (eqs. 4-8).
+
+This is the hot path of every control cycle. ``baseline.evaluate_loops`` is the same
+algorithm written as textbook nested loops; ``agv-nav bench dwa`` times both.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .critics import Leg, make_context, score
+from .motion import rollout
+from .params import DWAParams
+from .rollout import ObstacleModel, clearance_along
+from .window import Window, braking_admissible, sample_window
+
+__all__ = ["Evaluation", "collision_limit", "evaluate"]
+
+
+class Evaluation(NamedTuple):
+    v: np.ndarray  # (M,) [m/s] candidates
+    w: np.ndarray  # (M,) [rad/s]
+    vy: np.ndarray  # (M,) [m/s]
+    xs: np.ndarray  # (M, T) [m] rollouts
+    ys: np.ndarray  # (M, T)
+    ths: np.ndarray  # (M, T) [rad]
+    min_clear: np.ndarray  # (M,) [m] minimum clearance minus the footprint radius
+    collides: np.ndarray  # (M,) bool: comes closer than the collision limit within the horizon
+    admissible: np.ndarray  # (M,) bool
+    total: np.ndarray  # (M,) eq. 8 score (-inf where not admissible)
+    terms: dict[str, np.ndarray]  # term -> (M,) weighted normalised scores
+    best: int  # index of the chosen candidate, -1 when none is admissible
+
+
+def collision_limit(c0: float, radius: float, p: DWAParams) -> float:
+    """Clearance [m] every rollout point must keep, given the clearance ``c0`` of the AGV now.
+
+    Normally the footprint radius plus the safety margin. An AGV that stopped right at that
+    limit (beside a wall of sensed points, say) could then move nowhere, so near it a dip of
+    ``eps`` = 1 cm below the current clearance is tolerated, never deeper than half the margin;
+    inside half the margin only rollouts that do not get closer than now are allowed, so it
+    can turn and move away instead of freezing. The footprint itself (``radius``) is never
+    entered by choice.
+    """
+    eps = 0.01
+    limit = radius + p.safety_margin
+    hard = radius + 0.5 * p.safety_margin
+    if c0 >= limit + eps:
+        return limit
+    if c0 > hard + eps:
+        return max(min(limit, c0 - eps), hard)
+    return max(c0 - 1e-3, 0.0)
+
+
+def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window,
+             leg: Leg, obstacles: ObstacleModel, radius: float, p: DWAParams, vy0: float = 0.0) -> Evaluation:
+    """Sample ``win`` at the Table 2 resolutions, roll each candidate out, keep the admissible, score.
+
+    Admissible (eqs. 5-7): inside the window (by construction), can brake before the first
+    collision on its rollout (eq. 7), and with ``strict_horizon`` no collision within the
+    horizon at all. Scores by eq. 8 (``critics.score``); picks the best.
+    """
+    T = p.steps
+    v, w, vy = sample_window(win, v0, w0, p, vy0)
+    xs, ys, ths = rollout(x, y, theta, v, w, p.dt, T, vy)
+    cap = radius + p.safety_margin + p.clearance_cap
+    c0 = float(obstacles.clearance(np.array([x]), np.array([y]), cap)[0])
+    limit = collision_limit(c0, radius, p)
+    clear = obstacles.clearance(xs, ys, cap)
+    min_clear, first_hit = clearance_along(clear, limit)
+    collides = first_hit < T
+    speed = np.hypot(v, vy)
+    # [m] and [rad] travelled before the hit, less one control period of reaction: the command
+    # is held for dt before the next cycle can start braking
+    ahead = np.maximum(first_hit - 1, 0) * p.dt
+    dist = np.where(collides, speed * ahead, np.inf)
+    ang = np.where(collides, np.abs(w) * ahead, np.inf)
+    admissible = braking_admissible(speed, w, dist, ang, p)
+    if p.strict_horizon:
+        admissible &= ~collides
+    ctx = make_context(v, w, xs, ys, ths, min_clear - radius, x, y, leg, p)
+    total, terms = score(ctx, admissible, p)
+    best = int(np.argmax(total)) if admissible.any() else -1
+    return Evaluation(v, w, vy, xs, ys, ths, min_clear - radius, collides, admissible, total, terms, best)

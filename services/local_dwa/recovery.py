@@ -1,0 +1,72 @@
+"""No-progress detection and recovery (beyond the paper: plain DWA gets trapped, DWA_NOTES).
+
+* ``ProgressMonitor``: the remaining path length must shrink by ``progress_distance`` within
+  ``progress_time`` (Nav2's progress checker, measured along the path rather than as raw
+  displacement, so orbiting a corner counts as no progress).
+* ``rotate_command``: the recovery manoeuvre, turning in place toward a bearing within the
+  dynamic window (decelerate to a stop, accelerate the turn, brake the turn to land on the
+  bearing). A disc footprint cannot collide by rotating in place.
+* ``brake_command``: decelerate within the limits, keeping the path's curvature, so the AGV
+  stops on the arc that was checked free one cycle earlier.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .motion import wrap_angle
+from .params import DWAParams
+from .window import Window
+
+__all__ = ["ProgressMonitor", "brake_command", "rotate_command"]
+
+
+class ProgressMonitor:
+    """Flags lack of progress along the path."""
+
+    def __init__(self, p: DWAParams) -> None:
+        self.p = p
+        self.ref = math.inf  # [m] remaining path length at the last progress
+        self.t_ref = 0.0  # [s] when that was
+
+    def reset(self, t: float, remaining: float = math.inf) -> None:
+        self.ref = remaining
+        self.t_ref = t
+
+    def update(self, t: float, remaining: float) -> bool:
+        """Record the remaining length at time ``t`` [s]; True when stuck (and re-arms)."""
+        if remaining <= self.ref - self.p.progress_distance or not math.isfinite(self.ref):
+            self.ref = remaining
+            self.t_ref = t
+            return False
+        if t - self.t_ref > self.p.progress_time:
+            self.reset(t, remaining)
+            return True
+        return False
+
+
+def _toward(value: float, goal: float, lo: float, hi: float) -> float:
+    return min(max(goal, lo), hi)
+
+
+def brake_command(v: float, w: float, win: Window) -> tuple[float, float]:
+    """Decelerate as hard as the window allows, scaling ``w`` to keep the curvature ``w / v``."""
+    v_new = _toward(v, 0.0, win.v_lo, win.v_hi)
+    if abs(v) > 1e-6:
+        w_goal = w * (v_new / v)
+    else:
+        w_goal = 0.0
+    return v_new, _toward(w, w_goal, win.w_lo, win.w_hi)
+
+
+def rotate_command(theta: float, w: float, bearing: float, win: Window, p: DWAParams
+                   ) -> tuple[float, float, float]:
+    """Stop and turn in place toward ``bearing`` [rad]: ``(v, w, remaining heading error)``.
+
+    The turn rate follows ``sign(e) min(w_max, sqrt(2 w_b |e|))`` (the fastest turn that can
+    still be stopped at the bearing), clipped to the window.
+    """
+    err = float(wrap_angle(bearing - theta))
+    w_goal = math.copysign(min(p.w_max, math.sqrt(2.0 * p.dec_w * abs(err))), err)
+    v_new = _toward(0.0, 0.0, win.v_lo, win.v_hi)
+    return v_new, _toward(w, w_goal, win.w_lo, win.w_hi), err

@@ -1,0 +1,89 @@
+"""Clearance repair of a key-point path before the DWA follows it.
+
+Grid planners on 1 m cells return key-point paths whose segments may graze obstacle corners
+(an inflation radius below half a cell inflates nothing, and any-angle segments pass corner
+points exactly). Heading straight at a sub-target behind such a corner, the DWA creeps:
+every fast rollout collides and every slow one scores well (the stall of DWA_NOTES). So,
+where the path comes closer than ``need`` to an obstacle, its points are pushed out along
+the clearance gradient and the result is reduced to key points again by line of sight.
+A path that already keeps ``need`` everywhere is returned unchanged: the planner's turning
+points stay the sub-targets, as in the paper.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .rollout import ObstacleModel
+
+__all__ = ["densify", "repair_path"]
+
+
+def densify(wp: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every <= ``step`` metres along the polyline, and the index of the original points."""
+    pts = [wp[:1]]
+    idx = [0]
+    for a, b in zip(wp[:-1], wp[1:], strict=True):
+        n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
+        t = (np.arange(1, n + 1) / n)[:, None]
+        pts.append(a + t * (b - a))
+        idx.append(idx[-1] + n)
+    return np.vstack(pts), np.array(idx)
+
+
+def _clear(model: ObstacleModel, p: np.ndarray) -> np.ndarray:
+    return model.clearance(p[:, 0], p[:, 1])
+
+
+def _visible(model: ObstacleModel, a: np.ndarray, b: np.ndarray, need: float, step: float) -> bool:
+    """The segment keeps ``need``, or the clearance of its worse end when that is lower."""
+    seg, _ = densify(np.vstack([a, b]), step)
+    c = _clear(model, seg)
+    return bool((c >= min(need, c[0] - 0.01, c[-1] - 0.01)).all())
+
+
+def repair_path(wp: np.ndarray, model: ObstacleModel, need: float, step: float = 0.1,
+                max_shift: float = 0.8, iterations: int = 8) -> np.ndarray:
+    """Waypoints ``(N, 2)`` [m] whose segments keep ``need`` [m] of clearance where possible.
+
+    The first point (the AGV) and the last (the goal) never move. Points are pushed along the
+    clearance gradient (central differences, 2 cm) by the missing clearance, at most
+    ``max_shift`` in total; then greedy line of sight keeps the farthest visible point.
+    """
+    wp = np.asarray(wp, dtype=float)
+    if len(wp) < 2:
+        return wp.copy()
+    dense, _ = densify(wp, step)
+    c = _clear(model, dense)
+    if (c >= need).all():
+        return wp.copy()
+    h = 0.02
+    moved = dense.copy()
+    for _ in range(iterations):
+        c = _clear(model, moved)
+        low = c < need
+        low[0] = low[-1] = False
+        if not low.any():
+            break
+        q = moved[low]
+        gx = (_clear(model, q + (h, 0)) - _clear(model, q - (h, 0))) / (2 * h)
+        gy = (_clear(model, q + (0, h)) - _clear(model, q - (0, h))) / (2 * h)
+        g = np.stack([gx, gy], axis=1)
+        n = np.linalg.norm(g, axis=1, keepdims=True)
+        g = np.where(n > 1e-9, g / np.maximum(n, 1e-9), 0.0)
+        q = q + g * (need - c[low])[:, None] * 1.05
+        shift = q - dense[low]
+        s = np.linalg.norm(shift, axis=1, keepdims=True)
+        q = np.where(s > max_shift, dense[low] + shift * (max_shift / np.maximum(s, 1e-9)), q)
+        moved[low] = q
+    # back to key points: from each kept point, extend the segment while it stays visible
+    out = [moved[0]]
+    k = 0
+    last = len(moved) - 1
+    while k < last:
+        j = k + 1
+        while j < last and _visible(model, moved[k], moved[j + 1], need - 0.02, step):
+            j += 1
+        out.append(moved[j])
+        k = j
+    return np.array(out)

@@ -1,0 +1,133 @@
+"""What the rollouts are checked against: the static map's distance field and the sensed points.
+
+Clearance of a point = distance [m] from the point to the nearest obstacle surface, where the
+obstacles are the static map's blocked cells (as squares), the map's border (the AGV must stay
+on the map) and the sensed points remembered so far. The collision test compares it with the
+AGV's disc footprint radius (plus a safety margin).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from services.global_planner.grid import Grid
+
+__all__ = ["ObstacleModel", "StaticField", "clearance_along"]
+
+# the 3 x 3 neighbourhood searched around a query's cell (see StaticField.distance)
+_NB = np.array([(di, dj) for dj in (-1, 0, 1) for di in (-1, 0, 1)], dtype=np.int64)
+
+
+class StaticField:
+    """Distance [m] from any point to the static map's blocked cells and border.
+
+    Built once per map with ``scipy.ndimage.distance_transform_edt``: for every cell, the
+    index of the nearest blocked cell (centre to centre). A query point in cell ``c`` takes the
+    exact point-to-square distance to the nearest blocked cells of ``c`` and of its 8
+    neighbours, and the minimum of those: exact wherever a neighbour's nearest cell is the
+    point's nearest one, and within a small fraction of a cell otherwise (the tests bound the
+    error against brute force). Everything is computed in cell units and converted to metres
+    once, at the end (the 10x units trap of DWA_NOTES).
+    """
+
+    def __init__(self, grid: Grid) -> None:
+        self.grid = grid
+        self.res = float(grid.resolution)
+        self.ox = float(grid.origin_x)
+        self.oy = float(grid.origin_y)
+        self.h, self.w = grid.height, grid.width
+        blocked = grid.blocked
+        self.any_blocked = bool(blocked.any())
+        if self.any_blocked:
+            _, (jj, ii) = ndimage.distance_transform_edt(~blocked, return_indices=True)
+            self.near_i = np.ascontiguousarray(ii, dtype=np.int64)
+            self.near_j = np.ascontiguousarray(jj, dtype=np.int64)
+
+    def distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Clearance [m] of points ``(x, y)`` (any equal shapes) from the static map and its border."""
+        u = (np.asarray(x, dtype=float) - self.ox) / self.res  # [cells]
+        t = (np.asarray(y, dtype=float) - self.oy) / self.res
+        border = np.minimum(np.minimum(u, self.w - u), np.minimum(t, self.h - t))  # < 0 off the map
+        if not self.any_blocked:
+            return border * self.res
+        ci = np.clip(np.floor(u).astype(np.int64), 0, self.w - 1)
+        cj = np.clip(np.floor(t).astype(np.int64), 0, self.h - 1)
+        ni = np.clip(ci[..., None] + _NB[:, 0], 0, self.w - 1)
+        nj = np.clip(cj[..., None] + _NB[:, 1], 0, self.h - 1)
+        bi = self.near_i[nj, ni]
+        bj = self.near_j[nj, ni]
+        uu = u[..., None]
+        tt = t[..., None]
+        dx = np.maximum(np.maximum(bi - uu, uu - (bi + 1)), 0.0)
+        dy = np.maximum(np.maximum(bj - tt, tt - (bj + 1)), 0.0)
+        d = np.sqrt((dx * dx + dy * dy).min(axis=-1))
+        return np.minimum(d, border) * self.res
+
+
+class ObstacleModel:
+    """The static field plus a memory of sensed points (merged on a ``spacing`` lattice)."""
+
+    def __init__(self, grid: Grid, spacing: float = 0.05) -> None:
+        self.static = StaticField(grid)
+        self.spacing = float(spacing)  # [m]
+        self._keys: set[tuple[int, int]] = set()
+        self._points = np.zeros((0, 2))
+        self._tree: cKDTree | None = None
+
+    @property
+    def grid(self) -> Grid:
+        return self.static.grid
+
+    @property
+    def points(self) -> np.ndarray:
+        """``(K, 2)`` remembered sensed points [m]."""
+        return self._points
+
+    def add_points(self, xy: np.ndarray) -> np.ndarray:
+        """Remember sensed points; returns the ``(k, 2)`` points that were new (after merging)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        if xy.size == 0:
+            return np.zeros((0, 2))
+        keys = np.round(xy / self.spacing).astype(np.int64)
+        keys, first = np.unique(keys, axis=0, return_index=True)
+        new = [n for n, k in enumerate(map(tuple, keys.tolist())) if k not in self._keys]
+        if not new:
+            return np.zeros((0, 2))
+        fresh = xy[first[new]]
+        self._keys.update(map(tuple, keys[new].tolist()))
+        self._points = np.vstack([self._points, fresh])
+        self._tree = cKDTree(self._points)
+        return fresh
+
+    def clear_points(self) -> None:
+        """Forget every sensed point."""
+        self._keys.clear()
+        self._points = np.zeros((0, 2))
+        self._tree = None
+
+    def clearance(self, x: np.ndarray, y: np.ndarray, cap: float = np.inf) -> np.ndarray:
+        """Clearance [m] of points ``(x, y)``: min of the static field and the nearest sensed point.
+
+        Values above ``cap`` may be returned as any value ``>= cap`` (the sensed-point search
+        stops there).
+        """
+        d = self.static.distance(x, y)
+        if self._tree is not None:
+            q = np.stack([np.ravel(x), np.ravel(y)], axis=1)
+            ds, _ = self._tree.query(q, k=1, distance_upper_bound=cap)
+            d = np.minimum(d, ds.reshape(d.shape))
+        return d
+
+
+def clearance_along(clear: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per rollout: the minimum clearance and the index of the first step closer than ``limit``.
+
+    ``clear`` is ``(M, T)`` [m]; returns ``(min_clear (M,), first_hit (M,))`` where
+    ``first_hit`` is ``T`` for a rollout that never comes closer than ``limit``.
+    """
+    hit = clear < limit
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), clear.shape[1])
+    return clear.min(axis=1), first
