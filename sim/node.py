@@ -345,7 +345,8 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
             speed = (sim.k - m.k0) * sp.dt / wall if wall > 0 else float("nan")
             extra = {"cmd_latency_median_ms": float(np.median(lat)) if len(lat) else float("nan"),
                      "cmd_latency_p99_ms": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
-                     "sim_speed": speed, "realtime": float(bool(args.realtime))}
+                     "sim_speed": speed, "realtime": float(bool(args.realtime)), "k_end": float(sim.k),
+                     "k_start": float(m.k0)}
             sum_pub[r].put(MissionSummary(
                 stamp_ns=time.time_ns(), robot_id=r, reached=metrics.reached, collisions=metrics.collisions,
                 steps=metrics.steps, metrics=metrics_dict(metrics, extra), events=m.events[-4000:],

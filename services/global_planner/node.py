@@ -271,6 +271,9 @@ def main(args: argparse.Namespace) -> int:
     )
     from services.common.session import Service
 
+    import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
+    import sim.runner  # noqa: F401
+
     with Service(SERVICE, args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         work: queue.Queue = queue.Queue()

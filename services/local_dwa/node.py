@@ -159,7 +159,8 @@ class DWACore:
         with self._lock:
             self.cycles += 1
             out = None
-            if self.ctrl is not None:
+            if self.ctrl is not None and self.path is not None:  # no plan yet: idle, and the
+                # controller's own clock does not run (missions replay exactly in lockstep)
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
@@ -174,7 +175,7 @@ class DWACore:
             twist = Twist(stamp_ns=odom.stamp_ns, robot_id=self.robot, v=v, w=w, step=odom.step)
             self.publish_cmd(twist)
             if out is None:
-                state, reason, sub = ("idle", "no_map", -1)
+                state, reason, sub = ("idle", "no_map" if self.ctrl is None else "", -1)
             else:
                 state, reason, sub = nav_state(out.state), str(out.reason or ""), int(out.subtarget_index)
                 if out.state == "blocked" and not reason:
@@ -273,6 +274,8 @@ def main(args: argparse.Namespace) -> int:
         subscribe_latest,
     )
     from services.common.session import Service
+
+    import services.local_dwa  # noqa: F401 - heavy imports before the health token says "ready"
 
     robot = args.robot
     if not valid_robot_id(robot):

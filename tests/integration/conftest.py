@@ -205,3 +205,92 @@ def client(router: str) -> Iterator[object]:
         yield s
     finally:
         s.close()
+
+
+class Stack:
+    """The test's view of a running stack: start services, wait for them, drive missions.
+
+    Uses the project's own messages (only the plain-client test avoids them, in a subprocess).
+    """
+
+    def __init__(self, lau: Launcher, endpoint: str, session: object) -> None:
+        from messages.keys import Keys
+        from services.common.health import HealthMonitor
+        from services.common.rejections import Rejections
+
+        self.lau = lau
+        self.endpoint = endpoint
+        self.session = session
+        self.keys = Keys()
+        self.health = HealthMonitor(session, self.keys)
+        self.rej = Rejections("test")
+        self.statuses: list = []
+        self.summaries: list = []
+        self.odoms: dict[str, object] = {}
+        self._subs: list = []
+        self._watched: set[str] = set()
+
+    def start(self, name: str, *args: str) -> Proc:
+        return self.lau.start(name, *args, "--connect", self.endpoint)
+
+    def wait_ready(self, *services: str, timeout: float = 40.0) -> None:
+        if not self.health.wait_for(services, timeout=timeout):
+            missing = sorted(set(services) - self.health.alive())
+            raise AssertionError(f"services not ready within {timeout} s: {missing}\n{self.lau.dump()}")
+
+    def watch(self, robot: str = "agv1") -> None:
+        """Record status, summary and latest odometry of ``robot``."""
+        from messages.motion import Odometry
+        from messages.navigation import MissionSummary, NavStatus
+        from services.common.pubsub import subscribe
+
+        if robot in self._watched:
+            return
+        self._watched.add(robot)
+        s, k = self.session, self.keys
+        self._subs.append(subscribe(s, k.status(robot), NavStatus, self.statuses.append, self.rej))
+        self._subs.append(subscribe(s, k.summary(robot), MissionSummary, self.summaries.append, self.rej))
+        self._subs.append(subscribe(s, k.odom(robot), Odometry,
+                                    lambda m: self.odoms.__setitem__(m.robot_id, m), self.rej))
+        time.sleep(0.2)
+
+    def goal(self, x: float, y: float, robot: str = "agv1") -> str:
+        import uuid
+
+        from messages.navigation import Goal
+        from services.common.pubsub import declare_publisher
+
+        self.watch(robot)
+        mission = uuid.uuid4().hex[:12]
+        pub = declare_publisher(self.session, self.keys.goal(robot), Goal)
+        pub.put(Goal(stamp_ns=time.time_ns(), robot_id=robot, x=x, y=y, mission_id=mission))
+        return mission
+
+    def summary(self, mission: str, timeout: float = 90.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for s in list(self.summaries):
+                if s.mission_id == mission:
+                    return s
+            time.sleep(0.05)
+        raise AssertionError(f"no mission summary within {timeout} s; statuses: "
+                             f"{[(s.source, s.state, s.reason) for s in self.statuses[-10:]]}\n{self.lau.dump()}")
+
+    def wait_status(self, pred, timeout: float = 30.0):
+        deadline = time.monotonic() + timeout
+        seen = 0
+        while time.monotonic() < deadline:
+            for st in self.statuses[seen:]:
+                if pred(st):
+                    return st
+            time.sleep(0.02)
+        raise AssertionError(f"no matching status within {timeout} s: "
+                             f"{[(s.source, s.state, s.reason) for s in self.statuses[-10:]]}")
+
+
+@pytest.fixture
+def stack(launcher: Launcher, router: str, client: object) -> Stack:
+    return Stack(launcher, router, client)
+
+
+SIM_ARGS = ("sim", "--random-obstacles", "5", "--seed", "3")
