@@ -1,0 +1,538 @@
+"""Numba kernels of the key-point A*: the visibility scan, the graph build, the search.
+
+Node ids: lattice point ``(X, Y)`` -> ``Y * (W + 1) + X`` ("corners"), cell ``(i, j)`` ->
+``j * W + i`` ("cells", "paper"); ``roles`` is the 2-D role array of ``keypoints.py``.
+
+``scan_visible`` finds the key points visible from a point ``o`` whose line from ``o`` is
+tangent at them (paper Fig. 6: the "extreme" key points, whose line would cut into their own
+obstacle, are excluded). It walks each requested quadrant ring by ring (Chebyshev rings
+around ``o``) and keeps the directions shadowed by blocked cells already passed as a sorted
+set of open intervals of the pseudo-angle ``t = y' / (x' + y')`` (monotone in the angle).
+A candidate whose direction lies strictly inside a shadow is skipped; the others get the exact
+line check of ``_kernels.segment_free``, so the shadow set only prunes and never decides. A
+quadrant ends when the shadows cover it: the cost is the visible area, not the map. Lines
+along the axes through ``o`` are walked separately when they run along a grid line.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ._kernels import EPS, cell_blocked, heap_pop, heap_push, heuristic, point_blocked, segment_free
+
+T_GAP = 1e-12  # [-] shadows closer than this in pseudo-angle count as touching
+IV_CAP = 4096  # shadow intervals per quadrant; beyond it a shadow is dropped (pruning only)
+QSX = np.array([1, -1, -1, 1], dtype=np.int64)
+QSY = np.array([1, 1, -1, -1], dtype=np.int64)
+
+
+@numba.njit(cache=True, inline="always")
+def _pa(x: float, y: float) -> float:
+    return y / (x + y)
+
+
+@numba.njit(cache=True)
+def _iv_insert(lo: np.ndarray, hi: np.ndarray, n: int, a: float, c: float) -> int:
+    """Union the open interval (a, c) into the sorted disjoint set; returns the new size."""
+    i = 0
+    while i < n and hi[i] <= a:
+        i += 1
+    j = i
+    while j < n and lo[j] < c:
+        if lo[j] < a:
+            a = lo[j]
+        if hi[j] > c:
+            c = hi[j]
+        j += 1
+    if j - i == 1:
+        lo[i] = a
+        hi[i] = c
+        return n
+    if j == i:
+        if n >= lo.shape[0]:
+            return n
+        for k in range(n, i, -1):
+            lo[k] = lo[k - 1]
+            hi[k] = hi[k - 1]
+        lo[i] = a
+        hi[i] = c
+        return n + 1
+    lo[i] = a
+    hi[i] = c
+    shift = j - i - 1
+    for k in range(j, n):
+        lo[k - shift] = lo[k]
+        hi[k - shift] = hi[k]
+    return n - shift
+
+
+@numba.njit(cache=True)
+def _iv_inside(lo: np.ndarray, hi: np.ndarray, n: int, t: float) -> bool:
+    """True when t lies strictly inside one interval (binary search)."""
+    a = 0
+    b = n
+    while a < b:
+        m = (a + b) >> 1
+        if lo[m] < t:
+            a = m + 1
+        else:
+            b = m
+    k = a - 1
+    return k >= 0 and t < hi[k]
+
+
+@numba.njit(cache=True)
+def _iv_near_end(lo: np.ndarray, hi: np.ndarray, n: int, t: float, tol: float) -> bool:
+    """True when t (outside every interval) is within tol of an interval end."""
+    a = 0
+    b = n
+    while a < b:
+        m = (a + b) >> 1
+        if lo[m] < t:
+            a = m + 1
+        else:
+            b = m
+    if a - 1 >= 0 and t - hi[a - 1] <= tol:
+        return True
+    return a < n and lo[a] - t <= tol
+
+
+@numba.njit(cache=True)
+def _iv_full(lo: np.ndarray, hi: np.ndarray, n: int) -> bool:
+    if n == 0 or lo[0] > T_GAP or hi[n - 1] < 1.0 - T_GAP:
+        return False
+    for k in range(n - 1):
+        if lo[k + 1] - hi[k] > T_GAP:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _gaps(lo: np.ndarray, hi: np.ndarray, n: int, gl: np.ndarray, gh: np.ndarray) -> int:
+    """The closed gaps between the shadows that meet [0, 1]; returns their number."""
+    m = 0
+    prev = -3.0
+    for k in range(n + 1):
+        nxt = lo[k] if k < n else 3.0
+        if nxt >= 0.0 and prev <= 1.0 and nxt >= prev:
+            gl[m] = max(prev, 0.0)
+            gh[m] = min(nxt, 1.0)
+            m += 1
+        if k < n:
+            prev = hi[k]
+    return m
+
+
+@numba.njit(cache=True)
+def _ring_ranges(g0: float, g1: float, ex: float, ey: float, r: int):
+    """Positions of ring r whose cell or point may lie in pseudo-angles [g0, g1] (padded).
+
+    Top row (a, r), a in [amin, amax]; right column (r, b), b in [bmin, bmax]. A feature of
+    the top row spans x' in [ex + a - 1, ex + a], y' in [ey + r - 1, ey + r]; t = y' / (x' + y')
+    is in the gap when x' lies between y' (1 - g1) / g1 and y' (1 - g0) / g0.
+    """
+    g0 -= 1e-9
+    g1 += 1e-9
+    ylo = ey + r - 1.0
+    yhi = ey + r
+    xlo = ex + r - 1.0
+    xhi = ex + r
+    if g1 >= 1.0 or ylo <= 0.0:
+        amin = 0
+    elif g1 <= 0.0:
+        amin = r + 1
+    else:
+        amin = max(0, int(math.floor(ylo * (1.0 - g1) / g1 - ex)) - 1)
+    if g0 <= 0.0:
+        amax = r
+    else:
+        amax = min(r, int(math.ceil(yhi * (1.0 - g0) / g0 - ex + 1.0)) + 1)
+    if g0 <= 0.0 or xlo <= 0.0:
+        bmin = 0
+    elif g0 >= 1.0:
+        bmin = r
+    else:
+        bmin = max(0, int(math.floor(xlo * g0 / (1.0 - g0) - ey)) - 1)
+    if g1 >= 1.0:
+        bmax = r - 1
+    else:
+        bmax = min(r - 1, int(math.ceil(xhi * g1 / (1.0 - g1) - ey + 1.0)) + 1)
+    if amax < amin:
+        amax = amin - 1  # empty top row: the combined index runs over the column only
+    return amin, amax, bmin, bmax
+
+
+@numba.njit(cache=True, inline="always")
+def _taut_at(role: int, dx: float, dy: float) -> bool:
+    """The line of direction (dx, dy) through a key point does not cut into one of its obstacles."""
+    p = dx * dy
+    if p == 0.0:
+        return True
+    for k in range(4):
+        if role & (1 << k):
+            if QSX[k] * QSY[k] * p < 0.0:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def taut_quadrants(role: int) -> int:
+    """Quadrant mask of the directions leaving a key point tangentially (both neighbours of each role)."""
+    m = 0
+    for k in range(4):
+        if role & (1 << k):
+            m |= 1 << ((k + 1) & 3)
+            m |= 1 << ((k + 3) & 3)
+    return m
+
+
+@numba.njit(cache=True)
+def _axis_walks(b, roles, ox, oy, out, nout, stamp, sv):
+    """Lattice key points straight along the axes through o when o sits on a grid line."""
+    h = b.shape[0]
+    w = b.shape[1]
+    reach = 0
+    for d in range(4):
+        if d < 2:  # +-x along y = Y
+            Y = math.floor(oy + 0.5)
+            if abs(oy - Y) >= EPS:
+                continue
+            s = 1 if d == 0 else -1
+            X = math.floor(ox + EPS) + 1 if s > 0 else math.ceil(ox - EPS) - 1
+            prev = ox
+            steps = 0
+            while 0 <= X <= w:
+                m = 0.5 * (prev + X)
+                ci = int(math.floor(m))
+                if cell_blocked(b, ci, int(Y) - 1) and cell_blocked(b, ci, int(Y)):
+                    break
+                if point_blocked(b, float(X), float(Y)):
+                    break
+                steps += 1
+                node = int(Y) * (w + 1) + int(X)
+                if 0 <= Y <= h and roles[int(Y), int(X)] != 0 and stamp[node] != sv:
+                    stamp[node] = sv
+                    out[nout] = node
+                    nout += 1
+                prev = X
+                X += s
+        else:  # +-y along x = X
+            X = math.floor(ox + 0.5)
+            if abs(ox - X) >= EPS:
+                continue
+            s = 1 if d == 2 else -1
+            Y = math.floor(oy + EPS) + 1 if s > 0 else math.ceil(oy - EPS) - 1
+            prev = oy
+            steps = 0
+            while 0 <= Y <= h:
+                m = 0.5 * (prev + Y)
+                cj = int(math.floor(m))
+                if cell_blocked(b, int(X) - 1, cj) and cell_blocked(b, int(X), cj):
+                    break
+                if point_blocked(b, float(X), float(Y)):
+                    break
+                steps += 1
+                node = int(Y) * (w + 1) + int(X)
+                if 0 <= X <= w and roles[int(Y), int(X)] != 0 and stamp[node] != sv:
+                    stamp[node] = sv
+                    out[nout] = node
+                    nout += 1
+                prev = Y
+                Y += s
+        if steps > reach:
+            reach = steps
+    return nout, reach
+
+
+@numba.njit(cache=True)
+def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi):
+    """Append to ``out`` the key points visible from ``o`` and tangent there; see the module doc.
+
+    ``lattice``: key points are lattice points (corners) or cell centres. ``qmask``: bit k
+    scans quadrant ``(QSX[k], QSY[k])``. Returns (new count, Chebyshev reach in cells).
+    """
+    h = b.shape[0]
+    w = b.shape[1]
+    reach = 0
+    rmax = max(w, h) + 3
+    gl = np.empty(lo.shape[0] + 1, dtype=np.float64)
+    gh = np.empty(lo.shape[0] + 1, dtype=np.float64)
+    for q in range(4):
+        if not (qmask >> q) & 1:
+            continue
+        sx = QSX[q]
+        sy = QSY[q]
+        if sx > 0:
+            ci = math.ceil(ox)
+            ex = ci - ox
+        else:
+            ci = math.floor(ox)
+            ex = ox - ci
+        if sy > 0:
+            cj = math.ceil(oy)
+            ey = cj - oy
+        else:
+            cj = math.floor(oy)
+            ey = oy - cj
+        if ex < EPS:
+            ex = 0.0
+        if ey < EPS:
+            ey = 0.0
+        if lattice:
+            lag = 0 if (ex == 0.0 and ey == 0.0) else 1
+        else:
+            lag = 1 if max(ex, ey) <= 0.5 else 2
+        n = 0
+        r = 0
+        while r <= rmax:
+            # (A) shadows of the blocked cells of ring r - lag that are not in shadow yet
+            rc = r - lag
+            if rc >= 0:
+                m = _gaps(lo, hi, n, gl, gh)
+                for gi in range(m):
+                    amin, amax, bmin, bmax = _ring_ranges(gl[gi], gh[gi], ex, ey, rc)
+                    for k in range(amin, amax + 1 + (bmax - bmin + 1 if bmax >= bmin else 0)):
+                        if k <= amax:
+                            a = k
+                            bb = rc
+                        else:
+                            a = rc
+                            bb = bmin + k - amax - 1
+                        x1 = ex + a
+                        y1 = ey + bb
+                        if x1 <= 0.0 or y1 <= 0.0:
+                            continue
+                        i = ci + a - 1 if sx > 0 else ci - a
+                        j = cj + bb - 1 if sy > 0 else cj - bb
+                        if not cell_blocked(b, i, j):
+                            continue
+                        x0 = x1 - 1.0
+                        y0 = y1 - 1.0
+                        tlo = _pa(x1, y0) if y0 >= 0.0 else -1.0
+                        thi = _pa(x0, y1) if x0 >= 0.0 else 2.0
+                        n = _iv_insert(lo, hi, n, tlo, thi)
+            rc_done = r - lag
+            # (B) candidates of ring r in the gaps between the shadows
+            m = _gaps(lo, hi, n, gl, gh)
+            for gi in range(m):
+                amin, amax, bmin, bmax = _ring_ranges(gl[gi], gh[gi], ex, ey, r)
+                for k in range(amin, amax + 1 + (bmax - bmin + 1 if bmax >= bmin else 0)):
+                    if k <= amax:
+                        a = k
+                        bb = r
+                    else:
+                        a = r
+                        bb = bmin + k - amax - 1
+                    if lattice:
+                        xp = ex + a
+                        yp = ey + bb
+                        if xp == 0.0 or yp == 0.0:
+                            continue  # on an axis: the walks handle it
+                        X = ci + a if sx > 0 else ci - a
+                        Y = cj + bb if sy > 0 else cj - bb
+                        if X < 0 or Y < 0 or X > w or Y > h:
+                            continue
+                        role = roles[Y, X]
+                        if role == 0:
+                            continue
+                        node = Y * (w + 1) + X
+                        px = float(X)
+                        py = float(Y)
+                    else:
+                        xp = ex + a - 0.5
+                        yp = ey + bb - 0.5
+                        if xp < 0.0 or yp < 0.0 or xp + yp <= 0.0:
+                            continue
+                        i = ci + a - 1 if sx > 0 else ci - a
+                        j = cj + bb - 1 if sy > 0 else cj - bb
+                        if i < 0 or j < 0 or i >= w or j >= h:
+                            continue
+                        role = roles[j, i]
+                        if role == 0:
+                            continue
+                        node = j * w + i
+                        px = i + 0.5
+                        py = j + 0.5
+                    if stamp[node] == sv:
+                        continue
+                    tp = _pa(xp, yp)
+                    if _iv_inside(lo, hi, n, tp):
+                        continue
+                    stamp[node] = sv
+                    if not _taut_at(role, px - ox, py - oy):
+                        continue
+                    if n >= lo.shape[0] - 1 or _iv_near_end(lo, hi, n, tp, 1e-9):
+                        ok = segment_free(b, ox, oy, px, py)  # grazes a shadow edge: exact check
+                    elif rc_done < 0:
+                        ok = segment_free(b, ox, oy, px, py)
+                    else:
+                        # up to Chebyshev (ex + rc, ey + rc) the shadows are exact and clear;
+                        # only the rest of the segment needs the cell walk
+                        t0 = 1.0
+                        if xp > 0.0:
+                            t0 = min(t0, (ex + rc_done) / xp)
+                        if yp > 0.0:
+                            t0 = min(t0, (ey + rc_done) / yp)
+                        if t0 >= 1.0:
+                            ok = True
+                        else:
+                            ok = segment_free(b, ox + t0 * (px - ox), oy + t0 * (py - oy), px, py)
+                    if ok:
+                        out[nout] = node
+                        nout += 1
+            if _iv_full(lo, hi, n):
+                break
+            r += 1
+        if r > reach:
+            reach = r
+    if lattice:
+        nout, walk = _axis_walks(b, roles, ox, oy, out, nout, stamp, sv)
+        if walk > reach:
+            reach = walk
+    return nout, reach
+
+
+@numba.njit(cache=True)
+def node_pos(node, w, lattice):
+    if lattice:
+        return float(node % (w + 1)), float(node // (w + 1))
+    return node % w + 0.5, node // w + 0.5
+
+
+@numba.njit(cache=True)
+def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, ptr, cnt, reach):
+    """Scan from every node in ``nodes`` (tangent directions only) and append its edge list.
+
+    Lists go to the end of the pool (``ptr``/``cnt`` per node); when the pool is full the
+    arrays are grown. Returns (pool_nb, pool_len, pool_n, last stamp value used).
+    """
+    w = b.shape[1]
+    rflat = roles.ravel()
+    out = np.empty(rflat.shape[0], dtype=np.int64)
+    lo = np.empty(IV_CAP, dtype=np.float64)
+    hi = np.empty(IV_CAP, dtype=np.float64)
+    sv = sv0
+    for u in nodes:
+        role = rflat[u]
+        if role == 0:
+            cnt[u] = 0
+            reach[u] = -1
+            continue
+        sv += 1
+        ox, oy = node_pos(u, w, lattice)
+        stamp[u] = sv
+        m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi)
+        if pool_n + m > pool_nb.shape[0]:
+            cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
+            nb2 = np.empty(cap, dtype=np.int32)
+            ln2 = np.empty(cap, dtype=np.float64)
+            nb2[:pool_n] = pool_nb[:pool_n]
+            ln2[:pool_n] = pool_len[:pool_n]
+            pool_nb = nb2
+            pool_len = ln2
+        ptr[u] = pool_n
+        cnt[u] = m
+        reach[u] = rr
+        for k in range(m):
+            v = out[k]
+            vx, vy = node_pos(v, w, lattice)
+            pool_nb[pool_n] = v
+            pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
+            pool_n += 1
+    return pool_nb, pool_len, pool_n, sv
+
+
+@numba.njit(cache=True)
+def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
+           direct, direct_via, gx, gy, hkind, g, parent, via, seen, closed, gstamp, gcost, gvia, sv, hk, hv,
+           path):
+    """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
+
+    Virtual start: its successors are ``s_ids`` at ``s_cost``; ``g_ids`` reach the goal at
+    ``g_cost``; ``direct`` (inf if none) is the start-goal cost. Returns (status, expanded,
+    path length in ``path`` ids, goal-side via flag, start-side via flag of the first node):
+    status 1 found, 0 no path, -1 heap full (caller grows it and retries).
+    """
+    size = 0
+    expanded = 0
+    best = direct
+    best_par = -1
+    best_via = direct_via
+    for k in range(g_ids.shape[0]):
+        v = g_ids[k]
+        gstamp[v] = sv
+        gcost[v] = g_cost[k]
+        gvia[v] = g_via[k]
+    for k in range(s_ids.shape[0]):
+        v = s_ids[k]
+        if seen[v] != sv or s_cost[k] < g[v]:
+            seen[v] = sv
+            g[v] = s_cost[k]
+            parent[v] = -1
+            via[v] = s_via[k]
+            vx, vy = node_pos(v, w, lattice)
+            if size >= hk.shape[0]:
+                return -1, expanded, 0, 0, 0
+            size = heap_push(hk, hv, size, g[v] + heuristic(hkind, gx - vx, gy - vy), v)
+    goal = -2
+    if best < np.inf:
+        size = heap_push(hk, hv, size, best, goal)
+    while size > 0:
+        f = hk[0]
+        u = hv[0]
+        size = heap_pop(hk, hv, size)
+        if u == goal:
+            if f > best:
+                continue
+            # reconstruct: goal <- best_par <- ... <- start
+            n = 0
+            x = best_par
+            sv_first = 0
+            while x >= 0:
+                path[n] = x
+                n += 1
+                sv_first = via[x]
+                x = parent[x]
+            return 1, expanded, n, best_via, sv_first
+        if closed[u] == sv:
+            continue
+        closed[u] = sv
+        expanded += 1
+        gu = g[u]
+        if gstamp[u] == sv:
+            c = gu + gcost[u]
+            if c < best:
+                best = c
+                best_par = u
+                best_via = gvia[u]
+                if size >= hk.shape[0]:
+                    return -1, expanded, 0, 0, 0
+                size = heap_push(hk, hv, size, c, goal)
+        p0 = ptr[u]
+        for e in range(p0, p0 + cnt[u]):
+            v = pool_nb[e]
+            if rflat[v] == 0 or closed[v] == sv:
+                continue
+            ng = gu + pool_len[e]
+            if seen[v] != sv or ng < g[v]:
+                seen[v] = sv
+                g[v] = ng
+                parent[v] = u
+                vx, vy = node_pos(v, w, lattice)
+                if size >= hk.shape[0]:
+                    return -1, expanded, 0, 0, 0
+                size = heap_push(hk, hv, size, ng + heuristic(hkind, gx - vx, gy - vy), v)
+    if best < np.inf:  # only the direct connection was left in the heap
+        n = 0
+        x = best_par
+        sv_first = 0
+        while x >= 0:
+            path[n] = x
+            n += 1
+            sv_first = via[x]
+            x = parent[x]
+        return 1, expanded, n, best_via, sv_first
+    return 0, expanded, 0, 0, 0

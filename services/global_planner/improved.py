@@ -1,0 +1,310 @@
+"""The paper's improved A* (section 2): global key points, line-of-sight child nodes, A* over them.
+
+Reading of the paper (details and figures in ``docs/improved-astar.md``):
+
+* **Key points (2.1, Fig. 4)** sit at the corners of the inflated obstacles. Three readings
+  (``keypoints.py``): ``"corners"`` puts them on the convex obstacle corners themselves
+  (lattice points with exactly one blocked cell around them); ``"cells"`` on the free cell
+  diagonally across each convex corner (Fig. 4(b) restricted to true corners: its centre keeps
+  about 0.7 cell from the corner); ``"paper"`` is the literal Fig. 4(c, d), which drops every
+  cell orthogonally adjacent to an obstacle and so leaves none in one- or two-cell passages.
+* **Child nodes (2.2, Fig. 6)** of a node are the key points it reaches by a straight line
+  that enters no obstacle; the paper's Bresenham check is replaced by the exact conservative
+  check of ``los.py``. "Excluding the key nodes at extreme positions" is read as: drop a key
+  point when the line from the current node to it would cut into that key point's own
+  obstacle (the red arrows of Fig. 6 point past the obstacle's silhouette, the blue ones to
+  its tangent corners). A shortest path can only bend around an obstacle corner it touches
+  tangentially, so this prunes without losing the optimum; symmetrically a node only looks
+  in the directions tangent to its own obstacle. The edges are the "taut" (bitangent) edges
+  of a sparse visibility graph, computed once per map by a ring-by-ring shadow scan
+  (``_keypoint_kernels.scan_visible``) whose cost is the visible area, not the number of
+  key points squared.
+* **Search (2.3, Fig. 7)**: A* with F = G + H, G the Euclidean length (eq. 2), H Manhattan
+  by default (eq. 3), or Euclidean / octile. Start and goal are connected at query time by
+  the same scan. The result is start, turning points, goal.
+
+Completeness and optimality: in ``"corners"`` mode the graph is the tangent visibility graph
+of the free space of the conservative rule, which contains the Euclidean shortest path
+(a taut polyline bending only at convex corners); with ``heuristic="euclidean"`` (admissible
+and consistent) A* returns it exactly. Manhattan and octile over-estimate a straight line,
+so they trade a few per cent of length for fewer expansions, as in the paper. In ``"cells"``
+mode the graph contains the shortest path among curves that keep an L-infinity clearance of
+half a cell from every blocked cell (their bends are exactly the key cells), and every pair
+of 4-connected free cells is joined by such a curve through their centres; the start and
+goal cells' centres are added when the query points are elsewhere in the cell. So both
+default modes find a path whenever one exists. ``"paper"`` mode is incomplete on purpose.
+
+Map updates (``update``): only key points within one cell of a changed cell change; a node's
+edges can only change if a changed cell lies within the Chebyshev reach its last scan
+needed (beyond it every direction was already shadowed), so exactly those nodes are scanned
+again; the others keep their edges. ``nodes`` whose key point disappeared are skipped by
+the search.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _keypoint_kernels as _kk
+from ._kernels import HEURISTICS, segment_free
+from .errors import NoPath
+from .keypoints import MODES, keypoint_coords, keypoint_roles, update_roles
+
+__all__ = ["KeyPointGraph"]
+
+_REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
+
+
+def _as_grid(blocked: np.ndarray) -> np.ndarray:
+    b = np.asarray(blocked)
+    if b.ndim != 2 or b.shape[0] < 1 or b.shape[1] < 1:
+        raise ValueError(f"blocked must be a non-empty 2-D array, got shape {b.shape}")
+    return np.ascontiguousarray(b, dtype=bool).copy()
+
+
+class KeyPointGraph:
+    """Key points and their tangent visibility edges over one inflated grid; A* queries on it.
+
+    ``blocked[j, i]`` is the inflated (configuration-space) grid; coordinates are continuous
+    cell units (cell ``(i, j)`` spans ``[i, i+1) x [j, j+1)``). ``mode`` in ``MODES``.
+    """
+
+    def __init__(self, blocked: np.ndarray, mode: str = "cells") -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown key-point mode {mode!r}; expected one of {', '.join(MODES)}")
+        self.mode = mode
+        self._lattice = mode == "corners"
+        self._b = _as_grid(blocked)
+        self._roles = keypoint_roles(self._b, mode)
+        n = self._roles.size
+        self._ptr = np.zeros(n, dtype=np.int64)
+        self._cnt = np.zeros(n, dtype=np.int64)
+        self._reach = np.full(n, -1, dtype=np.int64)
+        self._stamp = np.zeros(n, dtype=np.int32)
+        self._sv = 0
+        nodes = np.flatnonzero(self._roles.ravel())
+        self._pool_nb = np.empty(max(1024, 16 * len(nodes)), dtype=np.int32)
+        self._pool_len = np.empty(self._pool_nb.shape[0], dtype=np.float64)
+        self._pool_n = 0
+        self._scan(nodes)
+        # per-query state, reused (stamps avoid clearing)
+        self._g = np.zeros(n, dtype=np.float64)
+        self._parent = np.zeros(n, dtype=np.int64)
+        self._via = np.zeros(n, dtype=np.int8)
+        self._seen = np.zeros(n, dtype=np.int32)
+        self._closed = np.zeros(n, dtype=np.int32)
+        self._gstamp = np.zeros(n, dtype=np.int32)
+        self._gcost = np.zeros(n, dtype=np.float64)
+        self._gvia = np.zeros(n, dtype=np.int8)
+        self._qsv = 0
+        self._hk = np.empty(max(4096, self._pool_n // 8), dtype=np.float64)
+        self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
+        self._out = np.empty(n, dtype=np.int64)
+        self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
+        self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
+
+    # -- public state ------------------------------------------------------------------------
+    @property
+    def keypoints(self) -> np.ndarray:
+        """(M, 2) float positions [cells] of the current key points."""
+        return keypoint_coords(self._roles, self.mode)
+
+    @property
+    def blocked(self) -> np.ndarray:
+        """The grid the graph currently describes (read-only view)."""
+        v = self._b.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def n_edges(self) -> int:
+        """Directed tangent edges currently stored (each undirected edge twice)."""
+        live = self._roles.ravel() != 0
+        return int(self._cnt[live].sum())
+
+    # -- preprocessing -----------------------------------------------------------------------
+    def _scan(self, nodes: np.ndarray) -> None:
+        nodes = np.ascontiguousarray(nodes, dtype=np.int64)
+        self._pool_nb, self._pool_len, self._pool_n, self._sv = _kk.scan_nodes(
+            self._b, self._roles, self._lattice, nodes, self._stamp, self._sv,
+            self._pool_nb, self._pool_len, self._pool_n, self._ptr, self._cnt, self._reach,
+        )
+
+    def _compact(self) -> None:
+        live = np.flatnonzero((self._roles.ravel() != 0) & (self._cnt > 0))
+        cnt = self._cnt[live]
+        total = int(cnt.sum())
+        starts = self._ptr[live]
+        idx = np.repeat(starts - np.concatenate(([0], np.cumsum(cnt)[:-1])), cnt) + np.arange(total)
+        nb = self._pool_nb[idx]
+        ln = self._pool_len[idx]
+        cap = max(1024, 2 * total)
+        self._pool_nb = np.empty(cap, dtype=np.int32)
+        self._pool_len = np.empty(cap, dtype=np.float64)
+        self._pool_nb[:total] = nb
+        self._pool_len[:total] = ln
+        self._ptr[:] = 0
+        self._cnt[:] = 0
+        self._ptr[live] = np.concatenate(([0], np.cumsum(cnt)[:-1]))
+        self._cnt[live] = cnt
+        self._pool_n = total
+
+    # -- queries -----------------------------------------------------------------------------
+    def _point(self, name: str, p: tuple[float, float]) -> tuple[float, float]:
+        a = np.asarray(p, dtype=float).reshape(-1)
+        if a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be two finite numbers (x, y) in cell units, got {p!r}")
+        h, w = self._b.shape
+        x, y = float(a[0]), float(a[1])
+        if not (0 <= x < w and 0 <= y < h):
+            raise ValueError(f"{name} ({x:g}, {y:g}) lies outside the {w} x {h} grid")
+        if self._b[int(y), int(x)]:
+            raise ValueError(f"{name} ({x:g}, {y:g}) lies in a blocked cell")
+        return x, y
+
+    def _visible(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """Key points visible from (x, y) in every direction, and their distances."""
+        self._sv += 1
+        m, _ = _kk.scan_visible(self._b, self._roles, self._lattice, x, y, 15, self._out, 0,
+                                self._stamp, self._sv, self._lo, self._hi)
+        ids = self._out[:m].copy()
+        xy = self._node_xy(ids)
+        return ids, np.hypot(xy[:, 0] - x, xy[:, 1] - y)
+
+    def _node_xy(self, ids: np.ndarray) -> np.ndarray:
+        w = self._b.shape[1]
+        if self._lattice:
+            return np.stack([ids % (w + 1), ids // (w + 1)], axis=-1).astype(float)
+        return np.stack([ids % w + 0.5, ids // w + 0.5], axis=-1)
+
+    def _side(self, p: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None]:
+        """Key points joined to a query point: ids, costs, via-centre flags; the centre used."""
+        ids, cost = self._visible(*p)
+        centre = None
+        via = np.zeros(len(ids), dtype=np.int8)
+        if not self._lattice:
+            c = (math.floor(p[0]) + 0.5, math.floor(p[1]) + 0.5)
+            if c != p:
+                centre = c
+                ids2, cost2 = self._visible(*c)
+                d = math.hypot(c[0] - p[0], c[1] - p[1])
+                ids = np.concatenate([ids, ids2])
+                cost = np.concatenate([cost, cost2 + d])
+                via = np.concatenate([via, np.ones(len(ids2), dtype=np.int8)])
+                order = np.lexsort((cost, ids))
+                ids, cost, via = ids[order], cost[order], via[order]
+                first = np.ones(len(ids), dtype=bool)
+                first[1:] = ids[1:] != ids[:-1]
+                ids, cost, via = ids[first], cost[first], via[first]
+        return np.ascontiguousarray(ids), np.ascontiguousarray(cost), np.ascontiguousarray(via), centre
+
+    def search(self, start: tuple[float, float], goal: tuple[float, float],
+               heuristic: str = "manhattan") -> tuple[np.ndarray, int]:
+        """Shortest key-point path from ``start`` to ``goal`` (x, y) [cells].
+
+        Returns ``(points, expanded)``: (N, 2) float start, turning points, goal; nodes
+        expanded. Raises ``NoPath`` when the goal cannot be reached.
+        """
+        if heuristic not in HEURISTICS:
+            raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {', '.join(HEURISTICS)}")
+        s = self._point("start", start)
+        g = self._point("goal", goal)
+        b = self._b
+        if segment_free(b, s[0], s[1], g[0], g[1]):  # includes start == goal
+            return np.array([s, g], dtype=float), 0
+        s_ids, s_cost, s_via, sc = self._side(s)
+        g_ids, g_cost, g_via, gc = self._side(g)
+        # direct connections through the start / goal cell centres (cells and paper modes)
+        direct, direct_pts = np.inf, None
+        for a in ([s] + ([sc] if sc else [])):
+            for c in ([g] + ([gc] if gc else [])):
+                if (a, c) != (s, g) and segment_free(b, a[0], a[1], c[0], c[1]):
+                    pts = [s] + ([a] if a != s else []) + ([c] if c != g else []) + [g]
+                    d = float(np.sum(np.hypot(*np.diff(np.array(pts), axis=0).T)))
+                    if d < direct:
+                        direct, direct_pts = d, pts
+        hkind = HEURISTICS[heuristic]
+        while True:
+            self._qsv += 1
+            status, expanded, n, gvia, svia = _kk.search(
+                self._roles.ravel(), b.shape[1], self._lattice, self._ptr, self._cnt,
+                self._pool_nb, self._pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
+                direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
+                self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
+                self._out,
+            )
+            if status != -1:
+                break
+            self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
+            self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
+        if status == 0:
+            raise NoPath(
+                f"no path from ({s[0]:g}, {s[1]:g}) to ({g[0]:g}, {g[1]:g}) through the "
+                f"{self.mode} key points ({expanded} nodes expanded)"
+            )
+        if n == 0:
+            pts = np.array(direct_pts, dtype=float)
+        else:
+            mid = self._node_xy(self._out[:n][::-1].copy())
+            parts = [np.array([s])]
+            if svia:
+                parts.append(np.array([sc]))
+            parts.append(mid)
+            if gvia:
+                parts.append(np.array([gc]))
+            parts.append(np.array([g]))
+            pts = np.vstack(parts)
+        pts = _drop_collinear(pts)
+        pts[0], pts[-1] = s, g
+        return pts, int(expanded)
+
+    # -- map updates -------------------------------------------------------------------------
+    def update(self, changed_ij: np.ndarray, blocked: np.ndarray) -> None:
+        """Take the new inflated grid and the (K, 2) int cells ``(i, j)`` whose state changed.
+
+        Key points are recomputed around the changed cells; nodes whose visibility may have
+        changed (a changed cell within their scan reach) are scanned again; nothing else.
+        """
+        nb = _as_grid(blocked)
+        if nb.shape != self._b.shape:
+            raise ValueError(f"blocked has shape {nb.shape}, the graph was built on {self._b.shape}")
+        ch = np.asarray(changed_ij, dtype=np.int64).reshape(-1, 2)
+        h, w = nb.shape
+        if ch.size and (ch.min() < 0 or np.any(ch[:, 0] >= w) or np.any(ch[:, 1] >= h)):
+            raise ValueError(f"changed cells must lie in the {w} x {h} grid")
+        self._b = nb
+        if ch.size == 0:
+            return
+        touched = update_roles(self._roles, nb, self.mode, ch)
+        keys = np.flatnonzero(self._roles.ravel())
+        xy = self._node_xy(keys)
+        reach = self._reach[keys]
+        hit = reach < 0
+        for i, j in ch:
+            dx = np.maximum(np.maximum(i - xy[:, 0], xy[:, 0] - (i + 1)), 0.0)
+            dy = np.maximum(np.maximum(j - xy[:, 1], xy[:, 1] - (j + 1)), 0.0)
+            hit |= np.maximum(dx, dy) <= reach + _REACH_PAD
+        nodes = np.union1d(keys[hit], touched)
+        self._scan(nodes)
+        if self._pool_n > 4 * max(self.n_edges, 1) + (1 << 20):
+            self._compact()
+
+
+def _drop_collinear(pts: np.ndarray) -> np.ndarray:
+    """Remove repeated points and interior points where the heading does not change."""
+    keep = [0]
+    for k in range(1, len(pts)):
+        if np.hypot(*(pts[k] - pts[keep[-1]])) > 1e-12:
+            keep.append(k)
+    p = pts[keep]
+    if len(p) <= 2:
+        return p
+    out = [p[0]]
+    for k in range(1, len(p) - 1):
+        a, c = p[k] - out[-1], p[k + 1] - p[k]
+        if abs(a[0] * c[1] - a[1] * c[0]) > 1e-9 * (np.hypot(*a) * np.hypot(*c)) or a @ c < 0:
+            out.append(p[k])
+    out.append(p[-1])
+    return np.array(out)
