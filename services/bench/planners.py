@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 DEFAULT_PLANNERS = (
-    "astar:manhattan", "astar:octile", "improved-cells", "improved-corners", "theta:euclidean", "pyastar2d",
-    "pathfinding",
+    "astar:manhattan", "astar:octile", "improved-cells", "improved-corners", "improved-cells:manhattan", "theta",
+    "pyastar2d", "pathfinding",
 )
 PEERS = ("pyastar2d", "pathfinding")
 REPO = Path(__file__).resolve().parents[2]
@@ -217,11 +217,8 @@ class PathfindingRunner(Runner):
 def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[list[Runner], list[str]]:
     """Parse ``--planners``; peers that are not installed are skipped with a note."""
     import importlib.util
-    import inspect
 
-    from services.global_planner.planner import GlobalPlanner
-
-    default_h = inspect.signature(GlobalPlanner).parameters["heuristic"].default
+    from services.global_planner.planner import DEFAULT_HEURISTIC
     runners: list[Runner] = []
     notes: list[str] = []
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
@@ -237,7 +234,7 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
             raise SystemExit(f"agv-nav bench planners: unknown planner {item!r}")
         if algo == "improved" and not mode:
             mode = "cells"
-        h = heur or heuristic or default_h
+        h = heur or heuristic or DEFAULT_HEURISTIC[algo]
         runners.append(OursRunner(f"{algo}{'-' + mode if mode else ''}:{h}", algo, mode or "cells", h))
     return runners, notes
 

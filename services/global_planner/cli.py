@@ -35,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plan every query of a Moving AI .scen file (cell centres) instead of --start/--goal")
     parser.add_argument("--limit", type=int, metavar="N", help="only the first N queries of --scen")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default="improved", help="default: %(default)s")
-    parser.add_argument("--heuristic", choices=HEURISTICS, default="manhattan",
-                        help="default: %(default)s (the paper's eq. 3)")
+    parser.add_argument("--heuristic", choices=HEURISTICS, default=None,
+                        help="default: manhattan for astar (the paper's eq. 3), euclidean for improved and theta")
     parser.add_argument("--keypoints", choices=KEYPOINTS, default="cells",
                         help="key-point mode of the improved A* (default: %(default)s)")
     parser.add_argument("--radius", type=float, default=0.0, metavar="R",
@@ -83,7 +83,7 @@ def main(args: argparse.Namespace) -> int:
         return _fail(args, "bad_request", str(exc), 2)
     except PlanningError as exc:
         return _fail(args, exc.code, str(exc), 2)
-    label = f"{args.algorithm} (heuristic {args.heuristic}"
+    label = f"{args.algorithm} (heuristic {planner.heuristic}"
     label += f", keypoints {args.keypoints})" if args.algorithm == "improved" else ")"
 
     if scen is None:

@@ -25,10 +25,16 @@ from .astar import HEURISTICS, astar_free, compress_path, path_length, warm_up
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
 from .grid import Grid, inflation_kernel
 
-__all__ = ["ALGORITHMS", "KEYPOINT_MODES", "GlobalPlanner", "PlanResult", "count_turning_points"]
+__all__ = [
+    "ALGORITHMS", "DEFAULT_HEURISTIC", "KEYPOINT_MODES", "GlobalPlanner", "PlanResult", "count_turning_points",
+]
 
 ALGORITHMS = ("improved", "astar", "theta")
 KEYPOINT_MODES = ("cells", "corners", "paper")
+# heuristic=None picks these: the paper's Manhattan (eq. 3) for the traditional A* it compares
+# against; Euclidean for the any-angle searches, where it is admissible and consistent, so their
+# paths never exceed the octile optimum (Manhattan would: up to 7 % on random512-10-0)
+DEFAULT_HEURISTIC = {"improved": "euclidean", "astar": "manhattan", "theta": "euclidean"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,7 +98,7 @@ class GlobalPlanner:
     ``algorithm``: ``"improved"`` (paper 2.1-2.3, key-point A*), ``"astar"`` (paper 1.2) or
     ``"theta"`` (Theta*, any-angle baseline). ``heuristic``: ``"manhattan"`` (the paper's
     eq. 3; inadmissible with diagonal or any-angle moves, so paths may be slightly longer),
-    ``"euclidean"`` or ``"octile"``. ``keypoints`` (improved only): ``"cells"`` (key points
+    ``"euclidean"``, ``"octile"``, or ``None``: ``DEFAULT_HEURISTIC[algorithm]``. ``keypoints`` (improved only): ``"cells"`` (key points
     at cell centres next to inflated obstacle corners), ``"corners"`` (at the corners
     themselves: exact any-angle shortest paths) or ``"paper"`` (the literal Fig. 4 rule,
     incomplete in narrow passages). ``robot_radius`` [m]: inflation radius (circumscribed).
@@ -102,7 +108,7 @@ class GlobalPlanner:
         self,
         grid: Grid,
         algorithm: str = "improved",
-        heuristic: str = "manhattan",
+        heuristic: str | None = None,
         keypoints: str = "cells",
         robot_radius: float = 0.0,
     ) -> None:
@@ -110,6 +116,8 @@ class GlobalPlanner:
             raise BadRequest(f"grid must be a Grid, got {type(grid).__name__}")
         if algorithm not in ALGORITHMS:
             raise BadRequest(f"unknown algorithm {algorithm!r}; expected one of {', '.join(ALGORITHMS)}")
+        if heuristic is None:
+            heuristic = DEFAULT_HEURISTIC[algorithm]
         if heuristic not in HEURISTICS:
             raise BadRequest(f"unknown heuristic {heuristic!r}; expected one of {', '.join(HEURISTICS)}")
         if keypoints not in KEYPOINT_MODES:

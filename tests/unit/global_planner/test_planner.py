@@ -14,7 +14,7 @@ from services.global_planner import (
     inflate,
     load_map,
 )
-from services.global_planner.planner import count_turning_points
+from services.global_planner.planner import DEFAULT_HEURISTIC, count_turning_points
 
 SQ2 = math.sqrt(2.0)
 
@@ -145,18 +145,67 @@ def test_count_turning_points():
     assert count_turning_points([[0, 0], [0, 0]]) == 0
 
 
-def test_improved_and_theta_through_the_facade():
+def test_default_heuristic_depends_on_the_algorithm():
+    g = _corridor()
+    assert GlobalPlanner(g, algorithm="astar").heuristic == "manhattan"  # the paper's eq. 3
+    assert GlobalPlanner(g, algorithm="astar", heuristic="octile").heuristic == "octile"
+    assert DEFAULT_HEURISTIC == {"improved": "euclidean", "astar": "manhattan", "theta": "euclidean"}
+
+
+def test_improved_through_the_facade():
     pytest.importorskip("services.global_planner.improved")
-    pytest.importorskip("services.global_planner.theta")
+    from services.global_planner.los import path_free
+
     grid = load_map("paper25")
-    octile = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
-    for kw in ({"algorithm": "improved", "keypoints": "cells"}, {"algorithm": "improved", "keypoints": "corners"},
-               {"algorithm": "theta"}):
-        p = GlobalPlanner(grid, heuristic="euclidean", **kw)
+    ref = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
+    trad = GlobalPlanner(grid, algorithm="astar").plan((1.5, 1.5), (23.5, 23.5))
+    for mode in ("cells", "corners"):
+        p = GlobalPlanner(grid, keypoints=mode)
+        assert p.algorithm == "improved" and p.heuristic == "euclidean" and p.preprocessing_ms >= 0
         res = p.plan((1.5, 1.5), (23.5, 23.5))
         assert tuple(res.waypoints[0]) == (1.5, 1.5) and tuple(res.waypoints[-1]) == (23.5, 23.5)
-        assert res.length <= octile.length + 1e-9
-        assert res.turning_points < octile.turning_points
-        from services.global_planner.los import path_free
-
+        assert res.length <= ref.length + 1e-9
+        assert res.turning_points < trad.turning_points
+        assert res.turning_points == len(res.waypoints) - 2
         assert path_free(grid.blocked, res.waypoints / grid.resolution)
+    # the exact Euclidean optimum (centre to centre, touching a corner allowed) on paper25
+    corners = GlobalPlanner(grid, keypoints="corners").plan((1.5, 1.5), (23.5, 23.5))
+    assert corners.length == pytest.approx(33.66, abs=0.01)
+
+
+def test_improved_with_radius_and_updates_uses_the_new_map():
+    pytest.importorskip("services.global_planner.improved")
+    from services.global_planner.los import path_free
+
+    b = np.zeros((30, 40), bool)
+    b[5:25, 18:22] = True  # a block in the middle, 0.5 m cells
+    grid = Grid(b, resolution=0.5, origin_x=10.0, origin_y=-3.0)
+    p = GlobalPlanner(grid, robot_radius=0.6)
+    start, goal = (11.0, 4.5), (29.0, 4.5)
+    first = p.plan(start, goal)
+    assert path_free(p.inflated.blocked, (first.waypoints - (10.0, -3.0)) / 0.5)
+    # close both ends of the block: wall from the bottom to the top, except a gap at the top
+    wall = np.array([[20, j] for j in range(0, 5)] + [[20, j] for j in range(25, 28)])
+    changed = p.update(blocked=wall)
+    assert len(changed) > len(wall)  # inflation grows the change
+    detour = p.plan(start, goal)
+    assert detour.length > first.length
+    assert path_free(p.inflated.blocked, (detour.waypoints - (10.0, -3.0)) / 0.5)
+    p.update(blocked=[[20, 28], [20, 29]])  # now fully closed
+    with pytest.raises(NoPath):
+        p.plan(start, goal)
+    p.update(freed=np.vstack([wall, [[20, 28], [20, 29]]]))
+    assert p.plan(start, goal).length == pytest.approx(first.length)
+
+
+def test_theta_through_the_facade():
+    pytest.importorskip("services.global_planner.theta")
+    from services.global_planner.los import path_free
+
+    grid = load_map("paper25")
+    ref = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
+    res = GlobalPlanner(grid, algorithm="theta").plan((1.5, 1.5), (23.5, 23.5))
+    assert res.algorithm == "theta"
+    assert tuple(res.waypoints[0]) == (1.5, 1.5) and tuple(res.waypoints[-1]) == (23.5, 23.5)
+    assert res.length <= ref.length + 1e-9 and res.turning_points < ref.turning_points
+    assert path_free(grid.blocked, res.waypoints / grid.resolution)
