@@ -3,8 +3,8 @@
 Plan once with the chosen global planner, hand the key-point path to the DWA, then loop at
 the fixed step ``dt``: odometry and a range scan from the simulator, one DWA cycle, one
 simulator step. When the controller asks for a new plan (it is blocked or makes no
-progress) the cells it sensed go to ``planner.update`` and the planner replans from the
-current pose; when no path exists the controller is told so and the mission fails with
+progress) the cells it sensed since the last replan go to ``planner.update`` and the planner
+replans from the current pose; when no path exists the controller is told so and the mission fails with
 that reason. Nothing here imports zenoh or rerun: the Zenoh nodes wrap the same libraries.
 """
 
@@ -112,6 +112,7 @@ def run_mission(
 
     status, reason, t_goal = "timeout", f"no arrival within {max_time:g} s", None
     replans, replan_ms = 0, 0.0
+    pending: list[np.ndarray] = []  # sensed cells not yet given to the planner
     k_max = int(math.ceil(max_time / sp.dt - 1e-9))
     tr.add(sim.t, sim.state(ROBOT), sim.clearance(ROBOT))
     while sim.k < k_max:
@@ -124,14 +125,21 @@ def run_mission(
             status, reason = out.state, out.reason
             t_goal = sim.t if out.state == "reached" else None
             break
+        # the controller reports each sensed cell once, in whatever cycle it first sees it:
+        # keep them all for the planner, which takes them at the next replan
+        cells = np.asarray(out.obstacle_cells, dtype=np.int64).reshape(-1, 2)
+        inside = (
+            (cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
+        )
+        cells = cells[inside]  # the map edge is a wall the planner knows already
+        if len(cells):
+            pending.append(cells)
         if out.replan:
             replans += 1
-            cells = np.asarray(getattr(out, "obstacle_cells", np.zeros((0, 2))), dtype=np.int64).reshape(
-                -1, 2
-            )
             try:
-                if len(cells):
-                    gp.update(blocked=cells)
+                if pending:
+                    gp.update(blocked=np.unique(np.concatenate(pending), axis=0))
+                    pending.clear()
                 res, prefix = _plan_from(gp, (odom.x, odom.y), goal)
                 replan_ms += res.planning_time_ms
                 wp = np.asarray(res.waypoints, dtype=float)

@@ -4,8 +4,9 @@ Cells are traversed exactly with the grid DDA of Amanatides and Woo (1987): a be
 the next cell boundary it crosses (the nearer of the next vertical and horizontal one) and
 stops when it enters a blocked cell or leaves the map. ``cast_grid_numpy`` does this for all
 beams at once with numpy; ``cast_grid`` (used) is the same loop compiled with numba, 40x to
-100x faster (0.008 vs 0.32 ms for 360 beams on paper25, 0.04 vs 4.4 ms on a 0.05 m grid). Discs (random obstacles, other robots) are intersected in closed form. The
-ranges are exact up to floating point; the hit points are what the DWA sees.
+100x faster (0.008 vs 0.32 ms for 360 beams on paper25, 0.04 vs 4.4 ms on a 0.05 m grid).
+Discs (random obstacles, other robots) are intersected in closed form. The ranges are exact
+up to floating point; the hit points are what the DWA sees.
 """
 
 from __future__ import annotations
@@ -22,13 +23,17 @@ from sim.world import World
 __all__ = ["Scan", "RangeSensor", "cast_grid", "cast_grid_numpy", "cast_discs"]
 
 
+HIT_DEPTH = 1e-6  # [cells] hit points lie this far inside the surface they hit
+
+
 class Scan(NamedTuple):
     """One sweep. ``ranges[k]`` along world angle ``angles[k]``; misses read ``max_range``."""
 
     ranges: np.ndarray  # (B,) [m]
     angles: np.ndarray  # (B,) [rad] world frame
     hit: np.ndarray  # (B,) bool: the beam hit something within max_range
-    points_xy: np.ndarray  # (K, 2) [m] world coordinates of the hits (K = hit.sum())
+    points_xy: np.ndarray  # (K, 2) [m] world coordinates of the hits (K = hit.sum()), just inside
+    # the surface hit: on the map edge that is just outside the map
 
 
 def cast_grid_numpy(
@@ -195,5 +200,8 @@ class RangeSensor:
         if p.range_noise > 0 and rng is not None:
             r = np.where(hit, np.maximum(r + rng.normal(0.0, p.range_noise, r.shape), 0.0), r)
         r = np.where(hit, r, p.max_range)
-        pts = np.stack([x + r[hit] * np.cos(ang[hit]), y + r[hit] * np.sin(ang[hit])], axis=1)
+        # a hit lies on the obstacle's surface, often exactly on a cell edge: place the point
+        # HIT_DEPTH inside, so that floor() maps it to the obstacle's cell, not the free one
+        rh = r[hit] + HIT_DEPTH * world.grid.resolution
+        pts = np.stack([x + rh * np.cos(ang[hit]), y + rh * np.sin(ang[hit])], axis=1)
         return Scan(r, ang, hit, pts)

@@ -18,7 +18,7 @@ def test_ranges_to_walls_of_a_handmade_room_at_half_metre_cells():
     # -x: map edge at x = 1.0; -y: edge at y = -2.0; +x: wall at 6.0; +y: edge at 4.0
     np.testing.assert_allclose(s.ranges, [1.0, 2.5, 4.0, 3.5], atol=1e-9)
     assert s.hit.all()
-    np.testing.assert_allclose(s.points_xy, [[1.0, 0.5], [2.0, -2.0], [6.0, 0.5], [2.0, 4.0]], atol=1e-9)
+    np.testing.assert_allclose(s.points_xy, [[1.0, 0.5], [2.0, -2.0], [6.0, 0.5], [2.0, 4.0]], atol=1e-6)
 
 
 def test_oblique_beam_hits_the_cell_corner_region_exactly():
@@ -67,3 +67,15 @@ def test_compiled_and_numpy_ray_casts_agree_on_a_random_world():
         a = cast_grid(b, 0.2, (0.0, 0.0), x, y, ang, 3.0)
         c = cast_grid_numpy(b, 0.2, (0.0, 0.0), x, y, ang, 3.0)
         np.testing.assert_allclose(a, c)
+
+
+def test_hit_points_fall_in_the_cell_that_was_hit():
+    b = np.zeros((10, 10), bool)
+    b[5, 2] = True  # the beam going west hits this cell's east face x = 3 exactly
+    grid = Grid(b)
+    s = RangeSensor(SensorParams(beams=4, max_range=20.0)).scan(World(grid), 6.5, 5.5, 0.0)
+    cells = grid.world_to_cells(s.points_xy)
+    # west: the blocked cell (2, 5), not the free (3, 5); south and east: the map edge, outside
+    assert [2, 5] in cells.tolist() and [3, 5] not in cells.tolist()
+    assert [6, -1] in cells.tolist() and [10, 5] in cells.tolist()
+    np.testing.assert_allclose(s.ranges, [3.5, 5.5, 3.5, 4.5])
