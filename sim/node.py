@@ -405,6 +405,8 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
         publish(sim.k)
         while svc.running:
             handle_events()
+            if args.once and done and not active():
+                break  # the summary went out at this step: the recording ends with it
             act = active()
             lock = not args.realtime and bool(act)
             cmds: dict[str, tuple[float, float]] = {}
@@ -448,8 +450,6 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                 if c.k == sim.k:
                     event(c.robot, f"collision with {c.other} at ({c.x:.2f}, {c.y:.2f})", "ERROR")
             publish(sim.k)
-            if args.once and done and not active():
-                break
         health.undeclare()
     return 0
 

@@ -106,6 +106,9 @@ class Recorder:
         self.robot_radius = float(robot_radius)
         self.trajectory_every = max(1, int(trajectory_every))
         self._rec = rr.RecordingStream("agv-nav-sim", recording_id=recording_id)
+        if not self._rec.is_enabled():
+            raise RuntimeError("Rerun logging is disabled in this environment (RERUN=off?): "
+                               f"cannot record to {path or 'a viewer'}")
         bp = blueprint(self.robots)
         if spawn:
             self._rec.spawn(default_blueprint=bp)

@@ -30,7 +30,7 @@ def _env() -> dict[str, str]:
     env["PYTHONUNBUFFERED"] = "1"
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env.pop("ZENOH_CONFIG", None)
-    env["RERUN"] = "off" if "RERUN" not in env else env["RERUN"]
+    env.pop("RERUN", None)  # RERUN=off would silently disable the recordings under test
     return env
 
 

@@ -1,0 +1,118 @@
+"""The DWA service's logic (DWACore) on an in-memory bus."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from messages.map import OccupancyGrid
+from messages.motion import Odometry, Scan
+from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from services.global_planner.grid import Grid
+from services.local_dwa.node import DWACore, nav_state, scan_points
+
+
+class Bus:
+    def __init__(self) -> None:
+        self.cmds: list = []
+        self.statuses: list[NavStatus] = []
+        self.debug: list = []
+        self.updates: list = []
+        self.requests: list[PlanRequest] = []
+
+
+@pytest.fixture
+def core():
+    bus = Bus()
+    t = [0.0]
+    c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                bus.requests.append, debug_every=2, plan_wait=0.5, clock=lambda: t[0])
+    c.bus, c.t = bus, t  # type: ignore[attr-defined]
+    return c
+
+
+def _open_grid() -> OccupancyGrid:
+    b = np.zeros((20, 20), dtype=bool)
+    b[0, :] = b[-1, :] = b[:, 0] = b[:, -1] = True
+    return OccupancyGrid.from_grid(Grid(b, 0.5), stamp_ns=1)
+
+
+def _odom(k: int, x: float = 1.5, y: float = 1.5, v: float = 0.0) -> Odometry:
+    return Odometry(stamp_ns=k * 100_000_000, robot_id="r1", x=x, y=y, theta=0.0, v=v, w=0.0, step=k)
+
+
+def _path(seq: int = 1) -> Path:
+    return Path(stamp_ns=seq, robot_id="r1", algorithm="improved", waypoints=[(1.5, 1.5), (8.0, 1.5)], length=6.5,
+                turning_points=0, planning_time_ms=0.1, seq=seq, mission_id="m")
+
+
+def test_scan_points_places_only_hits_in_the_world() -> None:
+    s = Scan(stamp_ns=0, robot_id="r1", angle_min=0.0, angle_increment=math.pi / 2, range_max=5.0,
+             ranges=[1.0, 5.0, 2.0, 5.0], x=1.0, y=2.0, theta=math.pi / 2)
+    pts = scan_points(s)
+    assert pts == pytest.approx(np.array([[1.0, 3.0], [1.0, 0.0]]))
+
+
+def test_nav_state_maps_blocked_to_recovering() -> None:
+    assert nav_state("blocked") == "recovering" and nav_state("following") == "following"
+
+
+def test_zero_velocity_and_step_echo_without_map_or_path(core) -> None:
+    tw = core.step(_odom(7), None)
+    assert (tw.v, tw.w, tw.step, tw.stamp_ns) == (0.0, 0.0, 7, 700_000_000)
+    assert core.bus.statuses[-1].state == "idle" and core.bus.statuses[-1].reason == "no_map"
+    core.on_map(_open_grid())
+    tw = core.step(_odom(8), None)
+    assert (tw.v, tw.w) == (0.0, 0.0)  # a map but no plan: still idle, still zero
+
+
+def test_follows_a_plan_and_echoes_every_step(core) -> None:
+    core.on_map(_open_grid())
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5, mission_id="m"))
+    assert core.holding()
+    core.on_plan(_path())
+    assert not core.holding()
+    v = 0.0
+    for k in range(1, 30):
+        tw = core.step(_odom(k, v=v), None)
+        assert tw.step == k
+        v = tw.v
+    assert v > 0.0  # it accelerates along the path
+    assert core.bus.statuses[-1].state == "following" and core.bus.statuses[-1].mission_id == "m"
+    assert core.bus.debug and core.bus.debug[-1].n_candidates > 0  # throttled debug, with rollouts
+
+
+def test_the_same_plan_twice_is_applied_once(core) -> None:
+    core.on_map(_open_grid())
+    core.on_plan(_path())
+    first = core.path
+    core.on_plan(_path())
+    assert core.path is first
+
+
+def test_hold_runs_out(core) -> None:
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5))
+    assert core.holding()
+    core.t[0] = 0.6
+    assert not core.holding()
+
+
+def test_planner_failure_stops_and_reports_failed(core) -> None:
+    core.on_map(_open_grid())
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5))
+    core.on_plan(_path())
+    core.step(_odom(1), None)
+    core.on_planner_status(NavStatus(stamp_ns=2, robot_id="r1", state="failed", reason="no_path", source="planner"))
+    tw = core.step(_odom(2), None)
+    assert (tw.v, tw.w) == (0.0, 0.0)
+    assert (core.bus.statuses[-1].state, core.bus.statuses[-1].reason) == ("failed", "no_path")
+
+
+def test_failed_replan_reply_fails_the_mission(core) -> None:
+    core.on_map(_open_grid())
+    core.on_plan(_path())
+    core.on_reply(PlanReply(ok=False, code="no_path", reason="no way"))
+    core.step(_odom(1), None)
+    assert core.bus.statuses[-1].state == "failed"
