@@ -250,6 +250,7 @@ class Stats:
     turning: list[int] = field(default_factory=list)
     expanded: list[int] = field(default_factory=list)
     update_ms: float = math.nan
+    lengths: list[float] = field(default_factory=list)  # per query, NaN when it failed
     error: str = ""
 
     def summary(self) -> dict[str, Any]:
@@ -271,6 +272,7 @@ class Stats:
             "turning_points_mean": mean(self.turning),
             "expanded_mean": mean(self.expanded),
             "update_ms": self.update_ms,
+            "lengths": self.lengths,
             "error": self.error,
         }
 
@@ -302,9 +304,11 @@ def run_case(case: MapCase, runners: list[Runner], bar: Any, path_free: Any) -> 
                 pts, expanded = None, None
             bar.advance(note=f"{case.name} {r.label}")
             if pts is None:
+                st.lengths.append(math.nan)
                 continue
             st.ok += 1
             length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+            st.lengths.append(length)
             if opt > 0:
                 st.ratios.append(length / opt)
             if path_free is not None:
@@ -321,20 +325,31 @@ def run_case(case: MapCase, runners: list[Runner], bar: Any, path_free: Any) -> 
     return out
 
 
-def _ratios(res: dict[str, dict[str, Any]]) -> dict[str, float]:
-    """Same-run ratios: improved median / pyastar2d and / traditional A*; turning points."""
-    out: dict[str, float] = {}
-    trad = next((k for k in res if k.startswith("astar:manhattan")), None)
+EXACT = "improved-corners:euclidean"  # the exact any-angle (Euclidean) shortest path
+TRADITIONAL = "astar:manhattan"  # the paper's traditional A*
+
+
+def _ratios(res: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Same-run ratios per any-angle planner: median time / pyastar2d and / traditional A*,
+    turning points relative to traditional A*, and mean length / the exact Euclidean optimum
+    (``improved-corners:euclidean``) on the same queries."""
+    out: dict[str, dict[str, float]] = {}
+    trad, peer, exact = res.get(TRADITIONAL), res.get("pyastar2d"), res.get(EXACT)
     for k, v in res.items():
-        if not k.startswith("improved"):
+        if not k.startswith(("improved", "theta")):
             continue
-        if "pyastar2d" in res:
-            out[f"{k} / pyastar2d median"] = v["median_ms"] / res["pyastar2d"]["median_ms"]
+        row: dict[str, float] = {}
+        if peer:
+            row["time / pyastar2d"] = v["median_ms"] / peer["median_ms"]
         if trad:
-            out[f"{k} / {trad} median"] = v["median_ms"] / res[trad]["median_ms"]
-            tp = res[trad]["turning_points_mean"]
-            if tp:
-                out[f"{k} turning points vs {trad}"] = v["turning_points_mean"] / tp - 1.0
+            row["time / traditional A*"] = v["median_ms"] / trad["median_ms"]
+            if trad["turning_points_mean"]:
+                row["turning points vs traditional A*"] = v["turning_points_mean"] / trad["turning_points_mean"] - 1.0
+        if exact and k != EXACT:
+            n = min(len(v["lengths"]), len(exact["lengths"]))
+            r = np.array(v["lengths"][:n]) / np.array(exact["lengths"][:n])
+            row["length / exact Euclidean"] = float(np.nanmean(r)) if np.isfinite(r).any() else math.nan
+        out[k] = row
     return out
 
 
@@ -365,11 +380,14 @@ def markdown(report: dict[str, Any]) -> str:
                 f"| {_pct(s['collision_free'])} | {_f(s['turning_points_mean'], '.1f')} "
                 f"| {_f(s['expanded_mean'], '.0f')} | {_f(s['update_ms'], '.2f')} |"
             )
-    lines += ["", "Same-run ratios (median query time; turning points as relative change):", ""]
-    lines += ["| map | ratio | value |", "| --- | --- | ---: |"]
+    cols = ["time / pyastar2d", "time / traditional A*", "turning points vs traditional A*", "length / exact Euclidean"]
+    lines += ["", f"Same-run ratios (median query times; traditional A* = {TRADITIONAL}; exact Euclidean = "
+              f"{EXACT}, per query, mean):", ""]
+    lines += ["| map | planner | " + " | ".join(cols) + " |", "| --- | --- |" + " ---: |" * len(cols)]
     for m in report["maps"]:
-        for k, v in m["ratios"].items():
-            lines.append(f"| {m['map']} | {k} | {_f(v, '+.1%' if 'turning' in k else '.3f')} |")
+        for k, row in m["ratios"].items():
+            cells = [_f(row.get(c, math.nan), "+.1%" if "turning" in c else ".3f") for c in cols]
+            lines.append(f"| {m['map']} | {k} | " + " | ".join(cells) + " |")
     errors = [(m["map"], k, s["error"]) for m in report["maps"] for k, s in m["planners"].items() if s["error"]]
     if errors:
         lines += ["", "Errors:", ""] + [f"- {m} {k}: {e}" for m, k, e in errors]

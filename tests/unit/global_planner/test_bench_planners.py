@@ -56,7 +56,7 @@ def test_run_case_measures_success_ratio_and_turning_points():
     assert res["astar:manhattan"]["length_ratio_mean"] >= 1.0 - 1e-12
     assert octile["collision_free"] == 0.0  # it really calls the check it is given
     ratios = bench._ratios(res)
-    assert ratios == {}  # no improved planner in this run
+    assert ratios == {}  # no improved or theta planner in this run
 
 
 def test_peers_on_a_small_case():
