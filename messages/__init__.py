@@ -9,7 +9,6 @@ from .debug import DWADebug
 from .keys import KEYS, Keys, valid_robot_id
 from .map import MapUpdate, OccupancyGrid
 from .motion import Odometry, Scan, Twist
-from .service import ServiceStats
 from .navigation import (
     ERROR_CODES,
     NAV_STATES,
@@ -22,17 +21,53 @@ from .navigation import (
     PlanReply,
     PlanRequest,
 )
+from .service import ServiceStats
 
 # Every message type, in the order of docs/messages.md.
 MESSAGE_TYPES: tuple[type, ...] = (
-    OccupancyGrid, MapUpdate, Goal, Path, Odometry, Twist, Scan, NavStatus, PlanRequest, PlanReply, DWADebug,
-    MissionSummary, ServiceStats,
+    OccupancyGrid,
+    MapUpdate,
+    Goal,
+    Path,
+    Odometry,
+    Twist,
+    Scan,
+    NavStatus,
+    PlanRequest,
+    PlanReply,
+    DWADebug,
+    MissionSummary,
+    ServiceStats,
 )
 MESSAGE_BY_NAME: dict[str, type] = {t.__name__: t for t in MESSAGE_TYPES}
 
 __all__ = [
-    "OccupancyGrid", "MapUpdate", "Goal", "Path", "Odometry", "Twist", "Scan", "NavStatus",
-    "PlanRequest", "PlanReply", "DWADebug", "MissionSummary", "ServiceStats", "NavState", "ErrorCode", "NAV_STATES", "ERROR_CODES",
-    "MessageError", "encode", "decode", "decode_sample", "encoding_for", "schema_name",
-    "Keys", "KEYS", "valid_robot_id", "MESSAGE_TYPES", "MESSAGE_BY_NAME",
+    "OccupancyGrid",
+    "MapUpdate",
+    "Goal",
+    "Path",
+    "Odometry",
+    "Twist",
+    "Scan",
+    "NavStatus",
+    "PlanRequest",
+    "PlanReply",
+    "DWADebug",
+    "MissionSummary",
+    "ServiceStats",
+    "NavState",
+    "ErrorCode",
+    "NAV_STATES",
+    "ERROR_CODES",
+    "MessageError",
+    "encode",
+    "decode",
+    "decode_sample",
+    "encoding_for",
+    "schema_name",
+    "Keys",
+    "KEYS",
+    "valid_robot_id",
+    "MESSAGE_TYPES",
+    "MESSAGE_BY_NAME",
 ]

@@ -22,11 +22,29 @@ MAX_PAYLOAD = 80 << 20  # [bytes] larger payloads are rejected before parsing
 _ACCEPTED_ENCODINGS = ("application/msgpack", "application/x-msgpack", "zenoh/bytes", "")
 
 # Rejection kinds (the keys of the per-service counters, see docs/messages.md).
-KINDS = ("malformed", "truncated", "wrong_type", "missing_field", "not_finite", "out_of_range",
-         "too_large", "invalid", "wrong_encoding")
+KINDS = (
+    "malformed",
+    "truncated",
+    "wrong_type",
+    "missing_field",
+    "not_finite",
+    "out_of_range",
+    "too_large",
+    "invalid",
+    "wrong_encoding",
+)
 
-__all__ = ["MessageError", "encode", "decode", "decode_sample", "encoding_for", "schema_name",
-           "MSGPACK", "KINDS", "MAX_PAYLOAD"]
+__all__ = [
+    "MessageError",
+    "encode",
+    "decode",
+    "decode_sample",
+    "encoding_for",
+    "schema_name",
+    "MSGPACK",
+    "KINDS",
+    "MAX_PAYLOAD",
+]
 
 
 class MessageError(ValueError):
@@ -145,8 +163,12 @@ def check_encoding(encoding: Any, cls: type, *, key: str = "") -> None:
     if mime not in _ACCEPTED_ENCODINGS:
         raise MessageError("wrong_encoding", f"encoding {text!r} is not {MSGPACK}", schema_name(cls), key)
     if schema and mime != "zenoh/bytes" and schema != schema_name(cls):
-        raise MessageError("wrong_encoding", f"sample carries schema {schema!r}, expected {schema_name(cls)!r}",
-                           schema_name(cls), key)
+        raise MessageError(
+            "wrong_encoding",
+            f"sample carries schema {schema!r}, expected {schema_name(cls)!r}",
+            schema_name(cls),
+            key,
+        )
 
 
 def decode_sample(sample: Any, cls: type[T]) -> T:

@@ -61,7 +61,9 @@ class DWADebug(msgspec.Struct, frozen=True, kw_only=True):
             raise ValueError(f"{len(self.totals)} totals for {self.n_candidates} candidates")
         for term, values in self.candidate_scores.items():
             if len(values) != self.n_candidates:
-                raise ValueError(f"score term {term!r} has {len(values)} values for {self.n_candidates} candidates")
+                raise ValueError(
+                    f"score term {term!r} has {len(values)} values for {self.n_candidates} candidates"
+                )
         if self.chosen_index >= self.n_candidates:
             raise ValueError(f"chosen_index {self.chosen_index} out of {self.n_candidates} candidates")
 
@@ -72,9 +74,18 @@ class DWADebug(msgspec.Struct, frozen=True, kw_only=True):
         return np.frombuffer(self.candidates, dtype="<f4").reshape(self.n_candidates, self.n_points, 2)
 
     @classmethod
-    def from_arrays(cls, *, stamp_ns: int, robot_id: str, candidates: Any, totals: Any,
-                    candidate_scores: dict[str, Any] | None = None, chosen: Any = None,
-                    scores: dict[str, float] | None = None, **fields: Any) -> DWADebug:
+    def from_arrays(
+        cls,
+        *,
+        stamp_ns: int,
+        robot_id: str,
+        candidates: Any,
+        totals: Any,
+        candidate_scores: dict[str, Any] | None = None,
+        chosen: Any = None,
+        scores: dict[str, float] | None = None,
+        **fields: Any,
+    ) -> DWADebug:
         """Build from numpy: ``candidates`` (M, T, 2), ``totals`` (M,), ``candidate_scores`` term -> (M,).
 
         Non-finite scores (inadmissible candidates scored -inf) are sent as -1e15.
@@ -92,8 +103,20 @@ class DWADebug(msgspec.Struct, frozen=True, kw_only=True):
             c = c.reshape(0, 0, 2)
         c = np.ascontiguousarray(c.reshape(c.shape[0], -1, 2))
         c = np.nan_to_num(c, nan=0.0, posinf=FINITE_MAX, neginf=-FINITE_MAX)
-        ch = [] if chosen is None else [tuple(p) for p in np.asarray(chosen, dtype=float).reshape(-1, 2).tolist()]
-        return cls(stamp_ns=stamp_ns, robot_id=robot_id, n_candidates=int(c.shape[0]), n_points=int(c.shape[1]),
-                   candidates=c.tobytes(), totals=clean(totals),
-                   candidate_scores={k: clean(v) for k, v in (candidate_scores or {}).items()}, chosen=ch,
-                   scores={k: clean([v])[0] for k, v in (scores or {}).items()}, **fields)
+        ch = (
+            []
+            if chosen is None
+            else [tuple(p) for p in np.asarray(chosen, dtype=float).reshape(-1, 2).tolist()]
+        )
+        return cls(
+            stamp_ns=stamp_ns,
+            robot_id=robot_id,
+            n_candidates=int(c.shape[0]),
+            n_points=int(c.shape[1]),
+            candidates=c.tobytes(),
+            totals=clean(totals),
+            candidate_scores={k: clean(v) for k, v in (candidate_scores or {}).items()},
+            chosen=ch,
+            scores={k: clean([v])[0] for k, v in (scores or {}).items()},
+            **fields,
+        )

@@ -56,7 +56,9 @@ class Keys:
 
     def _robot(self, robot: str, leaf: str) -> str:
         if robot != "*" and not valid_robot_id(robot):
-            raise ValueError(f"invalid robot id {robot!r}: one key chunk of [A-Za-z0-9_.-], not {RESERVED_ROBOT_IDS}")
+            raise ValueError(
+                f"invalid robot id {robot!r}: one key chunk of [A-Za-z0-9_.-], not {RESERVED_ROBOT_IDS}"
+            )
         return f"{self.prefix}/{robot}/{leaf}"
 
     # -- map -----------------------------------------------------------------------------------
@@ -116,7 +118,7 @@ class Keys:
         head = self.prefix + "/"
         if not key.startswith(head):
             return None
-        rest = key[len(head):].split("/")
+        rest = key[len(head) :].split("/")
         if len(rest) < 2 or rest[0] in RESERVED_ROBOT_IDS:
             return None
         return rest[0]

@@ -70,8 +70,9 @@ class OccupancyGrid(msgspec.Struct, frozen=True, kw_only=True):
         """The project's ``Grid`` model of this map."""
         from services.global_planner.grid import Grid
 
-        return Grid(self.blocked(), float(self.resolution), float(self.origin_x), float(self.origin_y),
-                    name=self.name)
+        return Grid(
+            self.blocked(), float(self.resolution), float(self.origin_x), float(self.origin_y), name=self.name
+        )
 
     @classmethod
     def from_grid(cls, grid: Any, *, stamp_ns: int = 0, **fields: Any) -> OccupancyGrid:
@@ -81,9 +82,16 @@ class OccupancyGrid(msgspec.Struct, frozen=True, kw_only=True):
         blocked = np.asarray(grid.blocked, dtype=bool)
         data = np.where(blocked, np.uint8(OCCUPIED), np.uint8(FREE)).astype(np.uint8).tobytes()
         fields.setdefault("name", str(getattr(grid, "name", "") or "")[:256])
-        return cls(stamp_ns=stamp_ns, resolution=float(grid.resolution), origin_x=float(grid.origin_x),
-                   origin_y=float(grid.origin_y), width=int(blocked.shape[1]), height=int(blocked.shape[0]),
-                   data=data, **fields)
+        return cls(
+            stamp_ns=stamp_ns,
+            resolution=float(grid.resolution),
+            origin_x=float(grid.origin_x),
+            origin_y=float(grid.origin_y),
+            width=int(blocked.shape[1]),
+            height=int(blocked.shape[0]),
+            data=data,
+            **fields,
+        )
 
 
 class MapUpdate(msgspec.Struct, frozen=True, kw_only=True):

@@ -7,7 +7,20 @@ from typing import TYPE_CHECKING, Annotated, Literal
 import msgspec
 from msgspec import Meta
 
-from .types import MAX_COUNTERS, Cells, Count, Counters, Finite, NonNegative, Point2, RobotId, StampNs, Step, Text, Waypoints
+from .types import (
+    MAX_COUNTERS,
+    Cells,
+    Count,
+    Counters,
+    Finite,
+    NonNegative,
+    Point2,
+    RobotId,
+    StampNs,
+    Step,
+    Text,
+    Waypoints,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -15,13 +28,31 @@ if TYPE_CHECKING:
 NavState = Literal["idle", "planning", "following", "recovering", "reached", "failed"]
 NAV_STATES: tuple[str, ...] = ("idle", "planning", "following", "recovering", "reached", "failed")
 # Planner error codes (services/global_planner/errors.py), plus two of the service itself.
-ErrorCode = Literal["start_occupied", "goal_occupied", "out_of_bounds", "no_path", "bad_request",
-                    "no_map", "internal"]
-ERROR_CODES: tuple[str, ...] = ("start_occupied", "goal_occupied", "out_of_bounds", "no_path",
-                                "bad_request", "no_map", "internal")
+ErrorCode = Literal[
+    "start_occupied", "goal_occupied", "out_of_bounds", "no_path", "bad_request", "no_map", "internal"
+]
+ERROR_CODES: tuple[str, ...] = (
+    "start_occupied",
+    "goal_occupied",
+    "out_of_bounds",
+    "no_path",
+    "bad_request",
+    "no_map",
+    "internal",
+)
 
-__all__ = ["Goal", "Path", "NavStatus", "PlanRequest", "PlanReply", "MissionSummary", "NavState", "ErrorCode",
-           "NAV_STATES", "ERROR_CODES"]
+__all__ = [
+    "Goal",
+    "Path",
+    "NavStatus",
+    "PlanRequest",
+    "PlanReply",
+    "MissionSummary",
+    "NavState",
+    "ErrorCode",
+    "NAV_STATES",
+    "ERROR_CODES",
+]
 
 
 class Goal(msgspec.Struct, frozen=True, kw_only=True):
@@ -122,7 +153,9 @@ class MissionSummary(msgspec.Struct, frozen=True, kw_only=True):
     reached: bool
     collisions: Count = 0
     steps: Count = 0
-    metrics: Annotated[dict[Text, Finite], Meta(max_length=MAX_COUNTERS)] = {}  # name -> value (units in name)
+    metrics: Annotated[
+        dict[Text, Finite], Meta(max_length=MAX_COUNTERS)
+    ] = {}  # name -> value (units in name)
     events: Annotated[list[Text], Meta(max_length=4096)] = []
     reason: Text = ""
     mission_id: Text = ""

@@ -18,12 +18,14 @@ def build_schema() -> dict[str, Any]:
 
     from messages import MESSAGE_TYPES
 
-    refs, components = msgspec.json.schema_components(MESSAGE_TYPES, ref_template="#/components/schemas/{name}")
+    refs, components = msgspec.json.schema_components(
+        MESSAGE_TYPES, ref_template="#/components/schemas/{name}"
+    )
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "agv-nav messages",
         "description": "msgpack maps with field names; bytes fields are msgpack bin on the wire. "
-                       "Zenoh encoding: application/msgpack;<MessageName>.",
+        "Zenoh encoding: application/msgpack;<MessageName>.",
         "messages": {t.__name__: ref for t, ref in zip(MESSAGE_TYPES, refs, strict=True)},
         "components": {"schemas": components},
     }
@@ -39,8 +41,10 @@ def main(args: argparse.Namespace) -> int:
     if args.message:
         schemas = doc["components"]["schemas"]
         if args.message not in doc["messages"]:
-            print(f"agv-nav schema: unknown message {args.message!r}; known: {', '.join(doc['messages'])}",
-                  file=sys.stderr)
+            print(
+                f"agv-nav schema: unknown message {args.message!r}; known: {', '.join(doc['messages'])}",
+                file=sys.stderr,
+            )
             return 2
         doc = {"$ref": doc["messages"][args.message]["$ref"], "components": {"schemas": schemas}}
     text = json.dumps(doc, indent=2, sort_keys=False) + "\n"

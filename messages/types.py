@@ -34,16 +34,38 @@ Count = Annotated[int, Meta(ge=0)]
 RobotId = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_.-]{1,64}$", min_length=1, max_length=64)]
 Text = Annotated[str, Meta(max_length=MAX_TEXT)]
 Point2 = tuple[Finite, Finite]  # [m] (x, y); on the wire a 2-element array
-Cell = tuple[Annotated[int, Meta(ge=-MAX_GRID_SIDE, le=MAX_GRID_SIDE)],
-             Annotated[int, Meta(ge=-MAX_GRID_SIDE, le=MAX_GRID_SIDE)]]  # (i, j) = (col, row)
+Cell = tuple[
+    Annotated[int, Meta(ge=-MAX_GRID_SIDE, le=MAX_GRID_SIDE)],
+    Annotated[int, Meta(ge=-MAX_GRID_SIDE, le=MAX_GRID_SIDE)],
+]  # (i, j) = (col, row)
 Side = Annotated[int, Meta(ge=1, le=MAX_GRID_SIDE)]
 Cells = Annotated[list[Cell], Meta(max_length=MAX_UPDATE_CELLS)]
 Waypoints = Annotated[list[Point2], Meta(max_length=MAX_PATH_POINTS)]
 Counters = Annotated[dict[Text, Count], Meta(max_length=MAX_COUNTERS)]
 
 __all__ = [
-    "FINITE_MAX", "MAX_GRID_SIDE", "MAX_GRID_CELLS", "MAX_PATH_POINTS", "MAX_UPDATE_CELLS",
-    "MAX_SCAN_RAYS", "MAX_CANDIDATES", "MAX_ROLLOUT_POINTS", "MAX_TEXT", "MAX_COUNTERS",
-    "Finite", "NonNegative", "Positive", "StampNs", "Step", "Count", "RobotId", "Text",
-    "Point2", "Cell", "Side", "Cells", "Waypoints", "Counters",
+    "FINITE_MAX",
+    "MAX_GRID_SIDE",
+    "MAX_GRID_CELLS",
+    "MAX_PATH_POINTS",
+    "MAX_UPDATE_CELLS",
+    "MAX_SCAN_RAYS",
+    "MAX_CANDIDATES",
+    "MAX_ROLLOUT_POINTS",
+    "MAX_TEXT",
+    "MAX_COUNTERS",
+    "Finite",
+    "NonNegative",
+    "Positive",
+    "StampNs",
+    "Step",
+    "Count",
+    "RobotId",
+    "Text",
+    "Point2",
+    "Cell",
+    "Side",
+    "Cells",
+    "Waypoints",
+    "Counters",
 ]

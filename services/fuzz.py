@@ -27,14 +27,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--count", "-n", type=int, default=200, help="payloads to send (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--robot", default="agv1", help="robot whose keys are targeted (default agv1)")
-    parser.add_argument("--rate", type=float, default=500.0, metavar="HZ",
-                        help="payloads per second, so a running mission keeps its share of the CPU (default 500)")
-    parser.add_argument("--wait", type=float, default=5.0, metavar="SECONDS",
-                        help="how long to wait for services to show up (default 5)")
-    parser.add_argument("--expect", action="append", default=[], metavar="SERVICE",
-                        help="service that must be up (liveliness name), repeatable")
-    parser.add_argument("--settle", type=float, default=1.0, metavar="SECONDS",
-                        help="wait before reading the counters again (default 1)")
+    parser.add_argument(
+        "--rate",
+        type=float,
+        default=500.0,
+        metavar="HZ",
+        help="payloads per second, so a running mission keeps its share of the CPU (default 500)",
+    )
+    parser.add_argument(
+        "--wait",
+        type=float,
+        default=5.0,
+        metavar="SECONDS",
+        help="how long to wait for services to show up (default 5)",
+    )
+    parser.add_argument(
+        "--expect",
+        action="append",
+        default=[],
+        metavar="SERVICE",
+        help="service that must be up (liveliness name), repeatable",
+    )
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="wait before reading the counters again (default 1)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON report instead of text")
     add_zenoh_arguments(parser)
 
@@ -60,7 +80,9 @@ def _plan_query(session: Any, case: Any) -> str:
 
     from messages import MessageError, PlanReply, decode_sample
 
-    replies = list(session.get(case.key, payload=case.payload, encoding=zenoh.Encoding(case.encoding), timeout=3.0))
+    replies = list(
+        session.get(case.key, payload=case.payload, encoding=zenoh.Encoding(case.encoding), timeout=3.0)
+    )
     if not replies:
         return "no_queryable"
     r = replies[0]
@@ -111,8 +133,12 @@ def run(session: Any, keys: Any, args: argparse.Namespace) -> dict[str, Any]:
             if not outcome.startswith("error:"):
                 bad_queries.append({"kind": case.kind, "outcome": outcome, "note": case.note})
         else:
-            session.put(case.key, case.payload, encoding=zenoh.Encoding(case.encoding),
-                        congestion_control=zenoh.CongestionControl.BLOCK)
+            session.put(
+                case.key,
+                case.payload,
+                encoding=zenoh.Encoding(case.encoding),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
         sent_kind[case.kind] += 1
         sent_key[case.key] += 1
         if period:
@@ -132,15 +158,24 @@ def run(session: Any, keys: Any, args: argparse.Namespace) -> dict[str, Any]:
         services[name] = {
             "rejected": {k: v for k, v in sorted(delta.items()) if v},
             "rejected_total": sum(v for v in delta.values() if v > 0),
-            "alive_before": name in alive_before, "alive_after": name in alive_after,
+            "alive_before": name in alive_before,
+            "alive_after": name in alive_after,
             "stats_answered": a is not None,
         }
-    lost = [n for n, s in services.items() if s["alive_before"] and not (s["alive_after"] and s["stats_answered"])]
+    lost = [
+        n for n, s in services.items() if s["alive_before"] and not (s["alive_after"] and s["stats_answered"])
+    ]
     report = {
-        "seed": args.seed, "robot": args.robot, "sent": len(cases), "map_known": info is not None,
-        "sent_by_kind": dict(sorted(sent_kind.items())), "sent_by_key": dict(sorted(sent_key.items())),
-        "plan_queries": dict(sorted(queries.items())), "bad_plan_queries": bad_queries,
-        "services": services, "lost": lost,
+        "seed": args.seed,
+        "robot": args.robot,
+        "sent": len(cases),
+        "map_known": info is not None,
+        "sent_by_kind": dict(sorted(sent_kind.items())),
+        "sent_by_key": dict(sorted(sent_key.items())),
+        "plan_queries": dict(sorted(queries.items())),
+        "bad_plan_queries": bad_queries,
+        "services": services,
+        "lost": lost,
         "survived": bool(alive_before) and not lost and not bad_queries,
     }
     return report
@@ -148,8 +183,10 @@ def run(session: Any, keys: Any, args: argparse.Namespace) -> dict[str, Any]:
 
 def print_report(r: dict[str, Any], out: Any = sys.stdout) -> None:
     w = out.write
-    w(f"agv-nav fuzz: seed {r['seed']}, {r['sent']} payloads aimed at robot {r['robot']}"
-      f"{'' if r['map_known'] else ' (no map found: no goals inside obstacles)'}\n")
+    w(
+        f"agv-nav fuzz: seed {r['seed']}, {r['sent']} payloads aimed at robot {r['robot']}"
+        f"{'' if r['map_known'] else ' (no map found: no goals inside obstacles)'}\n"
+    )
     w("sent by kind:\n")
     for k, v in r["sent_by_kind"].items():
         w(f"  {k:<22} {v:>6}\n")
@@ -157,10 +194,18 @@ def print_report(r: dict[str, Any], out: Any = sys.stdout) -> None:
     for k, v in r["sent_by_key"].items():
         w(f"  {k:<30} {v:>6}\n")
     if r["plan_queries"]:
-        w("plan queries (agv/planner/plan): " + ", ".join(f"{k} {v}" for k, v in r["plan_queries"].items()) + "\n")
+        w(
+            "plan queries (agv/planner/plan): "
+            + ", ".join(f"{k} {v}" for k, v in r["plan_queries"].items())
+            + "\n"
+        )
     w("rejected and survived, per service:\n")
     for name, s in r["services"].items():
-        state = "up" if s["alive_after"] and s["stats_answered"] else ("DOWN" if s["alive_before"] else "not seen")
+        state = (
+            "up"
+            if s["alive_after"] and s["stats_answered"]
+            else ("DOWN" if s["alive_before"] else "not seen")
+        )
         kinds = ", ".join(f"{k} {v}" for k, v in s["rejected"].items())
         w(f"  {name:<16} rejected {s['rejected_total']:>6}  {state:<8} {kinds}\n")
     for q in r["bad_plan_queries"]:

@@ -48,7 +48,9 @@ def cross_references(doc: dict[str, Any], base: Path) -> list[str]:
                 problems.append(f"{name}: network {net!r} is not declared")
         mounts: dict[str, Path] = {}
         for vol in svc.get("volumes") or []:
-            source, target = (vol.split(":")[:2] if isinstance(vol, str) else (vol.get("source"), vol.get("target")))
+            source, target = (
+                vol.split(":")[:2] if isinstance(vol, str) else (vol.get("source"), vol.get("target"))
+            )
             if source.startswith((".", "/")):
                 host = _host_path(source, base)
                 if not host.exists():
@@ -59,7 +61,9 @@ def cross_references(doc: dict[str, Any], base: Path) -> list[str]:
         build = svc.get("build")
         if build is not None:
             context = base / (build if isinstance(build, str) else build.get("context", "."))
-            dockerfile = context / ("Dockerfile" if isinstance(build, str) else build.get("dockerfile", "Dockerfile"))
+            dockerfile = context / (
+                "Dockerfile" if isinstance(build, str) else build.get("dockerfile", "Dockerfile")
+            )
             if not context.is_dir():
                 problems.append(f"{name}: build context {context} does not exist")
             elif not dockerfile.is_file():
@@ -72,8 +76,10 @@ def cross_references(doc: dict[str, Any], base: Path) -> list[str]:
                 problems.append(f"{name}: command {cmd!r} does not start with an agv-nav sub-command")
         for arg in _args(svc.get("command")):  # files named in a command must be mounted and exist
             if arg.startswith("/") and re.search(r"\.(json5|json|yaml|yml|toml)$", arg):
-                host = next((h / Path(arg).relative_to(t) for t, h in mounts.items()
-                             if Path(arg).is_relative_to(t)), None)
+                host = next(
+                    (h / Path(arg).relative_to(t) for t, h in mounts.items() if Path(arg).is_relative_to(t)),
+                    None,
+                )
                 if host is None or not host.is_file():
                     problems.append(f"{name}: {arg} is not a file mounted from the repo")
     return problems
@@ -107,16 +113,26 @@ def check_jsonschema() -> str:
 
 
 def test_compose_file_validates_against_the_compose_spec():
-    r = subprocess.run([check_jsonschema(), "--builtin-schema", "vendor.compose-spec", str(COMPOSE)],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT, env=dict(os.environ, NO_COLOR="1"))
+    r = subprocess.run(
+        [check_jsonschema(), "--builtin-schema", "vendor.compose-spec", str(COMPOSE)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env=dict(os.environ, NO_COLOR="1"),
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
 def test_schema_check_rejects_a_broken_file(tmp_path):
     bad = tmp_path / "docker-compose.yml"
     bad.write_text("services:\n  router:\n    image: eclipse/zenoh:1.10.1\n    ports: '7447:7447'\n")
-    r = subprocess.run([check_jsonschema(), "--builtin-schema", "vendor.compose-spec", str(bad)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [check_jsonschema(), "--builtin-schema", "vendor.compose-spec", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode != 0 and "ports" in r.stdout + r.stderr
 
 
@@ -134,8 +150,13 @@ def test_cross_reference_check_catches_broken_references():
     doc["services"]["planner"]["command"] = ["plannr"]
     doc["services"]["router"]["command"] = ["-c", "/etc/zenoh/missing.json5"]
     problems = "\n".join(cross_references(doc, ROOT))
-    for needle in ["undefined service 'ghost'", "named volume 'elsewhere'", "network 'nowhere'", "'plannr'",
-                   "missing.json5"]:
+    for needle in [
+        "undefined service 'ghost'",
+        "named volume 'elsewhere'",
+        "network 'nowhere'",
+        "'plannr'",
+        "missing.json5",
+    ]:
         assert needle in problems
 
 
@@ -144,7 +165,9 @@ def test_router_runs_the_shipped_access_control_config_and_nodes_use_its_identit
     router = doc["services"]["router"]
     assert re.fullmatch(r"eclipse/zenoh:1\.\d+\.\d+", router["image"])
     assert "/etc/zenoh/router-acl.json5" in _args(router["command"])
-    users = dict(line.split(":", 1) for line in (ROOT / "services/common/config/users.txt").read_text().split())
+    users = dict(
+        line.split(":", 1) for line in (ROOT / "services/common/config/users.txt").read_text().split()
+    )
     for name in ("planner", "dwa", "sim"):
         svc = doc["services"][name]
         assert svc["init"] is True

@@ -23,8 +23,16 @@ USER_ENV = "AGV_NAV_USER"
 PASSWORD_ENV = "AGV_NAV_PASSWORD"
 MODES = ("client", "peer", "router")
 
-__all__ = ["ZenohSettings", "add_zenoh_arguments", "settings_from_args", "build_config",
-           "zenoh_config_from_args", "zenoh_config", "ConfigError", "DEFAULT_ENDPOINT"]
+__all__ = [
+    "ZenohSettings",
+    "add_zenoh_arguments",
+    "settings_from_args",
+    "build_config",
+    "zenoh_config_from_args",
+    "zenoh_config",
+    "ConfigError",
+    "DEFAULT_ENDPOINT",
+]
 
 
 class ConfigError(ValueError):
@@ -60,22 +68,41 @@ class ZenohSettings:
 def add_zenoh_arguments(parser: argparse.ArgumentParser, *, default_mode: str | None = None) -> None:
     """Add ``--mode/--connect/--listen/--config/--prefix`` and the credential flags."""
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=MODES, default=default_mode,
-                   help="zenoh session mode (default: the config file's, else client)")
-    g.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
-                   help=f"endpoint to connect to, repeatable (default {DEFAULT_ENDPOINT} in client mode)")
-    g.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, repeatable")
-    g.add_argument("--config", "-c", metavar="FILE",
-                   help=f"zenoh JSON5 config file (default ${CONFIG_ENV})")
+    g.add_argument(
+        "--mode",
+        choices=MODES,
+        default=default_mode,
+        help="zenoh session mode (default: the config file's, else client)",
+    )
+    g.add_argument(
+        "--connect",
+        "-e",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"endpoint to connect to, repeatable (default {DEFAULT_ENDPOINT} in client mode)",
+    )
+    g.add_argument(
+        "--listen",
+        "-l",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to listen on, repeatable",
+    )
+    g.add_argument("--config", "-c", metavar="FILE", help=f"zenoh JSON5 config file (default ${CONFIG_ENV})")
     g.add_argument("--prefix", metavar="PREFIX", help=f"key-expression prefix (default ${PREFIX_ENV} or agv)")
     g.add_argument("--user", metavar="NAME", help=f"user/password authentication (or ${USER_ENV})")
     g.add_argument("--password", metavar="PASSWORD", help=f"(or ${PASSWORD_ENV})")
     g.add_argument("--tls-root-ca", metavar="PEM", help="CA certificate to trust for tls/ endpoints")
     g.add_argument("--tls-cert", metavar="PEM", help="client certificate (mutual TLS)")
     g.add_argument("--tls-key", metavar="PEM", help="client private key (mutual TLS)")
-    g.add_argument("--connect-timeout", type=float, metavar="SECONDS",
-                   help="give up when no router answers within SECONDS (default: wait forever)")
+    g.add_argument(
+        "--connect-timeout",
+        type=float,
+        metavar="SECONDS",
+        help="give up when no router answers within SECONDS (default: wait forever)",
+    )
 
 
 def settings_from_args(args: argparse.Namespace, env: dict[str, str] | None = None) -> ZenohSettings:
@@ -143,13 +170,20 @@ def build_config(s: ZenohSettings, *, attempt_timeout_ms: int | None = 500) -> A
         if attempt_timeout_ms is not None:
             _insert(conf, "connect/timeout_ms", attempt_timeout_ms, "default")
         _insert(conf, "connect/exit_on_failure", False, "default")
-        _insert(conf, "connect/retry", {"period_init_ms": 100, "period_max_ms": 1000,
-                                        "period_increase_factor": 2}, "default")
+        _insert(
+            conf,
+            "connect/retry",
+            {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2},
+            "default",
+        )
     if s.user is not None:
         _insert(conf, "transport/auth/usrpwd/user", s.user, "--user")
         _insert(conf, "transport/auth/usrpwd/password", s.password, "--password")
-    for path, key in ((s.tls_root_ca, "root_ca_certificate"), (s.tls_cert, "connect_certificate"),
-                      (s.tls_key, "connect_private_key")):
+    for path, key in (
+        (s.tls_root_ca, "root_ca_certificate"),
+        (s.tls_cert, "connect_certificate"),
+        (s.tls_key, "connect_private_key"),
+    ):
         if path is not None:
             if not os.path.isfile(path):
                 raise ConfigError(f"TLS file not found: {path}")

@@ -21,8 +21,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("y", type=float, help="goal y [m]")
     parser.add_argument("--algorithm", default="", help="planner algorithm (default: the planner's)")
     parser.add_argument("--wait", action="store_true", help="follow the status until reached or failed")
-    parser.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
-                        help="with --wait: give up after SECONDS (exit 3)")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --wait: give up after SECONDS (exit 3)",
+    )
     add_zenoh_arguments(parser)
 
 
@@ -34,23 +39,38 @@ def main(args: argparse.Namespace) -> int:
     from .slots import LatestSlot
 
     if not valid_robot_id(args.robot):
-        print(f"agv-nav goal: invalid robot id {args.robot!r} (letters, digits, '_', '.', '-')", file=sys.stderr)
+        print(
+            f"agv-nav goal: invalid robot id {args.robot!r} (letters, digits, '_', '.', '-')", file=sys.stderr
+        )
         return 2
     if not (math.isfinite(args.x) and math.isfinite(args.y)):
         print("agv-nav goal: X and Y must be finite numbers of metres", file=sys.stderr)
         return 2
     with Service("goal", args, health=False) as svc:
         slot: LatestSlot[NavStatus] = LatestSlot()
-        sub = subscribe(svc.session, svc.keys.status(args.robot), NavStatus, slot.put, svc.rejections,
-                        keys=svc.keys) if args.wait else None
+        sub = (
+            subscribe(
+                svc.session, svc.keys.status(args.robot), NavStatus, slot.put, svc.rejections, keys=svc.keys
+            )
+            if args.wait
+            else None
+        )
         pub = declare_publisher(svc.session, svc.keys.goal(args.robot), Goal, RELIABLE)
         mission = f"goal-{os.getpid()}-{time.time_ns()}"
-        goal = Goal(stamp_ns=time.time_ns(), robot_id=args.robot, x=args.x, y=args.y, algorithm=args.algorithm,
-                    mission_id=mission)
+        goal = Goal(
+            stamp_ns=time.time_ns(),
+            robot_id=args.robot,
+            x=args.x,
+            y=args.y,
+            algorithm=args.algorithm,
+            mission_id=mission,
+        )
         # give the router a moment to propagate our declarations before the one-shot put
         time.sleep(0.1)
         pub.put(goal)
-        print(f"goal sent: {args.robot} -> ({args.x:g}, {args.y:g}) on {svc.keys.goal(args.robot)}", flush=True)
+        print(
+            f"goal sent: {args.robot} -> ({args.x:g}, {args.y:g}) on {svc.keys.goal(args.robot)}", flush=True
+        )
         if sub is None:
             return 0
         deadline = None if args.timeout is None else time.monotonic() + args.timeout

@@ -35,7 +35,7 @@ class HealthMonitor:
         self._sub = session.liveliness().declare_subscriber(keys.health("**"), self._on_change, history=True)
 
     def _on_change(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr)[len(self._prefix):]
+        name = str(sample.key_expr)[len(self._prefix) :]
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._alive.add(name)
@@ -51,8 +51,9 @@ class HealthMonitor:
         with self._cond:
             return service in self._alive
 
-    def wait_for(self, services: Iterable[str], timeout: float | None = None,
-                 stop: threading.Event | None = None) -> bool:
+    def wait_for(
+        self, services: Iterable[str], timeout: float | None = None, stop: threading.Event | None = None
+    ) -> bool:
         """Block until every named service is up; False on timeout or when ``stop`` is set."""
         wanted = set(services)
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -78,5 +79,8 @@ class HealthMonitor:
 def alive_services(session: zenoh.Session, keys: Keys, timeout: float = 1.0) -> set[str]:
     """One-shot liveliness query (use on a session without a liveliness subscriber)."""
     prefix = f"{keys.prefix}/health/"
-    return {str(r.ok.key_expr)[len(prefix):] for r in session.liveliness().get(keys.health("**"), timeout=timeout)
-            if r.ok is not None}
+    return {
+        str(r.ok.key_expr)[len(prefix) :]
+        for r in session.liveliness().get(keys.health("**"), timeout=timeout)
+        if r.ok is not None
+    }

@@ -32,9 +32,23 @@ from messages import (
 )
 
 GHOST = "fuzz-ghost"  # a robot id no deployment uses
-KINDS = ("random_bytes", "truncated", "wrong_type", "missing_field", "not_finite", "absurd_size",
-         "wrong_encoding", "robot_mismatch", "bad_resolution", "goal_out_of_bounds", "goal_in_obstacle",
-         "unknown_robot", "start_occupied", "goal_occupied", "out_of_bounds")
+KINDS = (
+    "random_bytes",
+    "truncated",
+    "wrong_type",
+    "missing_field",
+    "not_finite",
+    "absurd_size",
+    "wrong_encoding",
+    "robot_mismatch",
+    "bad_resolution",
+    "goal_out_of_bounds",
+    "goal_in_obstacle",
+    "unknown_robot",
+    "start_occupied",
+    "goal_occupied",
+    "out_of_bounds",
+)
 BIG_KINDS_MAX = 1  # at most this many multi-megabyte payloads per key and run
 
 __all__ = ["Case", "MapInfo", "targets", "make_cases", "base_dict", "KINDS", "GHOST"]
@@ -95,27 +109,57 @@ def targets(keys: Keys, robot: str) -> list[_Target]:
         _Target(keys.cmd_vel(robot), Twist, extra=["robot_mismatch"]),
         _Target(keys.status(robot), NavStatus, extra=["robot_mismatch"]),
         _Target(keys.dwa_debug(robot), DWADebug, extra=["robot_mismatch"]),
-        _Target(keys.planner_plan(), PlanRequest, query=True,
-                extra=["start_occupied", "goal_occupied", "out_of_bounds"]),
+        _Target(
+            keys.planner_plan(),
+            PlanRequest,
+            query=True,
+            extra=["start_occupied", "goal_occupied", "out_of_bounds"],
+        ),
     ]
 
 
 def base_dict(cls: type, robot: str) -> dict[str, Any]:
     """A harmless template of ``cls`` as a plain dict (zero speeds, a tiny map)."""
     base: dict[type, dict[str, Any]] = {
-        OccupancyGrid: {"stamp_ns": 0, "resolution": 1.0, "origin_x": 0.0, "origin_y": 0.0, "width": 2,
-                        "height": 2, "data": bytes(4)},
+        OccupancyGrid: {
+            "stamp_ns": 0,
+            "resolution": 1.0,
+            "origin_x": 0.0,
+            "origin_y": 0.0,
+            "width": 2,
+            "height": 2,
+            "data": bytes(4),
+        },
         MapUpdate: {"stamp_ns": 0, "blocked": [], "freed": [], "source": "fuzz"},
         Goal: {"stamp_ns": 0, "robot_id": robot, "x": 1.5, "y": 1.5},
-        Path: {"stamp_ns": 0, "robot_id": robot, "algorithm": "fuzz", "waypoints": [[0.5, 0.5], [1.5, 0.5]],
-               "length": 1.0, "turning_points": 0, "planning_time_ms": 0.0},
+        Path: {
+            "stamp_ns": 0,
+            "robot_id": robot,
+            "algorithm": "fuzz",
+            "waypoints": [[0.5, 0.5], [1.5, 0.5]],
+            "length": 1.0,
+            "turning_points": 0,
+            "planning_time_ms": 0.0,
+        },
         Odometry: {"stamp_ns": 0, "robot_id": robot, "x": 0.5, "y": 0.5, "theta": 0.0, "v": 0.0, "w": 0.0},
-        Scan: {"stamp_ns": 0, "robot_id": robot, "angle_min": 0.0, "angle_increment": 0.1, "range_max": 5.0,
-               "ranges": [5.0, 5.0]},
+        Scan: {
+            "stamp_ns": 0,
+            "robot_id": robot,
+            "angle_min": 0.0,
+            "angle_increment": 0.1,
+            "range_max": 5.0,
+            "ranges": [5.0, 5.0],
+        },
         Twist: {"stamp_ns": 0, "robot_id": robot, "v": 0.0, "w": 0.0},
         NavStatus: {"stamp_ns": 0, "robot_id": robot, "state": "idle", "reason": ""},
-        DWADebug: {"stamp_ns": 0, "robot_id": robot, "n_candidates": 0, "n_points": 0, "candidates": b"",
-                   "totals": []},
+        DWADebug: {
+            "stamp_ns": 0,
+            "robot_id": robot,
+            "n_candidates": 0,
+            "n_points": 0,
+            "candidates": b"",
+            "totals": [],
+        },
         PlanRequest: {"robot_id": robot, "start": [1.5, 1.5], "goal": [2.5, 1.5]},
     }
     return dict(base[cls])
@@ -156,8 +200,14 @@ def _one(t: _Target, kind: str, robot: str, rng: random.Random, info: MapInfo | 
         payload = full[: rng.randrange(1, len(full))]
     elif kind == "wrong_type":
         name = rng.choice(list(d))
-        wrong = rng.choice([w for w in _WRONG if type(w) is not type(d[name]) and not
-                            (isinstance(d[name], float) and isinstance(w, bool) is False and isinstance(w, int))])
+        wrong = rng.choice(
+            [
+                w
+                for w in _WRONG
+                if type(w) is not type(d[name])
+                and not (isinstance(d[name], float) and isinstance(w, bool) is False and isinstance(w, int))
+            ]
+        )
         payload, note = _ENC.encode(dict(d, **{name: wrong})), f"{name}={wrong!r}"
     elif kind == "missing_field":
         name = rng.choice(_required(t.cls))
@@ -170,7 +220,9 @@ def _one(t: _Target, kind: str, robot: str, rng: random.Random, info: MapInfo | 
             d["v"], name = value, "v"
         elif t.cls is MapUpdate:
             d["blocked"], name = [[0, 0]], "blocked"  # cells are ints: a float there is a wrong type
-            payload = _ENC.encode(d).replace(b"\x91\x92\x00\x00", b"\x91\x92\xcb" + _ENC.encode(value)[1:] + b"\x00")
+            payload = _ENC.encode(d).replace(
+                b"\x91\x92\x00\x00", b"\x91\x92\xcb" + _ENC.encode(value)[1:] + b"\x00"
+            )
             return Case(t.key, kind, payload, enc, t.query, f"cell [{value}, 0]")
         elif _float_fields(d):
             name = rng.choice(_float_fields(d))
@@ -182,8 +234,11 @@ def _one(t: _Target, kind: str, robot: str, rng: random.Random, info: MapInfo | 
         big, note = _absurd(t.cls, d)
         payload = _ENC.encode(big)
     elif kind == "wrong_encoding":
-        payload, enc, note = json.dumps({k: v for k, v in d.items() if not isinstance(v, bytes)}).encode(), \
-            "application/json", "JSON text"
+        payload, enc, note = (
+            json.dumps({k: v for k, v in d.items() if not isinstance(v, bytes)}).encode(),
+            "application/json",
+            "JSON text",
+        )
     elif kind == "robot_mismatch":
         payload, note = _ENC.encode(dict(d, robot_id=GHOST)), f"robot_id {GHOST} on {robot}'s key"
     elif kind == "bad_resolution":
@@ -220,10 +275,16 @@ def _one(t: _Target, kind: str, robot: str, rng: random.Random, info: MapInfo | 
 GENERIC = ("random_bytes", "truncated", "wrong_type", "missing_field", "not_finite", "wrong_encoding")
 
 
-def make_cases(keys: Keys, robot: str, count: int, rng: random.Random, info: MapInfo | None = None) -> list[Case]:
+def make_cases(
+    keys: Keys, robot: str, count: int, rng: random.Random, info: MapInfo | None = None
+) -> list[Case]:
     """``count`` cases spread over every target and kind, big payloads at most once per key."""
-    plan: list[tuple[_Target, str]] = [(t, k) for t in targets(keys, robot) for k in (*GENERIC, *t.extra)
-                                       if not (k in GENERIC and t.key.endswith(GHOST + "/goal"))]
+    plan: list[tuple[_Target, str]] = [
+        (t, k)
+        for t in targets(keys, robot)
+        for k in (*GENERIC, *t.extra)
+        if not (k in GENERIC and t.key.endswith(GHOST + "/goal"))
+    ]
     cases: list[Case] = []
     big: dict[str, int] = {}
     i = 0

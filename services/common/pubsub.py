@@ -32,9 +32,22 @@ from .slots import LatestSlot
 T = TypeVar("T", bound=msgspec.Struct)
 log = logging.getLogger("agv_nav.pubsub")
 
-__all__ = ["QoS", "RELIABLE", "LATEST", "BEST_EFFORT", "TypedPublisher", "declare_publisher", "subscribe",
-           "subscribe_latest", "LatchedPublisher", "declare_latched_publisher", "subscribe_latched",
-           "get_latest", "declare_service", "query"]
+__all__ = [
+    "QoS",
+    "RELIABLE",
+    "LATEST",
+    "BEST_EFFORT",
+    "TypedPublisher",
+    "declare_publisher",
+    "subscribe",
+    "subscribe_latest",
+    "LatchedPublisher",
+    "declare_latched_publisher",
+    "subscribe_latched",
+    "get_latest",
+    "declare_service",
+    "query",
+]
 
 
 @dataclass(frozen=True)
@@ -55,9 +68,13 @@ class TypedPublisher(Generic[T]):
     def __init__(self, session: zenoh.Session, key: str, cls: type[T], qos: QoS = RELIABLE) -> None:
         self.key = key
         self.cls = cls
-        self._pub = session.declare_publisher(key, encoding=encoding_for(cls),
-                                              congestion_control=qos.congestion_control,
-                                              priority=qos.priority, express=qos.express)
+        self._pub = session.declare_publisher(
+            key,
+            encoding=encoding_for(cls),
+            congestion_control=qos.congestion_control,
+            priority=qos.priority,
+            express=qos.express,
+        )
 
     def put(self, msg: T) -> None:
         if not isinstance(msg, self.cls):
@@ -68,12 +85,15 @@ class TypedPublisher(Generic[T]):
         self._pub.undeclare()
 
 
-def declare_publisher(session: zenoh.Session, key: str, cls: type[T], qos: QoS = RELIABLE) -> TypedPublisher[T]:
+def declare_publisher(
+    session: zenoh.Session, key: str, cls: type[T], qos: QoS = RELIABLE
+) -> TypedPublisher[T]:
     return TypedPublisher(session, key, cls, qos)
 
 
-def _checked_callback(cls: type[T], on_msg: Callable[[T], None], rejections: Rejections,
-                      keys: Keys | None) -> Callable[[Any], None]:
+def _checked_callback(
+    cls: type[T], on_msg: Callable[[T], None], rejections: Rejections, keys: Keys | None
+) -> Callable[[Any], None]:
     """Decode, check the robot id of the key against the message's, then call ``on_msg``."""
 
     def callback(sample: Any) -> None:
@@ -84,8 +104,12 @@ def _checked_callback(cls: type[T], on_msg: Callable[[T], None], rejections: Rej
                 robot = keys.robot_of(key)
                 rid = getattr(msg, "robot_id", None)
                 if robot is not None and rid is not None and rid != robot:
-                    raise MessageError("robot_mismatch", f"robot_id {rid!r} does not match the key's {robot!r}",
-                                       cls.__name__, key)
+                    raise MessageError(
+                        "robot_mismatch",
+                        f"robot_id {rid!r} does not match the key's {robot!r}",
+                        cls.__name__,
+                        key,
+                    )
         except MessageError as err:
             rejections.reject_error(err)
             return
@@ -98,8 +122,15 @@ def _checked_callback(cls: type[T], on_msg: Callable[[T], None], rejections: Rej
     return callback
 
 
-def subscribe(session: zenoh.Session, key: str, cls: type[T], on_msg: Callable[[T], None],
-              rejections: Rejections, *, keys: Keys | None = None) -> Any:
+def subscribe(
+    session: zenoh.Session,
+    key: str,
+    cls: type[T],
+    on_msg: Callable[[T], None],
+    rejections: Rejections,
+    *,
+    keys: Keys | None = None,
+) -> Any:
     """Subscribe with a Python callback; ``on_msg`` gets only valid messages.
 
     With ``keys``, a per-robot key whose message names another robot is rejected
@@ -108,8 +139,15 @@ def subscribe(session: zenoh.Session, key: str, cls: type[T], on_msg: Callable[[
     return session.declare_subscriber(key, _checked_callback(cls, on_msg, rejections, keys))
 
 
-def subscribe_latest(session: zenoh.Session, key: str, cls: type[T], rejections: Rejections, *,
-                     keys: Keys | None = None, slot: LatestSlot[T] | None = None) -> tuple[Any, LatestSlot[T]]:
+def subscribe_latest(
+    session: zenoh.Session,
+    key: str,
+    cls: type[T],
+    rejections: Rejections,
+    *,
+    keys: Keys | None = None,
+    slot: LatestSlot[T] | None = None,
+) -> tuple[Any, LatestSlot[T]]:
     """Subscribe keeping only the newest valid message in a ``LatestSlot`` (odometry, commands)."""
     slot = slot if slot is not None else LatestSlot()
     sub = subscribe(session, key, cls, slot.put, rejections, keys=keys)
@@ -125,9 +163,15 @@ class LatchedPublisher(Generic[T]):
         self._lock = threading.Lock()
         self._last: bytes | None = None
         self._pub = zx.declare_advanced_publisher(
-            session, key, encoding=encoding_for(cls), congestion_control=zenoh.CongestionControl.BLOCK,
-            priority=zenoh.Priority.DATA, cache=zx.CacheConfig(max_samples=1), publisher_detection=True,
-            sample_miss_detection=zx.MissDetectionConfig(heartbeat=0.5))
+            session,
+            key,
+            encoding=encoding_for(cls),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            priority=zenoh.Priority.DATA,
+            cache=zx.CacheConfig(max_samples=1),
+            publisher_detection=True,
+            sample_miss_detection=zx.MissDetectionConfig(heartbeat=0.5),
+        )
         self._queryable = session.declare_queryable(Keys.latest(key), self._answer, complete=True)
 
     def _answer(self, query: zenoh.Query) -> None:
@@ -159,20 +203,37 @@ def declare_latched_publisher(session: zenoh.Session, key: str, cls: type[T]) ->
     return LatchedPublisher(session, key, cls)
 
 
-def subscribe_latched(session: zenoh.Session, key: str, cls: type[T], on_msg: Callable[[T], None],
-                      rejections: Rejections, *, keys: Keys | None = None) -> Any:
+def subscribe_latched(
+    session: zenoh.Session,
+    key: str,
+    cls: type[T],
+    on_msg: Callable[[T], None],
+    rejections: Rejections,
+    *,
+    keys: Keys | None = None,
+) -> Any:
     """Subscribe to a latched key: ``on_msg`` also gets the message published before we joined.
 
     Works whichever side starts first (late publishers are detected) and after restarts.
     """
     return zx.declare_advanced_subscriber(
-        session, key, _checked_callback(cls, on_msg, rejections, keys),
+        session,
+        key,
+        _checked_callback(cls, on_msg, rejections, keys),
         history=zx.HistoryConfig(detect_late_publishers=True, max_samples=1),
-        recovery=zx.RecoveryConfig(heartbeat=True), subscriber_detection=True)
+        recovery=zx.RecoveryConfig(heartbeat=True),
+        subscriber_detection=True,
+    )
 
 
-def get_latest(session: zenoh.Session, key: str, cls: type[T], *, timeout: float = 1.0,
-               rejections: Rejections | None = None) -> T | None:
+def get_latest(
+    session: zenoh.Session,
+    key: str,
+    cls: type[T],
+    *,
+    timeout: float = 1.0,
+    rejections: Rejections | None = None,
+) -> T | None:
     """One-shot read of a latched key through its ``<key>/latest`` queryable (None if nobody answers)."""
     for reply in session.get(Keys.latest(key), timeout=timeout):
         if reply.ok is None:
@@ -185,9 +246,14 @@ def get_latest(session: zenoh.Session, key: str, cls: type[T], *, timeout: float
     return None
 
 
-def declare_service(session: zenoh.Session, key: str, req_cls: type[T],
-                    handle: Callable[[T], msgspec.Struct], rejections: Rejections,
-                    on_error: Callable[[str, str], msgspec.Struct]) -> Any:
+def declare_service(
+    session: zenoh.Session,
+    key: str,
+    req_cls: type[T],
+    handle: Callable[[T], msgspec.Struct],
+    rejections: Rejections,
+    on_error: Callable[[str, str], msgspec.Struct],
+) -> Any:
     """A queryable answering every query with a reply message, never with silence.
 
     ``handle(request)`` returns the reply. A request that does not decode is counted, and
@@ -216,15 +282,17 @@ def declare_service(session: zenoh.Session, key: str, req_cls: type[T],
     return session.declare_queryable(key, answer, complete=True)
 
 
-def query(session: zenoh.Session, key: str, request: msgspec.Struct, reply_cls: type[T], *,
-          timeout: float = 2.0) -> T | None:
+def query(
+    session: zenoh.Session, key: str, request: msgspec.Struct, reply_cls: type[T], *, timeout: float = 2.0
+) -> T | None:
     """Send ``request`` to a queryable and decode the first reply.
 
     Returns None when no queryable matches (the service is down). A timeout or a reply that
     does not decode raises ``MessageError``.
     """
-    replies = list(session.get(key, payload=encode(request), encoding=encoding_for(type(request)),
-                               timeout=timeout))
+    replies = list(
+        session.get(key, payload=encode(request), encoding=encoding_for(type(request)), timeout=timeout)
+    )
     for reply in replies:
         if reply.ok is not None:
             return decode_sample(reply.ok, reply_cls)

@@ -21,8 +21,14 @@ __all__ = ["Rejections"]
 class Rejections:
     """Per-service rejection counters with a rate-limited log line per kind."""
 
-    def __init__(self, service: str, *, interval: float = 5.0, logger: logging.Logger | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        service: str,
+        *,
+        interval: float = 5.0,
+        logger: logging.Logger | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.service = service
         self.interval = interval  # [s] between two log lines of one kind
         self.log = logger or logging.getLogger(f"agv_nav.{service}")
@@ -54,13 +60,15 @@ class Rejections:
             total = self._counts[kind]
         where = f" on {key}" if key else ""
         more = f" (+{suppressed} more of this kind since the last report)" if suppressed else ""
-        self.log.warning("%s: rejected %s message%s: %s [%d so far]%s", self.service, kind, where, reason,
-                         total, more)
+        self.log.warning(
+            "%s: rejected %s message%s: %s [%d so far]%s", self.service, kind, where, reason, total, more
+        )
 
     def reject_error(self, err: MessageError, key: str = "") -> None:
         """Count a ``MessageError`` under its kind."""
-        self.reject(err.kind, f"{err.type_name}: {err.reason}" if err.type_name else err.reason,
-                    key or err.key)
+        self.reject(
+            err.kind, f"{err.type_name}: {err.reason}" if err.type_name else err.reason, key or err.key
+        )
 
     def counts(self) -> dict[str, int]:
         """A copy of the counters, kind -> count (what NavStatus.rejected carries)."""

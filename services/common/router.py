@@ -21,22 +21,44 @@ import threading
 from typing import Any
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
-_PATH_KEYS = ("transport/auth/usrpwd/dictionary_file", "transport/link/tls/listen_certificate",
-              "transport/link/tls/listen_private_key", "transport/link/tls/root_ca_certificate")
+_PATH_KEYS = (
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/root_ca_certificate",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
-                        help=f"endpoint to listen on, repeatable (default {DEFAULT_LISTEN}; "
-                             "tcp/127.0.0.1:0 picks a free port)")
-    parser.add_argument("--config", "-c", metavar="FILE", help="zenoh JSON5 config file (default $ZENOH_CONFIG)")
-    parser.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
-                        help="another router to connect to, repeatable")
+    parser.add_argument(
+        "--listen",
+        "-l",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, repeatable (default {DEFAULT_LISTEN}; "
+        "tcp/127.0.0.1:0 picks a free port)",
+    )
+    parser.add_argument(
+        "--config", "-c", metavar="FILE", help="zenoh JSON5 config file (default $ZENOH_CONFIG)"
+    )
+    parser.add_argument(
+        "--connect",
+        "-e",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="another router to connect to, repeatable",
+    )
     parser.add_argument("--tls-cert", metavar="PEM", help="router certificate for tls/ endpoints")
     parser.add_argument("--tls-key", metavar="PEM", help="router private key for tls/ endpoints")
-    parser.add_argument("--tls-root-ca", metavar="PEM", help="CA that signs client certificates (with --mtls)")
+    parser.add_argument(
+        "--tls-root-ca", metavar="PEM", help="CA that signs client certificates (with --mtls)"
+    )
     parser.add_argument("--mtls", action="store_true", help="require client certificates (mutual TLS)")
-    parser.add_argument("--users", metavar="FILE", help="user/password dictionary, one user:password per line")
+    parser.add_argument(
+        "--users", metavar="FILE", help="user/password dictionary, one user:password per line"
+    )
 
 
 def _check_file(path: str, what: str) -> str:
@@ -79,23 +101,47 @@ def build_router_config(args: argparse.Namespace, env: dict[str, str] | None = N
         if args.connect:
             _insert(conf, "connect/endpoints", list(args.connect), "--connect")
         # read access to our own admin space, to print the real locators
-        _insert(conf, "adminspace", {"enabled": True, "permissions": {"read": True, "write": False}}, "router")
+        _insert(
+            conf, "adminspace", {"enabled": True, "permissions": {"read": True, "write": False}}, "router"
+        )
         if (args.tls_cert is None) != (args.tls_key is None):
             raise SystemExit("agv-nav router: --tls-cert and --tls-key go together")
         if args.tls_cert:
-            _insert(conf, "transport/link/tls/listen_certificate", _check_file(args.tls_cert, "--tls-cert"), "--tls-cert")
-            _insert(conf, "transport/link/tls/listen_private_key", _check_file(args.tls_key, "--tls-key"), "--tls-key")
+            _insert(
+                conf,
+                "transport/link/tls/listen_certificate",
+                _check_file(args.tls_cert, "--tls-cert"),
+                "--tls-cert",
+            )
+            _insert(
+                conf,
+                "transport/link/tls/listen_private_key",
+                _check_file(args.tls_key, "--tls-key"),
+                "--tls-key",
+            )
         if args.tls_root_ca:
-            _insert(conf, "transport/link/tls/root_ca_certificate", _check_file(args.tls_root_ca, "--tls-root-ca"),
-                    "--tls-root-ca")
+            _insert(
+                conf,
+                "transport/link/tls/root_ca_certificate",
+                _check_file(args.tls_root_ca, "--tls-root-ca"),
+                "--tls-root-ca",
+            )
         if args.mtls:
-            if not args.tls_root_ca and json.loads(conf.get_json("transport/link/tls/root_ca_certificate") or "null") \
-                    is None:
-                raise SystemExit("agv-nav router: --mtls needs --tls-root-ca (the CA of the client certificates)")
+            if (
+                not args.tls_root_ca
+                and json.loads(conf.get_json("transport/link/tls/root_ca_certificate") or "null") is None
+            ):
+                raise SystemExit(
+                    "agv-nav router: --mtls needs --tls-root-ca (the CA of the client certificates)"
+                )
             _insert(conf, "transport/link/tls/enable_mtls", True, "--mtls")
         if args.users:
-            _insert(conf, "transport/auth/usrpwd/dictionary_file", os.path.abspath(_check_file(args.users, "--users")),
-                    "--users")
+            _insert(
+                conf,
+                "transport/auth/usrpwd/dictionary_file",
+                os.path.abspath(_check_file(args.users, "--users")),
+                "--users",
+            )
     except ConfigError as exc:
         raise SystemExit(f"agv-nav router: {exc}") from exc
     return conf

@@ -53,8 +53,9 @@ def setup_logging(service: str, level: int | str = logging.INFO) -> None:
     root = logging.getLogger("agv_nav")
     if not root.handlers:
         h = logging.StreamHandler(sys.stderr)
-        h.setFormatter(logging.Formatter(f"%(asctime)s agv-nav {service} %(levelname)s %(message)s",
-                                         "%H:%M:%S"))
+        h.setFormatter(
+            logging.Formatter(f"%(asctime)s agv-nav {service} %(levelname)s %(message)s", "%H:%M:%S")
+        )
         root.addHandler(h)
         root.setLevel(level)
         root.propagate = False
@@ -83,8 +84,9 @@ def install_signal_handlers(stop: threading.Event, *, raise_exit: bool = True) -
     return True
 
 
-def open_session(conf: Any, *, stop: threading.Event | None = None, timeout: float | None = None,
-                 what: str = "router") -> Any:
+def open_session(
+    conf: Any, *, stop: threading.Event | None = None, timeout: float | None = None, what: str = "router"
+) -> Any:
     """``zenoh.open`` retried until it connects, ``stop`` is set or ``timeout`` [s] passes.
 
     Each attempt is bounded (``connect/timeout_ms`` of ``build_config``), so signals are
@@ -110,9 +112,17 @@ def open_session(conf: Any, *, stop: threading.Event | None = None, timeout: flo
 class Service:
     """Context manager owning a node's session, health token, stop event and rejection counters."""
 
-    def __init__(self, name: str, args: argparse.Namespace | None = None, *,
-                 settings: ZenohSettings | None = None, health: bool = True, signals: bool = True,
-                 raise_exit: bool = True, log_level: int | str = logging.INFO) -> None:
+    def __init__(
+        self,
+        name: str,
+        args: argparse.Namespace | None = None,
+        *,
+        settings: ZenohSettings | None = None,
+        health: bool = True,
+        signals: bool = True,
+        raise_exit: bool = True,
+        log_level: int | str = logging.INFO,
+    ) -> None:
         self.name = name
         self.settings = settings if settings is not None else settings_from_args(args or argparse.Namespace())
         self.keys = Keys(self.settings.prefix)
@@ -161,10 +171,15 @@ class Service:
         from messages import ServiceStats
 
         counts = self.rejections.counts()
-        return ServiceStats(stamp_ns=time.time_ns(), service=self.name, pid=os.getpid(),
-                            uptime_s=time.monotonic() - self.started, rejected=counts,
-                            rejected_total=sum(counts.values()),
-                            zid=str(self.session.zid()) if self.session is not None else "")
+        return ServiceStats(
+            stamp_ns=time.time_ns(),
+            service=self.name,
+            pid=os.getpid(),
+            uptime_s=time.monotonic() - self.started,
+            rejected=counts,
+            rejected_total=sum(counts.values()),
+            zid=str(self.session.zid()) if self.session is not None else "",
+        )
 
     def _answer_stats(self, query: Any) -> None:
         from messages import encode, encoding_for
@@ -172,8 +187,9 @@ class Service:
         stats = self.stats()
         query.reply(self.keys.stats(self.name), encode(stats), encoding=encoding_for(type(stats)))
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.stop.set()
         if self.session is not None:
             try:

@@ -53,8 +53,12 @@ class LatestSlot(Generic[T]):
             self._cond.wait_for(lambda: self._version > version, timeout)
             return self._value, self._version
 
-    def wait_for(self, predicate: Callable[[T], bool], timeout: float | None = None,
-                 stop: threading.Event | None = None) -> T | None:
+    def wait_for(
+        self,
+        predicate: Callable[[T], bool],
+        timeout: float | None = None,
+        stop: threading.Event | None = None,
+    ) -> T | None:
         """Wait until the newest value satisfies ``predicate`` (e.g. ``lambda t: t.step == k``).
 
         Returns that value, or None on timeout or when ``stop`` is set (checked every 50 ms).

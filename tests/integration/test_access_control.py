@@ -14,7 +14,15 @@ from pathlib import Path
 import pytest
 
 from messages import PlanReply, PlanRequest, Twist
-from services.common import LATEST, Service, SessionTimeout, declare_publisher, declare_service, query, subscribe
+from services.common import (
+    LATEST,
+    Service,
+    SessionTimeout,
+    declare_publisher,
+    declare_service,
+    query,
+    subscribe,
+)
 from services.common.config import ZenohSettings
 
 pytestmark = pytest.mark.integration
@@ -31,43 +39,80 @@ def make_certs(d: Path) -> dict[str, Path]:
     from cryptography.hazmat.primitives.asymmetric import ec
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-    now = datetime.datetime.now(datetime.timezone.utc)
-    valid = dict(not_valid_before=now - datetime.timedelta(minutes=5), not_valid_after=now + datetime.timedelta(days=1))
+    now = datetime.datetime.now(datetime.UTC)
+    valid = dict(
+        not_valid_before=now - datetime.timedelta(minutes=5), not_valid_after=now + datetime.timedelta(days=1)
+    )
 
     def builder(subject: str, issuer: x509.Name, key) -> x509.CertificateBuilder:
-        b = x509.CertificateBuilder().subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, subject)]))
+        b = x509.CertificateBuilder().subject_name(
+            x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, subject)])
+        )
         b = b.issuer_name(issuer).public_key(key.public_key()).serial_number(x509.random_serial_number())
         return b.not_valid_before(valid["not_valid_before"]).not_valid_after(valid["not_valid_after"])
 
     ca_key = ec.generate_private_key(ec.SECP256R1())
     ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "agv-nav test CA")])
-    ca = (builder("agv-nav test CA", ca_name, ca_key)
-          .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
-          .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=True, crl_sign=True,
-                                       content_commitment=False, key_encipherment=False, data_encipherment=False,
-                                       key_agreement=False, encipher_only=False, decipher_only=False), critical=True)
-          .sign(ca_key, hashes.SHA256()))
+    ca = (
+        builder("agv-nav test CA", ca_name, ca_key)
+        .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
+        .add_extension(
+            x509.KeyUsage(
+                digital_signature=True,
+                key_cert_sign=True,
+                crl_sign=True,
+                content_commitment=False,
+                key_encipherment=False,
+                data_encipherment=False,
+                key_agreement=False,
+                encipher_only=False,
+                decipher_only=False,
+            ),
+            critical=True,
+        )
+        .sign(ca_key, hashes.SHA256())
+    )
     key = ec.generate_private_key(ec.SECP256R1())
-    cert = (builder("router", ca_name, key)
-            .add_extension(x509.SubjectAlternativeName([x509.IPAddress(ipaddress.ip_address("127.0.0.1")),
-                                                        x509.DNSName("localhost")]), critical=False)
-            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH]), critical=False)
-            .sign(ca_key, hashes.SHA256()))
+    cert = (
+        builder("router", ca_name, key)
+        .add_extension(
+            x509.SubjectAlternativeName(
+                [x509.IPAddress(ipaddress.ip_address("127.0.0.1")), x509.DNSName("localhost")]
+            ),
+            critical=False,
+        )
+        .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+        .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH]), critical=False)
+        .sign(ca_key, hashes.SHA256())
+    )
     assert cert.version == x509.Version.v3
     paths = {"ca": d / "ca.pem", "cert": d / "router.pem", "key": d / "router.key"}
     paths["ca"].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
     paths["cert"].write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-    paths["key"].write_bytes(key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                                               serialization.NoEncryption()))
+    paths["key"].write_bytes(
+        key.private_bytes(
+            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
+        )
+    )
     return paths
 
 
 @pytest.fixture
 def secure_router(launcher, tmp_path):
     certs = make_certs(tmp_path)
-    proc = launcher.start("router", "router", "--config", str(ACL_CONFIG), "--listen", "tls/127.0.0.1:0",
-                          "--tls-cert", str(certs["cert"]), "--tls-key", str(certs["key"]), stdout_pipe=True)
+    proc = launcher.start(
+        "router",
+        "router",
+        "--config",
+        str(ACL_CONFIG),
+        "--listen",
+        "tls/127.0.0.1:0",
+        "--tls-cert",
+        str(certs["cert"]),
+        "--tls-key",
+        str(certs["key"]),
+        stdout_pipe=True,
+    )
     deadline = time.monotonic() + 20.0
     while time.monotonic() < deadline:
         line = proc.popen.stdout.readline()
@@ -83,8 +128,9 @@ def secure_router(launcher, tmp_path):
 
 
 def as_user(name: str, endpoint: str, ca: Path, password: str | None = None, **kw) -> Service:
-    settings = ZenohSettings(connect=(endpoint,), user=name, password=password or USERS[name], tls_root_ca=str(ca),
-                             **kw)
+    settings = ZenohSettings(
+        connect=(endpoint,), user=name, password=password or USERS[name], tls_root_ca=str(ca), **kw
+    )
     return Service(name, settings=settings, signals=False)
 
 
@@ -99,10 +145,16 @@ def wait_until(pred, timeout: float = 10.0) -> bool:
 
 def test_only_the_dwa_identity_can_command_the_robot(secure_router):
     endpoint, ca = secure_router
-    with as_user("sim", endpoint, ca) as sim, as_user("dwa", endpoint, ca) as dwa, \
-            as_user("operator", endpoint, ca) as op, as_user("planner", endpoint, ca) as pl:
+    with (
+        as_user("sim", endpoint, ca) as sim,
+        as_user("dwa", endpoint, ca) as dwa,
+        as_user("operator", endpoint, ca) as op,
+        as_user("planner", endpoint, ca) as pl,
+    ):
         received: list[Twist] = []
-        subscribe(sim.session, sim.keys.cmd_vel("agv1"), Twist, received.append, sim.rejections, keys=sim.keys)
+        subscribe(
+            sim.session, sim.keys.cmd_vel("agv1"), Twist, received.append, sim.rejections, keys=sim.keys
+        )
         intruders = [declare_publisher(s.session, s.keys.cmd_vel("agv1"), Twist, LATEST) for s in (op, pl)]
         legit = declare_publisher(dwa.session, dwa.keys.cmd_vel("agv1"), Twist, LATEST)
         k = 0
@@ -117,7 +169,9 @@ def test_only_the_dwa_identity_can_command_the_robot(secure_router):
             for p in intruders:
                 p.put(Twist(stamp_ns=k + j, robot_id="agv1", v=1.0, w=0.5))
             # and the raw way, bypassing our helpers
-            op.session.put(op.keys.cmd_vel("agv1"), b"\x84\xa8stamp_ns\x00\xa8robot_id\xa4agv1\xa1v\x01\xa1w\x00")
+            op.session.put(
+                op.keys.cmd_vel("agv1"), b"\x84\xa8stamp_ns\x00\xa8robot_id\xa4agv1\xa1v\x01\xa1w\x00"
+            )
         legit.put(Twist(stamp_ns=10**6, robot_id="agv1", v=0.25, w=0.0, step=7))
         assert wait_until(lambda: any(t.step == 7 for t in received))
         assert received and {t.v for t in received} == {0.25}  # nothing from the operator or the planner
@@ -140,7 +194,9 @@ def test_only_the_planner_identity_can_answer_plan_requests(secure_router):
     with as_user("dwa", endpoint, ca) as dwa, as_user("operator", endpoint, ca) as op:
         declare_service(op.session, op.keys.planner_plan(), PlanRequest, fake, op.rejections, err)
         time.sleep(0.3)
-        assert query(dwa.session, dwa.keys.planner_plan(), req, PlanReply, timeout=1.0) is None  # nobody answers
+        assert (
+            query(dwa.session, dwa.keys.planner_plan(), req, PlanReply, timeout=1.0) is None
+        )  # nobody answers
         with as_user("planner", endpoint, ca) as pl:
             declare_service(pl.session, pl.keys.planner_plan(), PlanRequest, real, pl.rejections, err)
             reply = None
@@ -158,10 +214,18 @@ def test_wrong_or_missing_credentials_are_refused(secure_router):
         with as_user("operator", endpoint, ca, password="not-the-password", connect_timeout=1.0):
             pass
     with pytest.raises(SessionTimeout):
-        with Service("anon", settings=ZenohSettings(connect=(endpoint,), tls_root_ca=str(ca), connect_timeout=1.0),
-                     signals=False):
+        with Service(
+            "anon",
+            settings=ZenohSettings(connect=(endpoint,), tls_root_ca=str(ca), connect_timeout=1.0),
+            signals=False,
+        ):
             pass
     with pytest.raises(SessionTimeout):  # right password, but no TLS trust anchor
-        with Service("notls", settings=ZenohSettings(connect=(endpoint,), user="dwa", password=USERS["dwa"],
-                                                     connect_timeout=1.0), signals=False):
+        with Service(
+            "notls",
+            settings=ZenohSettings(
+                connect=(endpoint,), user="dwa", password=USERS["dwa"], connect_timeout=1.0
+            ),
+            signals=False,
+        ):
             pass

@@ -86,7 +86,9 @@ def test_a_late_subscriber_gets_the_latched_map_and_health_is_tracked(launcher):
 
     proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
     endpoint = read_locator(proc)
-    grid = OccupancyGrid(stamp_ns=1, resolution=1.0, origin_x=0, origin_y=0, width=2, height=1, data=b"\x00\x64")
+    grid = OccupancyGrid(
+        stamp_ns=1, resolution=1.0, origin_x=0, origin_y=0, width=2, height=1, data=b"\x00\x64"
+    )
     with service("watcher", endpoint) as w:
         health = HealthMonitor(w.session, w.keys)
         with service("sim", endpoint) as a:
@@ -149,8 +151,14 @@ def test_every_service_answers_its_stats_with_rejection_counters(launcher):
         p.rejections.reject("malformed", "test")
         stats = {}
         for _ in range(50):
-            stats = {s.service: s for s in (decode_sample(r.ok, ServiceStats)
-                                            for r in w.session.get(w.keys.stats("*"), timeout=2.0) if r.ok)}
+            stats = {
+                s.service: s
+                for s in (
+                    decode_sample(r.ok, ServiceStats)
+                    for r in w.session.get(w.keys.stats("*"), timeout=2.0)
+                    if r.ok
+                )
+            }
             if "planner" in stats:
                 break
             time.sleep(0.05)

@@ -34,8 +34,22 @@ def test_defaults_are_a_client_of_the_local_router_without_scouting():
 
 
 def test_cli_flags():
-    a = parse("--mode", "peer", "--connect", "tcp/10.0.0.2:7447", "-e", "tcp/10.0.0.3:7447",
-              "--listen", "tcp/127.0.0.1:0", "--user", "dwa", "--password", "s3cret", "--prefix", "site")
+    a = parse(
+        "--mode",
+        "peer",
+        "--connect",
+        "tcp/10.0.0.2:7447",
+        "-e",
+        "tcp/10.0.0.3:7447",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--user",
+        "dwa",
+        "--password",
+        "s3cret",
+        "--prefix",
+        "site",
+    )
     s = settings_from_args(a, env={})
     assert s.prefix == "site" and s.mode == "peer"
     conf = build_config(s)
@@ -61,8 +75,12 @@ def test_environment_gives_file_credentials_and_prefix(tmp_path):
 def test_flags_override_the_file(tmp_path):
     f = tmp_path / "z.json5"
     f.write_text('{ mode: "peer", connect: { endpoints: ["tcp/192.0.2.1:7447"] } }')
-    conf = build_config(settings_from_args(parse("--config", str(f), "--mode", "client", "-e", "tcp/127.0.0.1:9"),
-                                           env={"ZENOH_CONFIG": "/nonexistent"}))
+    conf = build_config(
+        settings_from_args(
+            parse("--config", str(f), "--mode", "client", "-e", "tcp/127.0.0.1:9"),
+            env={"ZENOH_CONFIG": "/nonexistent"},
+        )
+    )
     assert get(conf, "mode") == "client"
     assert get(conf, "connect/endpoints") == ["tcp/127.0.0.1:9"]
 

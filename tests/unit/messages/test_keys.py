@@ -8,9 +8,23 @@ from messages import KEYS, Keys, valid_robot_id
 def test_default_keys_match_the_issue_table():
     k = KEYS
     assert (k.map(), k.map_updates(), k.planner_plan()) == ("agv/map", "agv/map/updates", "agv/planner/plan")
-    assert [k.goal("agv1"), k.plan("agv1"), k.odom("agv1"), k.scan("agv1"), k.cmd_vel("agv1"), k.status("agv1"),
-            k.dwa_debug("agv1")] == ["agv/agv1/goal", "agv/agv1/plan", "agv/agv1/odom", "agv/agv1/scan",
-                                     "agv/agv1/cmd_vel", "agv/agv1/status", "agv/agv1/dwa/debug"]
+    assert [
+        k.goal("agv1"),
+        k.plan("agv1"),
+        k.odom("agv1"),
+        k.scan("agv1"),
+        k.cmd_vel("agv1"),
+        k.status("agv1"),
+        k.dwa_debug("agv1"),
+    ] == [
+        "agv/agv1/goal",
+        "agv/agv1/plan",
+        "agv/agv1/odom",
+        "agv/agv1/scan",
+        "agv/agv1/cmd_vel",
+        "agv/agv1/status",
+        "agv/agv1/dwa/debug",
+    ]
     assert k.health("planner") == "agv/health/planner"
     assert k.odom("*") == "agv/*/odom"
     assert Keys.latest(k.map()) == "agv/map/latest"

@@ -21,8 +21,9 @@ def test_grid_round_trip_keeps_rows_growing_with_y():
 
 
 def test_unknown_and_probable_cells_count_as_blocked():
-    msg = OccupancyGrid(stamp_ns=0, resolution=1.0, origin_x=0, origin_y=0, width=4, height=1,
-                        data=bytes([0, 49, 50, 255]))
+    msg = OccupancyGrid(
+        stamp_ns=0, resolution=1.0, origin_x=0, origin_y=0, width=4, height=1, data=bytes([0, 49, 50, 255])
+    )
     assert msg.blocked().tolist() == [[False, False, True, True]]
     with pytest.raises(ValueError):
         msg.to_numpy()[0, 0] = 1  # a read-only view of the message's bytes

@@ -47,15 +47,23 @@ def rejected(payload, cls) -> MessageError:
 def test_random_bytes_are_rejected_never_crash():
     rng = random.Random(5)
     kinds = set()
-    for n in range(300):
+    for _ in range(300):
         blob = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 64)))
         for cls in (Odometry, OccupancyGrid, PlanRequest):
             try:
                 decode(blob, cls)
             except MessageError as err:
                 kinds.add(err.kind)
-    assert kinds <= {"malformed", "truncated", "wrong_type", "missing_field", "out_of_range", "not_finite",
-                     "too_large", "invalid"}
+    assert kinds <= {
+        "malformed",
+        "truncated",
+        "wrong_type",
+        "missing_field",
+        "out_of_range",
+        "not_finite",
+        "too_large",
+        "invalid",
+    }
     assert {"truncated", "wrong_type"} <= kinds
 
 
@@ -88,8 +96,10 @@ def test_missing_fields():
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf"), 1e300])
-@pytest.mark.parametrize("cls,field", [(Odometry, "x"), (Twist, "v"), (Goal, "y"), (OccupancyGrid, "origin_x"),
-                                       (Scan, "angle_min")])
+@pytest.mark.parametrize(
+    "cls,field",
+    [(Odometry, "x"), (Twist, "v"), (Goal, "y"), (OccupancyGrid, "origin_x"), (Scan, "angle_min")],
+)
 def test_nan_and_infinities(cls, field, value):
     err = rejected(packed(cls, **{field: value}), cls)
     assert err.kind == "not_finite" and f"$.{field}" in err.reason and "finite" in err.reason
