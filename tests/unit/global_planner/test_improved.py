@@ -1,0 +1,169 @@
+"""The improved key-point A*: exact optimum (corners), completeness, validity, typed errors."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from services.global_planner import load_map
+from services.global_planner.errors import NoPath
+from services.global_planner.improved import KeyPointGraph
+from services.global_planner.keypoints import keypoint_coords, keypoint_roles
+from services.global_planner.los import path_free, segment_free
+
+
+def grid(rows: list[str]) -> np.ndarray:
+    return np.array([[c == "#" for c in r] for r in reversed(rows)], dtype=bool)
+
+
+def length(pts: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+
+
+def exact_any_angle(b: np.ndarray, s: tuple, g: tuple) -> float:
+    """Brute force: full visibility graph over every convex corner (O(K^2) line checks)."""
+    nodes = [s, g] + [tuple(p) for p in keypoint_coords(keypoint_roles(b, "corners"), "corners")]
+    n = len(nodes)
+    w = np.zeros((n, n))
+    for a, c in itertools.combinations(range(n), 2):
+        if segment_free(b, nodes[a], nodes[c]):
+            w[a, c] = w[c, a] = max(np.hypot(nodes[a][0] - nodes[c][0], nodes[a][1] - nodes[c][1]), 1e-300)
+    return float(dijkstra(csr_matrix(w), indices=0)[1])
+
+
+def random_free_pairs(b: np.ndarray, rng: np.random.Generator, k: int) -> list[tuple]:
+    free = np.argwhere(~b)
+    idx = rng.choice(len(free), size=(k, 2))
+    return [((free[a][1] + 0.5, free[a][0] + 0.5), (free[c][1] + 0.5, free[c][0] + 0.5)) for a, c in idx]
+
+
+@pytest.fixture(scope="module")
+def paper25() -> np.ndarray:
+    return load_map("paper25").blocked
+
+
+def test_paper25_corners_is_the_exact_any_angle_optimum(paper25: np.ndarray) -> None:
+    g = KeyPointGraph(paper25, "corners")
+    pts, expanded = g.search((1.5, 1.5), (23.5, 23.5), "euclidean")
+    ref = exact_any_angle(paper25, (1.5, 1.5), (23.5, 23.5))
+    assert length(pts) == pytest.approx(ref, rel=1e-9)
+    assert abs(ref - 33.66) < 0.01  # the issue's figure
+    assert expanded > 0 and path_free(paper25, pts)
+    assert tuple(pts[0]) == (1.5, 1.5) and tuple(pts[-1]) == (23.5, 23.5)
+
+
+def test_paper25_modes_are_valid_and_ordered(paper25: np.ndarray) -> None:
+    opt = exact_any_angle(paper25, (1.5, 1.5), (23.5, 23.5))
+    for mode in ("cells", "corners", "paper"):
+        g = KeyPointGraph(paper25, mode)
+        for h in ("manhattan", "euclidean", "octile"):
+            pts, _ = g.search((1.5, 1.5), (23.5, 23.5), h)
+            assert path_free(paper25, pts)
+            assert length(pts) >= opt - 1e-9
+    cells, _ = KeyPointGraph(paper25, "cells").search((1.5, 1.5), (23.5, 23.5), "euclidean")
+    assert length(cells) <= 1.1 * opt
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_corners_exact_on_random_grids(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    b = rng.random((12, 14)) < 0.25
+    g = KeyPointGraph(b, "corners")
+    labels, _ = ndimage.label(~b)
+    for s, t in random_free_pairs(b, rng, 12):
+        ref = exact_any_angle(b, s, t)
+        connected = labels[int(s[1]), int(s[0])] == labels[int(t[1]), int(t[0])]
+        assert np.isfinite(ref) == connected
+        if not connected:
+            with pytest.raises(NoPath, match="no path"):
+                g.search(s, t, "euclidean")
+            continue
+        pts, _ = g.search(s, t, "euclidean")
+        assert length(pts) == pytest.approx(ref, rel=1e-9), (s, t)
+        assert path_free(b, pts)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_cells_complete_on_random_grids(seed: int) -> None:
+    """Whenever two free cells are 4-connected, cells and corners modes both find a path."""
+    rng = np.random.default_rng(10 + seed)
+    b = rng.random((16, 16)) < 0.35
+    labels, _ = ndimage.label(~b)
+    graphs = {m: KeyPointGraph(b, m) for m in ("cells", "corners")}
+    for s, t in random_free_pairs(b, rng, 25):
+        connected = labels[int(s[1]), int(s[0])] == labels[int(t[1]), int(t[0])]
+        for m, g in graphs.items():
+            if connected:
+                pts, _ = g.search(s, t, "manhattan")
+                assert path_free(b, pts), m
+            else:
+                with pytest.raises(NoPath):
+                    g.search(s, t)
+
+
+def test_off_centre_queries_in_cells_mode() -> None:
+    b = grid(["#####.", "#...#.", "#.#.#.", "#.#...", "#.####", "#....."])
+    g = KeyPointGraph(b, "cells")
+    pts, _ = g.search((1.1, 0.2), (5.9, 5.8), "euclidean")
+    assert path_free(b, pts)
+    assert tuple(pts[0]) == (1.1, 0.2) and tuple(pts[-1]) == (5.9, 5.8)
+
+
+def test_one_and_two_cell_passages_defeat_only_the_paper_reading() -> None:
+    b = grid([
+        "##########",
+        "#........#",
+        "#.########",
+        "#.#......#",
+        "#.#.####.#",
+        "#...#..#.#",
+        "######.#.#",
+        "#........#",
+        "##########",
+    ])
+    s, t = (1.5, 7.5), (1.5, 1.5)
+    for mode in ("cells", "corners"):
+        pts, _ = KeyPointGraph(b, mode).search(s, t, "euclidean")
+        assert path_free(b, pts)
+    with pytest.raises(NoPath):
+        KeyPointGraph(b, "paper").search(s, t)
+    two = grid(["########", "#......#", "#......#", "###..###", "###..###", "#......#", "#......#", "########"])
+    for mode in ("cells", "corners"):
+        pts, _ = KeyPointGraph(two, mode).search((1.5, 1.5), (1.5, 6.5), "euclidean")
+        assert path_free(two, pts) and len(pts) >= 3
+
+
+def test_straight_line_and_same_point() -> None:
+    b = grid(["....", "....", "...."])
+    g = KeyPointGraph(b, "cells")
+    pts, expanded = g.search((0.5, 0.5), (3.5, 2.5))
+    assert pts.tolist() == [[0.5, 0.5], [3.5, 2.5]] and expanded == 0
+    pts, _ = g.search((1.5, 1.5), (1.5, 1.5))
+    assert pts.shape == (2, 2)
+
+
+def test_bad_input() -> None:
+    b = grid(["..#", "...", "..."])
+    with pytest.raises(ValueError, match="unknown key-point mode"):
+        KeyPointGraph(b, "diagonal")
+    g = KeyPointGraph(b, "corners")
+    with pytest.raises(ValueError, match="unknown heuristic 'zigzag'"):
+        g.search((0.5, 0.5), (1.5, 1.5), "zigzag")
+    with pytest.raises(ValueError, match="goal .* lies in a blocked cell"):
+        g.search((0.5, 0.5), (2.5, 2.5))
+    with pytest.raises(ValueError, match="start .* outside"):
+        g.search((-0.5, 0.5), (1.5, 1.5))
+
+
+def test_keypoints_exposed(paper25: np.ndarray) -> None:
+    g = KeyPointGraph(paper25, "corners")
+    kp = g.keypoints
+    assert kp.ndim == 2 and kp.shape[1] == 2 and len(kp) > 0
+    assert np.all(kp == np.round(kp))  # lattice points
+    c = KeyPointGraph(paper25, "cells").keypoints
+    assert np.all(c % 1 == 0.5)
