@@ -396,6 +396,17 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _jsonable(v: Any) -> Any:
+    """NaN/inf -> None so ``--json`` is strict JSON."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    return v
+
+
 def _command(args: argparse.Namespace) -> str:
     """The command line that reproduces this run (non-default options only)."""
     parts = ["agv-nav bench planners"]
@@ -466,5 +477,5 @@ def main(args: argparse.Namespace) -> int:
         Path(args.markdown_out).write_text(
             f"# Global planner benchmark\n\n{report['date']}: `{report['command']}`\n\n{text}", encoding="utf-8"
         )
-    print(json.dumps(report, indent=1) if args.json else text)
+    print(json.dumps(_jsonable(report), indent=1, allow_nan=False) if args.json else text)
     return 0

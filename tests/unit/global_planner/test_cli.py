@@ -88,3 +88,15 @@ def test_ros_map_with_radius(capsys, tmp_path):
     code, out, _ = run(capsys, "--map", str(yaml), "--start=-1.2,1.5", "--goal", "0.0,1.0",
                        "--algorithm", "astar", "--radius", "0.2", "--json")
     assert code == 1 and json.loads(out)["error"] == "goal_occupied"
+
+
+def test_default_algorithm_is_the_improved_planner(capsys):
+    pytest.importorskip("services.global_planner.improved")
+    code, out, _ = run(capsys, "--map", "paper25", "--start", "1.5,1.5", "--goal", "23.5,23.5", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["algorithm"] == "improved"
+    assert d["turning_points"] == len(d["waypoints"]) - 2 and d["length"] < 38.72  # below the octile optimum
+    code, out, _ = run(capsys, "--map", "warehouse", "--scen", "warehouse", "--limit", "3", "--keypoints", "corners",
+                       "--json")
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert code == 0 and all(r["ok"] and r["length"] <= r["optimal"] + 1e-9 for r in rows)
