@@ -79,6 +79,18 @@ def _grid(name: str):
     return _GRIDS[name]
 
 
+def _warm_up(map_name: str = "paper25") -> None:
+    """Compile the numba kernels of every planner, the DWA and the sensor once per process, so
+    that no mission's planning time includes a JIT compilation."""
+    from sim.runner import run_mission
+
+    for p in PLANNERS:
+        try:
+            run_mission(_grid(map_name), START, GOAL, planner=p, max_time=0.3, check_reachable=False)
+        except Exception:  # noqa: BLE001 - a broken planner is reported by its missions, not here
+            continue
+
+
 def _run_task(task: tuple) -> tuple:
     """Worker: one mission. ``task = (key, map, planner, obstacles_json, seed, max_time, keep_trace)``."""
     from sim.metrics import Trace
@@ -184,11 +196,12 @@ def run_suite(
     bar = _progress(len(tasks), progress)
     if workers > 1:
         ctx = mp.get_context("spawn")
-        with ctx.Pool(workers) as pool:
+        with ctx.Pool(workers, initializer=_warm_up, initargs=(map_name,)) as pool:
             results = pool.imap_unordered(_run_task, tasks, chunksize=1)
             for res in results:
                 _collect(res, records, traces, bar)
     else:
+        _warm_up(map_name)
         for t in tasks:
             _collect(_run_task(t), records, traces, bar)
     bar.close()
