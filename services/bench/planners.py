@@ -27,8 +27,14 @@ from typing import Any
 import numpy as np
 
 DEFAULT_PLANNERS = (
-    "astar:manhattan", "astar:octile", "improved-cells", "improved-corners", "improved-cells:manhattan", "theta",
-    "pyastar2d", "pathfinding",
+    "astar:manhattan",
+    "astar:octile",
+    "improved-cells",
+    "improved-corners",
+    "improved-cells:manhattan",
+    "theta",
+    "pyastar2d",
+    "pathfinding",
 )
 PEERS = ("pyastar2d", "pathfinding")
 REPO = Path(__file__).resolve().parents[2]
@@ -36,17 +42,38 @@ DEFAULT_MAPS = REPO.parent / "shared" / "benchmarks" / "movingai"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--maps", metavar="DIR", help=f"folder of Moving AI .map + .scen files (default: "
-                        f"../shared/benchmarks/movingai next to the repo if present, else bundled maps only)")
-    parser.add_argument("--queries", type=int, default=10, metavar="N", help="queries per map (default: %(default)s)")
-    parser.add_argument("--planners", default=",".join(DEFAULT_PLANNERS), metavar="LIST",
-                        help="comma-separated: astar[:heuristic], improved-cells|corners|paper[:heuristic], "
-                        "theta[:heuristic], pyastar2d, pathfinding (default: %(default)s)")
-    parser.add_argument("--heuristic", default=None, metavar="H",
-                        help="heuristic of improved/theta entries without ':H' (default: the planner's default)")
-    parser.add_argument("--peer-limit", type=int, default=5, metavar="N",
-                        help="at most N queries per map for the slow pure-Python pathfinding peer (default: %(default)s)")
-    parser.add_argument("--only", metavar="NAMES", help="comma-separated map names (stems) to run, e.g. paper25,arena2")
+    parser.add_argument(
+        "--maps",
+        metavar="DIR",
+        help="folder of Moving AI .map + .scen files (default: "
+        "../shared/benchmarks/movingai next to the repo if present, else bundled maps only)",
+    )
+    parser.add_argument(
+        "--queries", type=int, default=10, metavar="N", help="queries per map (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--planners",
+        default=",".join(DEFAULT_PLANNERS),
+        metavar="LIST",
+        help="comma-separated: astar[:heuristic], improved-cells|corners|paper[:heuristic], "
+        "theta[:heuristic], pyastar2d, pathfinding (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--heuristic",
+        default=None,
+        metavar="H",
+        help="heuristic of improved/theta entries without ':H' (default: the planner's default)",
+    )
+    parser.add_argument(
+        "--peer-limit",
+        type=int,
+        default=5,
+        metavar="N",
+        help="at most N queries per map for the slow pure-Python pathfinding peer (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--only", metavar="NAMES", help="comma-separated map names (stems) to run, e.g. paper25,arena2"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random paper25 queries")
     parser.add_argument("--json", action="store_true", help="print the results as JSON instead of Markdown")
     parser.add_argument("--markdown-out", metavar="FILE", help="also write the Markdown report to FILE")
@@ -80,8 +107,8 @@ def pick_scenarios(scen: list, n: int) -> list:
     taken = {id(s) for s in top}
     mid_pool = [s for s in mid_pool if id(s) not in taken]
     k = min(n // 2, len(mid_pool))
-    idx = np.linspace(0, len(mid_pool) - 1, k).round().astype(int) if k else []
-    return top + [mid_pool[i] for i in idx]
+    idx = np.linspace(0, len(mid_pool) - 1, k).round().astype(int) if k else np.zeros(0, dtype=int)
+    return top + [mid_pool[int(i)] for i in idx]
 
 
 def _scen_for(maps_dir: Path) -> list[tuple[Path, Path]]:
@@ -134,7 +161,9 @@ class Runner:
     def prepare(self, grid: Any) -> None:
         raise NotImplementedError
 
-    def query(self, start: tuple[float, float], goal: tuple[float, float]) -> tuple[np.ndarray | None, int | None]:
+    def query(
+        self, start: tuple[float, float], goal: tuple[float, float]
+    ) -> tuple[np.ndarray | None, int | None]:
         raise NotImplementedError
 
     def time_updates(self, rng: np.random.Generator, rounds: int = 3) -> float:
@@ -149,7 +178,9 @@ class OursRunner(Runner):
     def prepare(self, grid: Any) -> None:
         from services.global_planner.planner import GlobalPlanner
 
-        self.planner = GlobalPlanner(grid, algorithm=self.algorithm, keypoints=self.keypoints, heuristic=self.heuristic)
+        self.planner = GlobalPlanner(
+            grid, algorithm=self.algorithm, keypoints=self.keypoints, heuristic=self.heuristic
+        )
 
     def query(self, start, goal):
         from services.global_planner.errors import PlanningError
@@ -207,7 +238,9 @@ class PathfindingRunner(Runner):
     def query(self, start, goal):
         self.pf_grid.cleanup()  # required between searches: part of a query's cost
         path, runs = self.finder.find_path(
-            self.pf_grid.node(int(start[0]), int(start[1])), self.pf_grid.node(int(goal[0]), int(goal[1])), self.pf_grid
+            self.pf_grid.node(int(start[0]), int(start[1])),
+            self.pf_grid.node(int(goal[0]), int(goal[1])),
+            self.pf_grid,
         )
         if not path:
             return None, None
@@ -219,6 +252,7 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
     import importlib.util
 
     from services.global_planner.planner import DEFAULT_HEURISTIC
+
     runners: list[Runner] = []
     notes: list[str] = []
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
@@ -344,7 +378,9 @@ def _ratios(res: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
         if trad:
             row["time / traditional A*"] = v["median_ms"] / trad["median_ms"]
             if trad["turning_points_mean"]:
-                row["turning points vs traditional A*"] = v["turning_points_mean"] / trad["turning_points_mean"] - 1.0
+                row["turning points vs traditional A*"] = (
+                    v["turning_points_mean"] / trad["turning_points_mean"] - 1.0
+                )
         if exact and k != EXACT:
             n = min(len(v["lengths"]), len(exact["lengths"]))
             r = np.array(v["lengths"][:n]) / np.array(exact["lengths"][:n])
@@ -374,21 +410,33 @@ def markdown(report: dict[str, Any]) -> str:
             if s["error"]:
                 note += " **error**"
             lines.append(
-                f"| {m['map']} | {label}{note} | {_f(s['preprocessing_ms'], '.1f')} | {_f(s['median_ms'], '.2f')} "
+                f"| {m['map']} | {label}{note} | {_f(s['preprocessing_ms'], '.1f')} "
+                f"| {_f(s['median_ms'], '.2f')} "
                 f"| {_f(s['p95_ms'], '.2f')} | {_pct(s['success'])} "
                 f"| {_f(s['length_ratio_mean'], '.4f')}, {_f(s['length_ratio_max'], '.4f')} "
                 f"| {_pct(s['collision_free'])} | {_f(s['turning_points_mean'], '.1f')} "
                 f"| {_f(s['expanded_mean'], '.0f')} | {_f(s['update_ms'], '.2f')} |"
             )
-    cols = ["time / pyastar2d", "time / traditional A*", "turning points vs traditional A*", "length / exact Euclidean"]
-    lines += ["", f"Same-run ratios (median query times; traditional A* = {TRADITIONAL}; exact Euclidean = "
-              f"{EXACT}, per query, mean):", ""]
+    cols = [
+        "time / pyastar2d",
+        "time / traditional A*",
+        "turning points vs traditional A*",
+        "length / exact Euclidean",
+    ]
+    lines += [
+        "",
+        f"Same-run ratios (median query times; traditional A* = {TRADITIONAL}; exact Euclidean = "
+        f"{EXACT}, per query, mean):",
+        "",
+    ]
     lines += ["| map | planner | " + " | ".join(cols) + " |", "| --- | --- |" + " ---: |" * len(cols)]
     for m in report["maps"]:
         for k, row in m["ratios"].items():
             cells = [_f(row.get(c, math.nan), "+.1%" if "turning" in c else ".3f") for c in cols]
             lines.append(f"| {m['map']} | {k} | " + " | ".join(cells) + " |")
-    errors = [(m["map"], k, s["error"]) for m in report["maps"] for k, s in m["planners"].items() if s["error"]]
+    errors = [
+        (m["map"], k, s["error"]) for m in report["maps"] for k, s in m["planners"].items() if s["error"]
+    ]
     if errors:
         lines += ["", "Errors:", ""] + [f"- {m} {k}: {e}" for m, k, e in errors]
     if report["notes"]:
@@ -433,18 +481,17 @@ def main(args: argparse.Namespace) -> int:
         print("agv-nav bench planners: --queries must be >= 1 and --peer-limit >= 0", file=sys.stderr)
         return 2
     runners, notes = make_runners(args.planners, args.heuristic, args.peer_limit)
-    try:
-        from services.global_planner.los import path_free
-    except ImportError:
-        path_free = None
-        notes.append("services.global_planner.los is not available: collision-free share not measured")
+    from services.global_planner.los import path_free
+
     maps_dir = Path(args.maps) if args.maps else (DEFAULT_MAPS if DEFAULT_MAPS.is_dir() else None)
-    if args.maps and not maps_dir.is_dir():
+    if args.maps and not Path(args.maps).is_dir():
         print(f"agv-nav bench planners: --maps {args.maps} is not a folder", file=sys.stderr)
         return 2
     if maps_dir is None:
-        notes.append("no --maps DIR and no ../shared/benchmarks/movingai next to the repo: bundled maps only "
-                     "(pass --maps DIR with Moving AI .map + .scen files for the full benchmark)")
+        notes.append(
+            "no --maps DIR and no ../shared/benchmarks/movingai next to the repo: bundled maps only "
+            "(pass --maps DIR with Moving AI .map + .scen files for the full benchmark)"
+        )
         pairs = [(bundled_path("warehouse"), bundled_path("warehouse", "scen"))]
     else:
         pairs = _scen_for(maps_dir)
@@ -453,8 +500,10 @@ def main(args: argparse.Namespace) -> int:
     cases += [movingai_case(m, s, args.queries) for m, s in pairs if not only or m.stem in only]
     if any(isinstance(r, PathfindingRunner) for r in runners):
         notes.append(f"pathfinding (pure Python) runs at most --peer-limit {args.peer_limit} queries per map")
-    notes.append("times are wall-clock per query around each call, the same stopwatch for all; "
-                 "paths at cell centres, 1 m cells, no inflation")
+    notes.append(
+        "times are wall-clock per query around each call, the same stopwatch for all; "
+        "paths at cell centres, 1 m cells, no inflation"
+    )
     # load compiled kernels once, outside the timings
     warm = paper25_case(1, 0)
     for r in runners:
@@ -464,18 +513,30 @@ def main(args: argparse.Namespace) -> int:
         except Exception:  # reported by the timed run below
             pass
     total = sum(len(c.queries) for c in cases) * len(runners)
-    report: dict[str, Any] = {"date": dt.date.today().isoformat(), "command": _command(args),
-                              "maps": [], "notes": notes}
+    report: dict[str, Any] = {
+        "date": dt.date.today().isoformat(),
+        "command": _command(args),
+        "maps": [],
+        "notes": notes,
+    }
     with Progress(total, label="bench planners", enabled=not args.no_progress) as bar:
         for case in cases:
             res = run_case(case, runners, bar, path_free)
-            report["maps"].append({"map": case.name, "size": [case.grid.width, case.grid.height],
-                                   "queries": len(case.queries), "optimum": case.optimum_source,
-                                   "planners": res, "ratios": _ratios(res)})
+            report["maps"].append(
+                {
+                    "map": case.name,
+                    "size": [case.grid.width, case.grid.height],
+                    "queries": len(case.queries),
+                    "optimum": case.optimum_source,
+                    "planners": res,
+                    "ratios": _ratios(res),
+                }
+            )
     text = markdown(report)
     if args.markdown_out:
         Path(args.markdown_out).write_text(
-            f"# Global planner benchmark\n\n{report['date']}: `{report['command']}`\n\n{text}", encoding="utf-8"
+            f"# Global planner benchmark\n\n{report['date']}: `{report['command']}`\n\n{text}",
+            encoding="utf-8",
         )
     print(json.dumps(_jsonable(report), indent=1, allow_nan=False) if args.json else text)
     return 0

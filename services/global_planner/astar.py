@@ -212,7 +212,9 @@ def astar(
     return astar_free(np.ascontiguousarray(~blocked, dtype=np.uint8), (si, sj), (gi, gj), kind)
 
 
-def astar_free(free: np.ndarray, start_ij: tuple[int, int], goal_ij: tuple[int, int], kind: int) -> tuple[np.ndarray, int]:
+def astar_free(
+    free: np.ndarray, start_ij: tuple[int, int], goal_ij: tuple[int, int], kind: int
+) -> tuple[np.ndarray, int]:
     """``astar`` without the checks, on a C-contiguous uint8 ``free`` grid (1 = free).
 
     For callers that keep the free grid between queries (the planner facade); ``kind`` is

@@ -27,20 +27,40 @@ def _point(text: str) -> tuple[float, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--map", required=True, metavar="FILE",
-                        help="a .map, ROS .yaml, .png/.pgm (with --resolution) or a bundled name (paper25, warehouse)")
+    parser.add_argument(
+        "--map",
+        required=True,
+        metavar="FILE",
+        help="a .map, ROS .yaml, .png/.pgm (with --resolution) or a bundled name (paper25, warehouse)",
+    )
     parser.add_argument("--start", type=_point, metavar="X,Y", help="start in metres")
     parser.add_argument("--goal", type=_point, metavar="X,Y", help="goal in metres")
-    parser.add_argument("--scen", metavar="FILE",
-                        help="plan every query of a Moving AI .scen file (cell centres) instead of --start/--goal")
+    parser.add_argument(
+        "--scen",
+        metavar="FILE",
+        help="plan every query of a Moving AI .scen file (cell centres) instead of --start/--goal",
+    )
     parser.add_argument("--limit", type=int, metavar="N", help="only the first N queries of --scen")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default="improved", help="default: %(default)s")
-    parser.add_argument("--heuristic", choices=HEURISTICS, default=None,
-                        help="default: manhattan for astar (the paper's eq. 3), euclidean for improved and theta")
-    parser.add_argument("--keypoints", choices=KEYPOINTS, default="cells",
-                        help="key-point mode of the improved A* (default: %(default)s)")
-    parser.add_argument("--radius", type=float, default=0.0, metavar="R",
-                        help="robot circumscribed radius [m] for obstacle inflation (default: 0)")
+    parser.add_argument(
+        "--heuristic",
+        choices=HEURISTICS,
+        default=None,
+        help="default: manhattan for astar (the paper's eq. 3), euclidean for improved and theta",
+    )
+    parser.add_argument(
+        "--keypoints",
+        choices=KEYPOINTS,
+        default="cells",
+        help="key-point mode of the improved A* (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--radius",
+        type=float,
+        default=0.0,
+        metavar="R",
+        help="robot circumscribed radius [m] for obstacle inflation (default: 0)",
+    )
     parser.add_argument("--resolution", type=float, metavar="R", help="[m/cell] for plain images")
     parser.add_argument("--json", action="store_true", help="one JSON object per plan on stdout")
 
@@ -77,8 +97,13 @@ def main(args: argparse.Namespace) -> int:
     try:
         grid = load_map(args.map, resolution=args.resolution)
         scen = load_scen(args.scen) if args.scen is not None else None
-        planner = GlobalPlanner(grid, algorithm=args.algorithm, heuristic=args.heuristic,
-                                keypoints=args.keypoints, robot_radius=args.radius)
+        planner = GlobalPlanner(
+            grid,
+            algorithm=args.algorithm,
+            heuristic=args.heuristic,
+            keypoints=args.keypoints,
+            robot_radius=args.radius,
+        )
     except (MapFormatError, OSError) as exc:
         return _fail(args, "bad_request", str(exc), 2)
     except PlanningError as exc:
@@ -86,19 +111,24 @@ def main(args: argparse.Namespace) -> int:
     label = f"{args.algorithm} (heuristic {planner.heuristic}"
     label += f", keypoints {args.keypoints})" if args.algorithm == "improved" else ")"
 
+    queries: list[tuple[Any, Any, Any]]
     if scen is None:
         queries = [(None, args.start, args.goal)]
     else:
         if scen and (scen[0].width, scen[0].height) != (grid.width, grid.height):
-            return _fail(args, "bad_request",
-                         f"{args.scen} is for a {scen[0].width} x {scen[0].height} map, "
-                         f"{args.map} is {grid.width} x {grid.height}", 2)
+            return _fail(
+                args,
+                "bad_request",
+                f"{args.scen} is for a {scen[0].width} x {scen[0].height} map, "
+                f"{args.map} is {grid.width} x {grid.height}",
+                2,
+            )
         if args.limit is not None:
             scen = scen[: args.limit]
         queries = [(s, grid.cell_center(*s.start), grid.cell_center(*s.goal)) for s in scen]
     failures = 0
     for k, (s, start, goal) in enumerate(queries):
-        extra = {} if s is None else {"query": k, "optimal": s.optimal}
+        extra: dict[str, Any] = {} if s is None else {"query": k, "optimal": s.optimal}
         try:
             res = planner.plan(start, goal)
         except PlanningError as exc:
@@ -114,6 +144,8 @@ def main(args: argparse.Namespace) -> int:
         elif s is None:
             print(_human(res, label))
         else:
-            print(f"query {k}: {res.length:.3f} m (optimal octile {s.optimal:.3f}), "
-                  f"{res.turning_points} turning points, {res.expanded} expanded, {res.planning_time_ms:.2f} ms")
+            print(
+                f"query {k}: {res.length:.3f} m (optimal octile {s.optimal:.3f}), "
+                f"{res.turning_points} turning points, {res.expanded} expanded, {res.planning_time_ms:.2f} ms"
+            )
     return 1 if failures else 0

@@ -100,7 +100,9 @@ def load_map(source: str | Path, resolution: float | None = None) -> Grid:
     and not allowed to contradict a ROS YAML (which carries its own).
     """
     if resolution is not None and not (math.isfinite(resolution) and resolution > 0):
-        raise MapFormatError(f"{source}: resolution must be a positive number of metres per cell, got {resolution}")
+        raise MapFormatError(
+            f"{source}: resolution must be a positive number of metres per cell, got {resolution}"
+        )
     res = 1.0 if resolution is None else resolution
     if isinstance(source, str) and source in BUNDLED_MAPS:
         return load_movingai_map(bundled_path(source), resolution=res, name=source)
@@ -175,7 +177,9 @@ def load_movingai_map(path: str | Path, resolution: float = 1.0, name: str | Non
     for j, row in enumerate(rows):
         row = row.rstrip("\r\n")
         if len(row) != w:
-            raise MapFormatError(f"{path}:{k + j + 1}: grid row {j} has {len(row)} symbols, header width is {w}")
+            raise MapFormatError(
+                f"{path}:{k + j + 1}: grid row {j} has {len(row)} symbols, header width is {w}"
+            )
         codes = np.frombuffer(row.encode("ascii"), dtype=np.uint8)
         blocked[j] = ~np.isin(codes, np.frombuffer(b".GS", dtype=np.uint8))
     return Grid(blocked, resolution=resolution, name=name or path.stem)
@@ -306,7 +310,9 @@ def load_ros_yaml(path: str | Path) -> Grid:
     image = _field(path, doc, "image", str)
     resolution = _field(path, doc, "resolution", float)
     if resolution <= 0:
-        raise MapFormatError(f"{path}:{doc['resolution'][0]}: field 'resolution' must be > 0, got {resolution}")
+        raise MapFormatError(
+            f"{path}:{doc['resolution'][0]}: field 'resolution' must be > 0, got {resolution}"
+        )
     origin = _field(path, doc, "origin", list)
     if origin[2] != 0.0:
         raise MapFormatError(
@@ -323,7 +329,9 @@ def load_ros_yaml(path: str | Path) -> Grid:
             f"{path}: need 0 <= free_thresh <= occupied_thresh <= 1, got {free_t} and {occ_t}"
         )
     if "mode" in doc and doc["mode"][1] != "trinary":
-        raise MapFormatError(f"{path}:{doc['mode'][0]}: only 'mode: trinary' is supported, got {doc['mode'][1]!r}")
+        raise MapFormatError(
+            f"{path}:{doc['mode'][0]}: only 'mode: trinary' is supported, got {doc['mode'][1]!r}"
+        )
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
     if not image_path.exists():
         raise MapFormatError(f"{path}:{doc['image'][0]}: image file {image_path} does not exist")

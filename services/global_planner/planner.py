@@ -22,11 +22,16 @@ import numpy as np
 from scipy import ndimage
 
 from .astar import HEURISTICS, astar_free, compress_path, path_length, warm_up
-from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
+from .errors import BadRequest, GoalOccupied, OutOfBounds, StartOccupied
 from .grid import Grid, inflation_kernel
 
 __all__ = [
-    "ALGORITHMS", "DEFAULT_HEURISTIC", "KEYPOINT_MODES", "GlobalPlanner", "PlanResult", "count_turning_points",
+    "ALGORITHMS",
+    "DEFAULT_HEURISTIC",
+    "KEYPOINT_MODES",
+    "GlobalPlanner",
+    "PlanResult",
+    "count_turning_points",
 ]
 
 ALGORITHMS = ("improved", "astar", "theta")
@@ -98,9 +103,10 @@ class GlobalPlanner:
     ``algorithm``: ``"improved"`` (paper 2.1-2.3, key-point A*), ``"astar"`` (paper 1.2) or
     ``"theta"`` (Theta*, any-angle baseline). ``heuristic``: ``"manhattan"`` (the paper's
     eq. 3; inadmissible with diagonal or any-angle moves, so paths may be slightly longer),
-    ``"euclidean"``, ``"octile"``, or ``None``: ``DEFAULT_HEURISTIC[algorithm]``. ``keypoints`` (improved only): ``"cells"`` (key points
-    at cell centres next to inflated obstacle corners), ``"corners"`` (at the corners
-    themselves: exact any-angle shortest paths) or ``"paper"`` (the literal Fig. 4 rule,
+    ``"euclidean"``, ``"octile"``, or ``None``: ``DEFAULT_HEURISTIC[algorithm]``.
+    ``keypoints`` (improved only): ``"cells"`` (key points at cell centres diagonally off
+    the inflated obstacle corners), ``"corners"`` (at the corners themselves: exact
+    any-angle shortest paths) or ``"paper"`` (the literal Fig. 4 rule,
     incomplete in narrow passages). ``robot_radius`` [m]: inflation radius (circumscribed).
     """
 
@@ -121,7 +127,9 @@ class GlobalPlanner:
         if heuristic not in HEURISTICS:
             raise BadRequest(f"unknown heuristic {heuristic!r}; expected one of {', '.join(HEURISTICS)}")
         if keypoints not in KEYPOINT_MODES:
-            raise BadRequest(f"unknown keypoints mode {keypoints!r}; expected one of {', '.join(KEYPOINT_MODES)}")
+            raise BadRequest(
+                f"unknown keypoints mode {keypoints!r}; expected one of {', '.join(KEYPOINT_MODES)}"
+            )
         try:
             radius = float(robot_radius)
         except (TypeError, ValueError):
@@ -197,7 +205,9 @@ class GlobalPlanner:
         if self._infl[gij[1], gij[0]]:
             raise GoalOccupied(f"goal ({gm[0]:g}, {gm[1]:g}) m {self._why_blocked(gij)}")
         if self.algorithm == "improved":
-            pts, expanded = self._graph.search((float(s[0]), float(s[1])), (float(g[0]), float(g[1])), self.heuristic)
+            pts, expanded = self._graph.search(
+                (float(s[0]), float(s[1])), (float(g[0]), float(g[1])), self.heuristic
+            )
             pts = np.array(pts, dtype=float).reshape(-1, 2)
             pts[0], pts[-1] = s, g
         else:

@@ -73,8 +73,22 @@ def test_peers_on_a_small_case():
 def test_command_runs_end_to_end_and_writes_markdown(tmp_path, capsys):
     out = tmp_path / "b.md"
     pytest.importorskip("pyastar2d")  # its "expanded" is unknown: NaN must become null
-    code = top.main(["bench", "planners", "--queries", "2", "--planners", "astar:octile,astar:manhattan,pyastar2d",
-                     "--maps", str(tmp_path), "--no-progress", "--json", "--markdown-out", str(out)])
+    code = top.main(
+        [
+            "bench",
+            "planners",
+            "--queries",
+            "2",
+            "--planners",
+            "astar:octile,astar:manhattan,pyastar2d",
+            "--maps",
+            str(tmp_path),
+            "--no-progress",
+            "--json",
+            "--markdown-out",
+            str(out),
+        ]
+    )
     assert code == 0
     report = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
     assert [m["map"] for m in report["maps"]] == ["paper25"]  # the empty folder has no .scen

@@ -100,7 +100,9 @@ def test_resolution_option(tmp_path):
     with pytest.raises(MapFormatError, match="resolution must be a positive number"):
         load_map("paper25", resolution=0.0)
     with pytest.raises(MapFormatError, match="resolution 0.1 given, but the YAML says 0.05"):
-        load_map(save_ros_map(Grid(np.zeros((2, 2), bool), resolution=0.05), tmp_path / "a.yaml"), resolution=0.1)
+        load_map(
+            save_ros_map(Grid(np.zeros((2, 2), bool), resolution=0.05), tmp_path / "a.yaml"), resolution=0.1
+        )
 
 
 def test_unknown_suffix_and_image_without_resolution(tmp_path):
@@ -150,14 +152,23 @@ def test_ros_yaml_flips_rows_thresholds_and_negate(tmp_path):
     [
         ("resolution: 0.5\norigin: [0, 0, 0]\n", r"missing field 'image'"),
         ("image: m.pgm\norigin: [0, 0, 0]\n", r"missing field 'resolution'"),
-        ("image: m.pgm\nresolution: fast\norigin: [0, 0, 0]\n", r"m\.yaml:2: field 'resolution' must be a number"),
+        (
+            "image: m.pgm\nresolution: fast\norigin: [0, 0, 0]\n",
+            r"m\.yaml:2: field 'resolution' must be a number",
+        ),
         ("image: m.pgm\nresolution: -1\norigin: [0, 0, 0]\n", r"m\.yaml:2: field 'resolution' must be > 0"),
         ("image: m.pgm\nresolution: 1\norigin: [0, 0]\n", r"m\.yaml:3: field 'origin' must be \[x, y, yaw\]"),
-        ("image: m.pgm\nresolution: 1\norigin: [0, 0, 0.5]\n", r"m\.yaml:3: origin yaw 0\.5 rad is not supported"),
+        (
+            "image: m.pgm\nresolution: 1\norigin: [0, 0, 0.5]\n",
+            r"m\.yaml:3: origin yaw 0\.5 rad is not supported",
+        ),
         ("image: m.pgm\nresolution: 1\norigin: [0, 0, 0]\nnegate: 2\n", r"m\.yaml:4: field 'negate'"),
         ("image: m.pgm\nresolution: 1\norigin: [0, 0, 0]\nfree_thresh: 0.9\n", r"free_thresh <= occupied"),
         ("image: m.pgm\nresolution: 1\norigin: [0, 0, 0]\nmode: scale\n", r"only 'mode: trinary'"),
-        ("image: gone.pgm\nresolution: 1\norigin: [0, 0, 0]\n", r"m\.yaml:1: image file .*gone\.pgm does not exist"),
+        (
+            "image: gone.pgm\nresolution: 1\norigin: [0, 0, 0]\n",
+            r"m\.yaml:1: image file .*gone\.pgm does not exist",
+        ),
         ("image: m.pgm\nresolution 1\n", r"m\.yaml:2: expected 'key: value'"),
     ],
 )
