@@ -71,3 +71,19 @@ def test_cli_reports_a_bad_scenario_file(tmp_path, capsys):
     f.write_text('{"obstacles": [{"kind": "cell", "i": 1}]}')
     assert main(build_parser().parse_args(["run", "--scenario", str(f)])) == 2
     assert "bad.json" in capsys.readouterr().err
+
+
+def test_seeded_hybrid_run_on_paper25_reaches_the_goal_without_collision(paper25):
+    from services.global_planner import GlobalPlanner
+    from sim import goal_reachable, random_obstacles
+
+    start, goal = (1.5, 1.5), (23.5, 23.5)
+    route = GlobalPlanner(paper25, algorithm="improved", robot_radius=0.3).plan(start, goal).waypoints
+    obs = random_obstacles(paper25, route, 8, seed=3, start_xy=start, goal_xy=goal)
+    assert len(obs) == 8 and goal_reachable(paper25, obs, start, goal, 0.3)
+    tr = Trace()
+    m = run_mission(paper25, start, goal, obstacles=obs, planner="improved", seed=3, trace=tr)
+    assert m.reached, (m.status, m.reason)
+    assert m.collisions == 0 and m.min_clearance >= 0.0
+    assert m.goal_error <= 0.5 and m.time_to_goal == pytest.approx(tr.t[-1])
+    assert m.driven_length >= np.hypot(22.0, 22.0)
