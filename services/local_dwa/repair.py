@@ -43,12 +43,13 @@ def _visible(model: ObstacleModel, a: np.ndarray, b: np.ndarray, need: float, st
 
 
 def repair_path(wp: np.ndarray, model: ObstacleModel, need: float, step: float = 0.1,
-                max_shift: float = 0.8, iterations: int = 8) -> np.ndarray:
+                max_shift: float = 0.8, iterations: int = 8, overshoot: float = 0.1) -> np.ndarray:
     """Waypoints ``(N, 2)`` [m] whose segments keep ``need`` [m] of clearance where possible.
 
     The first point (the AGV) and the last (the goal) never move. Points are pushed along the
-    clearance gradient (central differences, 2 cm) by the missing clearance, at most
-    ``max_shift`` in total; then greedy line of sight keeps the farthest visible point.
+    clearance gradient (central differences, 2 cm) by the missing clearance plus ``overshoot``
+    (so that straight lines between pushed points stay clear), at most ``max_shift`` in
+    total; then greedy line of sight keeps the farthest visible point.
     """
     wp = np.asarray(wp, dtype=float)
     if len(wp) < 2:
@@ -71,7 +72,7 @@ def repair_path(wp: np.ndarray, model: ObstacleModel, need: float, step: float =
         g = np.stack([gx, gy], axis=1)
         n = np.linalg.norm(g, axis=1, keepdims=True)
         g = np.where(n > 1e-9, g / np.maximum(n, 1e-9), 0.0)
-        q = q + g * (need - c[low])[:, None] * 1.05
+        q = q + g * (need + overshoot - c[low])[:, None]
         shift = q - dense[low]
         s = np.linalg.norm(shift, axis=1, keepdims=True)
         q = np.where(s > max_shift, dense[low] + shift * (max_shift / np.maximum(s, 1e-9)), q)

@@ -8,9 +8,11 @@ AGV's disc footprint radius (plus a safety margin).
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from services.global_planner.grid import Grid
 
@@ -18,6 +20,55 @@ __all__ = ["ObstacleModel", "StaticField", "clearance_along"]
 
 # the 3 x 3 neighbourhood searched around a query's cell (see StaticField.distance)
 _NB = np.array([(di, dj) for dj in (-1, 0, 1) for di in (-1, 0, 1)], dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def _clearance_kernel(xs, ys, near_i, near_j, any_blocked, ox, oy, res, w, h, pts, cap):  # pragma: no cover
+    """Compiled ``StaticField.distance`` + nearest sensed point, for flat ``xs, ys``.
+
+    Same arithmetic as the numpy code of ``StaticField.distance`` (3 x 3 neighbourhood of the
+    nearest-blocked-cell arrays, point-to-square distance in cell units, then metres), and a
+    scan over the sensed points ``pts`` (``(K, 2)``, already restricted to the neighbourhood of
+    the query), skipping any point farther than ``cap`` or than the best so far on one axis.
+    """
+    n = xs.shape[0]
+    out = np.empty(n)
+    for q in range(n):
+        u = (xs[q] - ox) / res
+        t = (ys[q] - oy) / res
+        border = min(min(u, w - u), min(t, h - t))
+        best = border
+        if any_blocked:
+            ci = min(max(int(math.floor(u)), 0), w - 1)
+            cj = min(max(int(math.floor(t)), 0), h - 1)
+            b2 = math.inf
+            for dj in range(-1, 2):
+                nj = min(max(cj + dj, 0), h - 1)
+                for di in range(-1, 2):
+                    ni = min(max(ci + di, 0), w - 1)
+                    bi = near_i[nj, ni]
+                    bj = near_j[nj, ni]
+                    dx = max(max(bi - u, u - (bi + 1)), 0.0)
+                    dy = max(max(bj - t, t - (bj + 1)), 0.0)
+                    d2 = dx * dx + dy * dy
+                    if d2 < b2:
+                        b2 = d2
+            best = min(math.sqrt(b2), border)
+        d = best * res
+        lim = min(d, cap)
+        for k in range(pts.shape[0]):
+            ex = abs(pts[k, 0] - xs[q])
+            if ex >= lim:
+                continue
+            ey = abs(pts[k, 1] - ys[q])
+            if ey >= lim:
+                continue
+            e = math.sqrt(ex * ex + ey * ey)
+            if e < lim:
+                lim = e
+                d = e
+        out[q] = d
+    return out
 
 
 class StaticField:
@@ -44,6 +95,8 @@ class StaticField:
             _, (jj, ii) = ndimage.distance_transform_edt(~blocked, return_indices=True)
             self.near_i = np.ascontiguousarray(ii, dtype=np.int64)
             self.near_j = np.ascontiguousarray(jj, dtype=np.int64)
+        else:
+            self.near_i = self.near_j = np.zeros((1, 1), dtype=np.int64)
 
     def distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Clearance [m] of points ``(x, y)`` (any equal shapes) from the static map and its border."""
@@ -69,12 +122,11 @@ class StaticField:
 class ObstacleModel:
     """The static field plus a memory of sensed points (merged on a ``spacing`` lattice)."""
 
-    def __init__(self, grid: Grid, spacing: float = 0.05) -> None:
-        self.static = StaticField(grid)
+    def __init__(self, grid: Grid, spacing: float = 0.05, static: StaticField | None = None) -> None:
+        self.static = static if static is not None else StaticField(grid)
         self.spacing = float(spacing)  # [m]
         self._keys: set[tuple[int, int]] = set()
         self._points = np.zeros((0, 2))
-        self._tree: cKDTree | None = None
 
     @property
     def grid(self) -> Grid:
@@ -99,27 +151,34 @@ class ObstacleModel:
         fresh = xy[first[new]]
         self._keys.update(map(tuple, keys[new].tolist()))
         self._points = np.vstack([self._points, fresh])
-        self._tree = cKDTree(self._points)
         return fresh
 
     def clear_points(self) -> None:
         """Forget every sensed point."""
         self._keys.clear()
         self._points = np.zeros((0, 2))
-        self._tree = None
 
     def clearance(self, x: np.ndarray, y: np.ndarray, cap: float = np.inf) -> np.ndarray:
         """Clearance [m] of points ``(x, y)``: min of the static field and the nearest sensed point.
 
-        Values above ``cap`` may be returned as any value ``>= cap`` (the sensed-point search
-        stops there).
+        Sensed points farther than ``cap`` from a query are not looked at, so values above
+        ``cap`` may be any value ``>= cap`` (the static field's). Runs the compiled kernel.
         """
-        d = self.static.distance(x, y)
-        if self._tree is not None:
-            q = np.stack([np.ravel(x), np.ravel(y)], axis=1)
-            ds, _ = self._tree.query(q, k=1, distance_upper_bound=cap)
-            d = np.minimum(d, ds.reshape(d.shape))
-        return d
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        shape = np.broadcast_shapes(x.shape, y.shape)
+        xf = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
+        yf = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
+        pts = self._points
+        if len(pts) and xf.size:
+            reach = min(cap, 1e6)
+            box = ((pts[:, 0] >= xf.min() - reach) & (pts[:, 0] <= xf.max() + reach)
+                   & (pts[:, 1] >= yf.min() - reach) & (pts[:, 1] <= yf.max() + reach))
+            pts = np.ascontiguousarray(pts[box])
+        f = self.static
+        out = _clearance_kernel(xf, yf, f.near_i, f.near_j, f.any_blocked, f.ox, f.oy, f.res, f.w, f.h,
+                                pts, float(cap))
+        return out.reshape(shape)
 
 
 def clearance_along(clear: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:

@@ -58,7 +58,7 @@ def sample_axis(lo: float, hi: float, res: float, centre: float) -> np.ndarray:
     k_lo = math.ceil((lo - centre) / res - 1e-9)
     k_hi = math.floor((hi - centre) / res + 1e-9)
     pts = centre + res * np.arange(k_lo, k_hi + 1, dtype=float)
-    pts = pts[(pts > lo + 1e-9) & (pts < hi - 1e-9)]
+    pts = pts[(pts > lo + 1e-9) & (pts < hi - 1e-9) & (np.abs(pts) > 1e-9)]  # 0 is added exactly
     extra = [lo, hi] + ([0.0] if lo < 0.0 < hi else [])
     return np.unique(np.concatenate([pts, extra]))
 
