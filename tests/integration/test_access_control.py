@@ -8,6 +8,7 @@ from __future__ import annotations
 import datetime
 import ipaddress
 import json
+import math
 import time
 from pathlib import Path
 
@@ -229,3 +230,49 @@ def test_wrong_or_missing_credentials_are_refused(secure_router):
             signals=False,
         ):
             pass
+
+
+def test_the_simulated_agv_does_not_move_from_an_intruders_commands(secure_router, launcher):
+    from messages import Odometry
+    from services.common import subscribe_latest
+
+    endpoint, ca = secure_router
+    launcher.start(
+        "sim",
+        "sim",
+        "--realtime",
+        "--connect",
+        endpoint,
+        "--tls-root-ca",
+        str(ca),
+        "--user",
+        "sim",
+        "--password",
+        USERS["sim"],
+    )
+    with as_user("operator", endpoint, ca) as op, as_user("dwa", endpoint, ca) as dwa:
+        _, odom = subscribe_latest(op.session, op.keys.odom("agv1"), Odometry, op.rejections, keys=op.keys)
+        start = odom.wait_for(lambda o: True, timeout=60.0)
+        assert start is not None, launcher.dump()
+        intruder = declare_publisher(op.session, op.keys.cmd_vel("agv1"), Twist, LATEST)
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:  # 3 s of full-speed commands from the wrong identity
+            intruder.put(Twist(stamp_ns=time.time_ns(), robot_id="agv1", v=1.0, w=0.3))
+            time.sleep(0.02)
+        still = odom.get()
+        assert still is not None and still.stamp_ns > start.stamp_ns
+        assert (still.x, still.y, still.theta, still.v) == pytest.approx(
+            (start.x, start.y, start.theta, 0.0), abs=1e-9
+        )
+        legit = declare_publisher(dwa.session, dwa.keys.cmd_vel("agv1"), Twist, LATEST)
+        t_end = time.monotonic() + 20.0
+        moved = None
+        while (
+            time.monotonic() < t_end and moved is None
+        ):  # the same commands from the DWA identity do move it
+            legit.put(Twist(stamp_ns=time.time_ns(), robot_id="agv1", v=1.0, w=0.0))
+            o = odom.get()
+            if o is not None and o.v > 0.0 and math.hypot(o.x - start.x, o.y - start.y) > 0.01:
+                moved = o
+            time.sleep(0.02)
+        assert moved is not None
