@@ -94,7 +94,8 @@ def build_router_config(args: argparse.Namespace, env: dict[str, str] | None = N
         _insert(conf, "mode", "router", "router")
         _insert(conf, "scouting/delay", 0, "default")
         listen = list(args.listen)
-        if not listen and not json.loads(conf.get_json("listen/endpoints") or "[]"):
+        file_listen = json.loads(conf.get_json("listen/endpoints") or "null") if path else None
+        if not listen and not file_listen:  # zenoh's own default would listen on every interface
             listen = [DEFAULT_LISTEN]
         if listen:
             _insert(conf, "listen/endpoints", listen, "--listen")
