@@ -50,6 +50,30 @@ PAPER_TABLE5 = {
     },
 }
 START, GOAL = (1.5, 1.5), (23.5, 23.5)
+READING = """## How the paper is read here
+
+- **Reference [18]** is not named in the paper; Theta* (any-angle A*) stands in for it, as a
+  published improvement of A* with fewer turning points.
+- **"Planning time"** in Table 4 (11.9-20.2 s) is shorter than the 33 s an AGV needs to drive
+  33 m at 1 m/s: it is MATLAB computation time of the whole run, not simulated time. Our run
+  wall time (Python, a shared 2-core machine) is the counterpart but not comparable across
+  machines; the simulated **time to goal** is the physical quantity, and the global planning
+  time is given separately.
+- **"Path length"** in Table 4 is taken as the length of the driven trajectory; the turning
+  points (the abstract's -40 %) are those of the global key-point path.
+- **Table 5 variances** are population variances over the run, one sample per 0.1 s step, of
+  the unwrapped heading [rad], v [m/s] and w [rad/s]; the paper's units are not stated, but
+  radians match the magnitudes of its numbers.
+- **Random obstacles**: the paper shows grey cells (Fig. 1) but not their number or rule. Here
+  5 to 20 single cells per seed, placed near the obstacle-free routes of the three planners,
+  at least 2 m from start and goal, never enclosing the start; the same cells for the three
+  hybrids. A seed whose goal they wall off is reported as unreachable, not as a failure.
+- **AGV footprint**: a 0.3 m disc (the paper inflates by the circumscribed radius without giving
+  it); paper25's one-cell passages stay open for any radius below 0.5 m.
+- **The DWA**: Table 2 limits and Table 3 weights; horizon, footprint margin, sub-target
+  switching, the speed profile before corners and the recovery behaviour are agv-nav's own
+  (see docs/dwa.md), as the paper gives none of them.
+"""
 STAT_FIELDS = (
     "time_to_goal",
     "driven_length",
@@ -423,6 +447,7 @@ def report(
     ]
     if figures:
         L += ["", "## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
+    L += ["", READING]
     return "\n".join(L) + "\n"
 
 
