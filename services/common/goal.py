@@ -22,6 +22,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algorithm", default="", help="planner algorithm (default: the planner's)")
     parser.add_argument("--wait", action="store_true", help="follow the status until reached or failed")
     parser.add_argument(
+        "--subscriber-timeout",
+        type=float,
+        default=5.0,
+        metavar="SECONDS",
+        help="wait this long for a goal subscriber (the planner) before sending (default 5)",
+    )
+    parser.add_argument(
         "--timeout",
         type=float,
         default=None,
@@ -65,8 +72,14 @@ def main(args: argparse.Namespace) -> int:
             algorithm=args.algorithm,
             mission_id=mission,
         )
-        # give the router a moment to propagate our declarations before the one-shot put
-        time.sleep(0.1)
+        # a plain put reaches only current subscribers: wait (bounded) for the planner's
+        if not pub.wait_for_subscribers(args.subscriber_timeout, svc.stop):
+            print(
+                f"agv-nav goal: nobody subscribes to {svc.keys.goal(args.robot)} yet (is the planner up?);"
+                " sending anyway",
+                file=sys.stderr,
+            )
+        time.sleep(0.05)  # and let the status subscription above propagate too
         pub.put(goal)
         print(
             f"goal sent: {args.robot} -> ({args.x:g}, {args.y:g}) on {svc.keys.goal(args.robot)}", flush=True

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
@@ -80,6 +81,19 @@ class TypedPublisher(Generic[T]):
         if not isinstance(msg, self.cls):
             raise TypeError(f"{self.key} carries {self.cls.__name__}, got {type(msg).__name__}")
         self._pub.put(encode(msg))
+
+    def has_subscribers(self) -> bool:
+        """True when at least one subscriber matches this key (zenoh matching status)."""
+        return bool(self._pub.matching_status.matching)
+
+    def wait_for_subscribers(self, timeout: float, stop: threading.Event | None = None) -> bool:
+        """Poll ``has_subscribers`` for up to ``timeout`` [s]: a one-shot put is lost without one."""
+        deadline = time.monotonic() + timeout
+        while not self.has_subscribers():
+            if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
+                return False
+            time.sleep(0.02)
+        return True
 
     def undeclare(self) -> None:
         self._pub.undeclare()

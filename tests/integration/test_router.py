@@ -114,11 +114,10 @@ def test_a_node_waits_for_the_router_and_survives_its_restart(launcher):
     with service("dwa", endpoint) as d:
         goals: LatestSlot[Goal] = LatestSlot()
         subscribe(d.session, d.keys.goal("agv1"), Goal, goals.put, d.rejections, keys=d.keys)
-        # the goal command publishes once it is connected; it may have done so before we subscribed
         g = goals.wait_for(lambda g: True, timeout=10.0)
         status = declare_publisher(d.session, d.keys.status("agv1"), NavStatus, RELIABLE)
-        mission = g.mission_id if g is not None else ""
-        assert g is None or (g.x, g.y) == (3.0, 4.0)
+        assert g is not None and (g.x, g.y) == (3.0, 4.0)  # it waited for our subscriber before sending
+        mission = g.mission_id
         router.stop()
         router2 = launcher.start("router2", "router", "--listen", endpoint, stdout_pipe=True)
         read_locator(router2)
