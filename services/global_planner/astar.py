@@ -231,6 +231,7 @@ def astar_free(
 def warm_up() -> None:
     """Load the compiled kernel (about 0.2 s from numba's cache) so the first plan is not slow."""
     astar(np.zeros((1, 2), dtype=bool), (0, 0), (1, 0))
+    compress_path(np.zeros((3, 2)))
 
 
 def astar_python(
@@ -287,31 +288,48 @@ def astar_python(
     raise NoPath(f"no path from cell ({si}, {sj}) to cell ({gi}, {gj}) ({expanded} nodes expanded)")
 
 
+@numba.njit(cache=True)
+def _compress(pts, tol):  # pragma: no cover - compiled
+    """Keep mask of ``compress_path`` over ``pts`` with repeated points already merged."""
+    n = pts.shape[0]
+    q = np.empty_like(pts)
+    m = 0
+    for k in range(n):  # merge runs of repeated points
+        if m == 0 or pts[k, 0] != q[m - 1, 0] or pts[k, 1] != q[m - 1, 1]:
+            q[m, 0] = pts[k, 0]
+            q[m, 1] = pts[k, 1]
+            m += 1
+    if m == 1:  # start == goal: keep both ends
+        out = np.empty((2, 2))
+        out[0] = q[0]
+        out[1] = q[0]
+        return out
+    keep = np.zeros(m, dtype=np.bool_)
+    keep[0] = True
+    keep[m - 1] = True
+    for k in range(1, m - 1):
+        ux = q[k, 0] - q[k - 1, 0]
+        uy = q[k, 1] - q[k - 1, 1]
+        vx = q[k + 1, 0] - q[k, 0]
+        vy = q[k + 1, 1] - q[k, 1]
+        cross = ux * vy - uy * vx
+        scale = max(1.0, math.sqrt(ux * ux + uy * uy) * math.sqrt(vx * vx + vy * vy))
+        keep[k] = abs(cross) > tol * scale or ux * vx + uy * vy < 0.0
+    return q[:m][keep]
+
+
 def compress_path(points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     """Drop repeated points and interior points on the straight line through their neighbours.
 
     Keeps the first and last point; the result is start, turning points, goal. A point is
     kept when the cross product of its incoming and outgoing steps is non-zero (relative to
-    their lengths) or when the path reverses there.
+    their lengths, i.e. the heading turns by more than about ``tol`` rad) or when the path
+    reverses there. Every interior point of the result is therefore a turning point.
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     if len(pts) <= 2:
         return pts.copy()
-    step = np.diff(pts, axis=0)
-    moving = np.any(step != 0.0, axis=1)
-    if not moving.all():  # repeated points: keep the first of each run, and the last point
-        keep = np.concatenate([[True], moving])
-        keep[-1] = True
-        pts = pts[keep]
-        if len(pts) <= 2:
-            return pts.copy()
-        step = np.diff(pts, axis=0)
-    u, v = step[:-1], step[1:]
-    cross = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
-    scale = np.maximum(1.0, np.hypot(u[:, 0], u[:, 1]) * np.hypot(v[:, 0], v[:, 1]))
-    turn = (np.abs(cross) > tol * scale) | (np.einsum("ij,ij->i", u, v) < 0)
-    keep = np.concatenate([[True], turn, [True]])
-    return pts[keep]
+    return _compress(pts, tol)
 
 
 def path_length(points: np.ndarray) -> float:

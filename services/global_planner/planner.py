@@ -173,25 +173,25 @@ class GlobalPlanner:
         return ndimage.binary_dilation(raw, structure=self._kernel)
 
     # -- planning -------------------------------------------------------------------------------
-    def _to_cell_units(self, name: str, xy: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _to_cell_units(self, name: str, xy: Any) -> tuple[tuple[float, float], np.ndarray]:
         """Validate a point [m]; return it and its position in cell units."""
         try:
-            p = np.asarray(xy, dtype=float)
+            if isinstance(xy, str | bytes) or len(xy) != 2:
+                raise BadRequest(f"{name} must be two numbers (x, y) in metres, got {xy!r}")
+            x, y = float(xy[0]), float(xy[1])
         except (TypeError, ValueError):
             raise BadRequest(f"{name} must be two numbers (x, y) in metres, got {xy!r}") from None
-        if p.shape != (2,):
-            raise BadRequest(f"{name} must be two numbers (x, y) in metres, got shape {p.shape}")
-        if not np.all(np.isfinite(p)):
-            raise BadRequest(f"{name} must be finite, got ({p[0]}, {p[1]})")
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise BadRequest(f"{name} must be finite, got ({x}, {y})")
         g = self._grid
-        cu = (p - (g.origin_x, g.origin_y)) / g.resolution
+        cu = np.array(((x - g.origin_x) / g.resolution, (y - g.origin_y) / g.resolution))
         if not (0 <= cu[0] < g.width and 0 <= cu[1] < g.height):
             x0, y0 = g.origin_x, g.origin_y
             x1, y1 = x0 + g.size_m[0], y0 + g.size_m[1]
             raise OutOfBounds(
-                f"{name} ({p[0]:g}, {p[1]:g}) m is outside the map [{x0:g}, {x1:g}) x [{y0:g}, {y1:g}) m"
+                f"{name} ({x:g}, {y:g}) m is outside the map [{x0:g}, {x1:g}) x [{y0:g}, {y1:g}) m"
             )
-        return p, cu
+        return (x, y), cu
 
     def plan(self, start_xy: Any, goal_xy: Any) -> PlanResult:
         """Plan from ``start_xy`` to ``goal_xy`` [m]; raises a ``PlanningError`` subclass."""
@@ -229,7 +229,7 @@ class GlobalPlanner:
         return PlanResult(
             waypoints=wp,
             length=path_length(wp),
-            turning_points=count_turning_points(wp),
+            turning_points=max(len(wp) - 2, 0),  # compress_path keeps only turning points
             expanded=int(expanded),
             planning_time_ms=elapsed,
             algorithm=self.algorithm,

@@ -108,3 +108,12 @@ def test_compress_path_keeps_only_turning_points():
     # a reversal is a turning point, not a collinear step
     np.testing.assert_array_equal(compress_path([[0, 0], [2, 0], [1, 0]]), [[0, 0], [2, 0], [1, 0]])
     assert path_length([[0, 0], [3, 4]]) == 5.0
+
+
+def test_compress_path_edge_cases():
+    same = compress_path([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(same, [[1, 1], [1, 1]])  # start == goal keeps both ends
+    np.testing.assert_array_equal(compress_path([[0, 0], [1, 1], [1, 1]]), [[0, 0], [1, 1]])
+    # a tiny heading change (1e-6 rad) is a turn; float noise (1e-15) is not
+    np.testing.assert_array_equal(compress_path([[0, 0], [1, 0], [2, 1e-6]]), [[0, 0], [1, 0], [2, 1e-6]])
+    np.testing.assert_array_equal(compress_path([[0, 0], [1, 1e-16], [2, 0]]), [[0, 0], [2, 0]])

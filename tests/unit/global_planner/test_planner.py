@@ -75,7 +75,7 @@ def test_typed_errors():
         p.plan((0.0, 3.0), (3.3, 3.0))
     with pytest.raises(BadRequest, match="finite"):
         p.plan((math.nan, 3.0), (0.0, 3.0))
-    with pytest.raises(BadRequest, match="shape"):
+    with pytest.raises(BadRequest, match=r"two numbers \(x, y\) in metres, got \(1.0, 2.0, 3.0\)"):
         p.plan((1.0, 2.0, 3.0), (0.0, 3.0))
     with pytest.raises(BadRequest, match="two numbers"):
         p.plan("here", (0.0, 3.0))
