@@ -130,7 +130,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="N random obstacles on or near the route to --goal, unknown to the planner")
     parser.add_argument("--goal", type=_xy, default=None, metavar="X,Y",
                         help="route end used to place random obstacles and to orient robots "
-                             "(default: (23.5, 23.5) on paper25, else the first goal received)")
+                             "(default: 23.5,23.5 on paper25; other maps need it for --random-obstacles)")
     parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved",
                         help="planner of the route the random obstacles are placed near (default: improved)")
     parser.add_argument("--obstacle-kind", choices=("cell", "disc"), default="cell")
@@ -415,13 +415,14 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                 waited = [r for r in act if health.is_alive(f"dwa.{r}")]
                 deadline = time.perf_counter() + args.step_timeout
                 with inbox.cond:
-                    while svc.running:
+                    while svc.running and waited:
                         if all(r in inbox.fresh and inbox.twists[r].step == k for r in waited):
                             break
                         left = deadline - time.perf_counter()
                         if left <= 0:
                             break
-                        inbox.cond.wait(min(left, 0.05))
+                        inbox.cond.wait(min(left, 0.02))
+                        waited = [r for r in waited if health.is_alive(f"dwa.{r}")]  # one died: stop waiting
                 if not waited:  # no controller alive: let braking play out on the wall clock
                     next_wall = max(next_wall + sp.dt, time.perf_counter())
                     svc.wait(max(0.0, next_wall - time.perf_counter()))

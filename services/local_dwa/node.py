@@ -188,12 +188,18 @@ class DWACore:
                 self.publish_status(NavStatus(
                     stamp_ns=odom.stamp_ns, robot_id=self.robot, state=state, reason=reason[:256], source="dwa",
                     step=odom.step, plan_seq=self.path.seq if self.path else 0, subtarget_index=sub,
-                    rejected=self.rejected(), mission_id=self.goal.mission_id if self.goal else ""))
+                    rejected=self.rejected(), mission_id=self._mission()))
             if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
                 self._debug(odom, out, v, w, state)
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
                 self._replan(odom, out)
             return twist
+
+    def _mission(self) -> str:
+        """The mission being driven: the goal's, or (after a restart) the latched plan's."""
+        if self.goal is not None:
+            return self.goal.mission_id
+        return self.path.mission_id if self.path is not None else ""
 
     def _debug(self, odom: Odometry, out: Any, v: float, w: float, state: str) -> None:
         cand = getattr(out, "candidates", None)
@@ -230,7 +236,7 @@ class DWACore:
                                       algorithm=self.path.algorithm if self.path else "",
                                       blocked=[tuple(map(int, c)) for c in cells], replan=True,
                                       stamp_ns=odom.stamp_ns, reason="replan: blocked",
-                                      mission_id=self.goal.mission_id if self.goal else ""))
+                                      mission_id=self._mission()))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -184,10 +184,15 @@ def start_router(lau: Launcher, listen: str = "tcp/127.0.0.1:0", name: str = "ro
 
 
 @pytest.fixture
-def router(launcher: Launcher) -> str:
+def router_proc(launcher: Launcher) -> tuple[Proc, str]:
+    """A fresh router for this test: its process and its endpoint."""
+    return start_router(launcher)
+
+
+@pytest.fixture
+def router(router_proc: tuple[Proc, str]) -> str:
     """Endpoint (``tcp/127.0.0.1:PORT``) of a fresh router for this test."""
-    _, endpoint = start_router(launcher)
-    return endpoint
+    return router_proc[1]
 
 
 @pytest.fixture
