@@ -175,12 +175,19 @@ def _taut_at(role: int, dx: float, dy: float) -> bool:
         if role & (1 << k):
             if QSX[k] * QSY[k] * p < 0.0:
                 return True
+    # obstacle beside the point (E/W, N/S): the line must be at least as steep as 45 degrees
+    if role & 80 and abs(dy) >= abs(dx):
+        return True
+    if role & 160 and abs(dx) >= abs(dy):
+        return True
     return False
 
 
 @numba.njit(cache=True)
 def taut_quadrants(role: int) -> int:
     """Quadrant mask of the directions leaving a key point tangentially (both neighbours of each role)."""
+    if role & 240:
+        return 15
     m = 0
     for k in range(4):
         if role & (1 << k):
@@ -536,3 +543,49 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
             x = parent[x]
         return 1, expanded, n, best_via, sv_first
     return 0, expanded, 0, 0, 0
+
+
+@numba.njit(cache=True)
+def refine_centres(b, pts):
+    """Shorten a cell-centre path locally: drop a turning point when its neighbours see each
+    other, or slide it to one of the 8 neighbouring cell centres when both its segments stay
+    free and the path gets shorter; repeat until nothing changes. End points stay put."""
+    p = pts.copy()
+    n = p.shape[0]
+    for _ in range(16):
+        changed = False
+        k = 1
+        while k < n - 1:  # shortcuts
+            if segment_free(b, p[k - 1, 0], p[k - 1, 1], p[k + 1, 0], p[k + 1, 1]):
+                for m in range(k, n - 1):
+                    p[m, 0] = p[m + 1, 0]
+                    p[m, 1] = p[m + 1, 1]
+                n -= 1
+                changed = True
+            else:
+                k += 1
+        for k in range(1, n - 1):  # slides
+            ax, ay = p[k - 1, 0], p[k - 1, 1]
+            cx, cy = p[k + 1, 0], p[k + 1, 1]
+            bx, by = p[k, 0], p[k, 1]
+            best = math.hypot(bx - ax, by - ay) + math.hypot(cx - bx, cy - by)
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    if di == 0 and dj == 0:
+                        continue
+                    qx = p[k, 0] + di
+                    qy = p[k, 1] + dj
+                    if cell_blocked(b, int(math.floor(qx)), int(math.floor(qy))):
+                        continue
+                    c = math.hypot(qx - ax, qy - ay) + math.hypot(cx - qx, cy - qy)
+                    if c < best - 1e-12 and segment_free(b, ax, ay, qx, qy) and segment_free(b, qx, qy, cx, cy):
+                        best = c
+                        bx, by = qx, qy
+            if bx != p[k, 0] or by != p[k, 1]:
+                p[k, 0] = bx
+                p[k, 1] = by
+                changed = True
+        if not changed:
+            break
+    return p[:n].copy()
+

@@ -256,6 +256,8 @@ class KeyPointGraph:
                 parts.append(np.array([gc]))
             parts.append(np.array([g]))
             pts = np.vstack(parts)
+        if self.mode == "cells":  # local shortening, turning points stay on cell centres
+            pts = _kk.refine_centres(b, np.ascontiguousarray(pts, dtype=float))
         pts = _drop_collinear(pts)
         pts[0], pts[-1] = s, g
         return pts, int(expanded)

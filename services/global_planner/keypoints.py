@@ -1,8 +1,9 @@
 """Global key points (paper 2.1, Fig. 4) in three readings, as per-node "role" bit masks.
 
-A role says on which diagonal side of a key point its obstacle lies: bit ``k`` set means the
+A role says on which side of a key point its obstacle lies: bit ``k`` set means the
 quadrant ``QUADRANTS[k]`` (``(sx, sy)`` signs) around the point holds the obstacle cell the
-point is a corner of. Cells outside the map count as blocked (the map boundary is a wall).
+point is a corner of (bits 4-7, an obstacle straight E, N, W or S, are understood by the
+search kernels but not produced by these readings). Cells outside the map count as blocked.
 
 * ``"corners"``: lattice points ``(X, Y)`` (array ``(H + 1, W + 1)``) where exactly one of the
   four cells meeting there is blocked: the convex corners of the inflated obstacles
@@ -39,24 +40,25 @@ def _roles_window(P: np.ndarray, mode: str) -> np.ndarray:
     """
     if mode == "corners":
         sw, se, nw, ne = P[:-1, :-1], P[:-1, 1:], P[1:, :-1], P[1:, 1:]
-        count = sw.astype(np.int8) + se + nw + ne
-        bits = ne * np.int8(1) + nw * np.int8(2) + sw * np.int8(4) + se * np.int8(8)
-        return np.where(count == 1, bits, 0).astype(np.int8)
+        count = sw.astype(np.uint8) + se + nw + ne
+        bits = ne * np.uint8(1) + nw * np.uint8(2) + sw * np.uint8(4) + se * np.uint8(8)
+        return np.where(count == 1, bits, 0).astype(np.uint8)
     c = P[1:-1, 1:-1]
     n, s, e, w = P[2:, 1:-1], P[:-2, 1:-1], P[1:-1, 2:], P[1:-1, :-2]
     ne, nw, sw, se = P[2:, 2:], P[2:, :-2], P[:-2, :-2], P[:-2, 2:]
+    u8 = np.uint8
     if mode == "cells":
         bits = (
-            (ne & ~n & ~e) * np.int8(1)
-            + (nw & ~n & ~w) * np.int8(2)
-            + (sw & ~s & ~w) * np.int8(4)
-            + (se & ~s & ~e) * np.int8(8)
+            (ne & ~n & ~e) * u8(1)
+            + (nw & ~n & ~w) * u8(2)
+            + (sw & ~s & ~w) * u8(4)
+            + (se & ~s & ~e) * u8(8)
         )
-        return np.where(c, 0, bits).astype(np.int8)
+        return np.where(c, 0, bits).astype(u8)
     if mode == "paper":
-        bits = ne * np.int8(1) + nw * np.int8(2) + sw * np.int8(4) + se * np.int8(8)
+        bits = ne * u8(1) + nw * u8(2) + sw * u8(4) + se * u8(8)
         keep = ~(c | n | s | e | w)
-        return np.where(keep, bits, 0).astype(np.int8)
+        return np.where(keep, bits, 0).astype(u8)
     raise ValueError(f"unknown key-point mode {mode!r}; expected one of {', '.join(MODES)}")
 
 
