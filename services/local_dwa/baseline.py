@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from .critics import Leg
+from .critics import Leg, leg_polyline
 from .evaluate import collision_limit
 from .params import DWAParams
 from .rollout import ObstacleModel, StaticField
@@ -76,17 +76,12 @@ def evaluate_loops(x: float, y: float, theta: float, v0: float, w0: float, win: 
     T = p.steps
     c0 = _clearance(obstacles, pts, x, y)
     limit = collision_limit(c0, radius, p)
-    poly = [leg.seg_from, leg.target] + ([leg.after] if leg.after is not None else [])
-    poly = [poly[0]] + [q for a, q in zip(poly[:-1], poly[1:], strict=True) if math.dist(a, q) > 1e-9]
-    if len(poly) < 2:
-        poly = [leg.target, (leg.target[0] + 1e-9, leg.target[1])]
-    cum = [0.0]
-    for a, b in zip(poly[:-1], poly[1:], strict=True):
-        cum.append(cum[-1] + math.dist(a, b))
-    s_target = cum[1] if leg.after is not None or len(poly) == 2 else cum[-1]
-    rem_last = leg.rem_after if leg.after is not None else 0.0
+    poly_a, cum_a, s_target, rem_last = leg_polyline(leg, p)
+    poly = [(float(a), float(b)) for a, b in poly_a]
+    cum = [float(c) for c in cum_a]
+    s_end = cum[-1] if leg.after is not None else s_target
     s0, d0 = _on_path(x, y, poly, cum)
-    rem0 = d0 + (cum[-1] - s0) + rem_last
+    rem0 = d0 + abs(s_end - s0) + rem_last
 
     rows = []  # (v, w, heading, clearance, velocity, progress, path)
     for v in sample_axis(win.v_lo, win.v_hi, p.v_res, v0):
@@ -114,7 +109,7 @@ def evaluate_loops(x: float, y: float, theta: float, v0: float, w0: float, win: 
             ax, ay = _point_at(aim_s, poly, cum)
             err = math.atan2(ay - py, ax - px) - th
             err = (err + math.pi) % (2 * math.pi) - math.pi
-            rem_end = d_e + (cum[-1] - s_e) + rem_last
+            rem_end = d_e + abs(s_end - s_e) + rem_last
             rows.append((v, w, math.pi - abs(err), min(max(min_clear - radius, 0.0), p.clearance_cap),
                          max(v, 0.0), max(rem0 - rem_end + p.v_max * p.horizon, 0.0),
                          p.path_cap - min(d_e, p.path_cap)))

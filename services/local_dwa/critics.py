@@ -17,8 +17,8 @@ import numpy as np
 from .motion import wrap_angle
 from .params import DWAParams
 
-__all__ = ["Context", "Critic", "Leg", "clearance_term", "critics", "heading_term", "make_context",
-           "normalise", "path_term", "progress_term", "score", "velocity_term"]
+__all__ = ["Context", "Critic", "Leg", "clearance_term", "critics", "heading_term", "leg_polyline",
+           "make_context", "normalise", "path_term", "progress_term", "score", "velocity_term"]
 
 
 class Leg(NamedTuple):
@@ -77,26 +77,43 @@ def _point_at(s: np.ndarray, pts: np.ndarray, cum: np.ndarray) -> tuple[np.ndarr
     return np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])
 
 
-def make_context(v: np.ndarray, w: np.ndarray, xs: np.ndarray, ys: np.ndarray, ths: np.ndarray,
-                 min_clear: np.ndarray, x0: float, y0: float, leg: Leg, p: DWAParams) -> Context:
-    """Place every rollout's end on the path (current and next segment) and pick its aim point."""
+def leg_polyline(leg: Leg, p: DWAParams) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The polyline the rollouts are placed on: ``(points (P, 2), arc lengths (P,), s_target, rem_last)``.
+
+    Previous sub-target, current one, next one. On the last leg the goal's segment is
+    extended beyond the goal by ``v_max * horizon + lookahead``, so that a rollout ending past
+    the goal still has an aim ahead of it (without it every fast rollout near the goal 'faces
+    away' from it and the AGV crawls in; the speed profile does the stopping). ``s_target``
+    is the arc length of the current sub-target; ``rem_last`` the path length beyond the last
+    real point (the next sub-target), 0 on the last leg.
+    """
     pts = [leg.seg_from, leg.target] + ([leg.after] if leg.after is not None else [])
     poly = np.array(pts, dtype=float)
     seg = np.hypot(*(poly[1:] - poly[:-1]).T)
-    keep = np.concatenate([[True], seg > 1e-9])
-    poly = poly[keep]
-    if len(poly) < 2:  # degenerate leg (start on the goal): aim at the target itself
+    poly = poly[np.concatenate([[True], seg > 1e-9])]
+    if len(poly) < 2:  # degenerate leg (standing on the sub-target): a tiny segment at it
         poly = np.array([leg.target, leg.target], dtype=float) + np.array([[0.0, 0.0], [1e-9, 0.0]])
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*(poly[1:] - poly[:-1]).T))])
-    s_target = float(cum[1]) if leg.after is not None or len(poly) == 2 else float(cum[-1])
-    rem_last = leg.rem_after if leg.after is not None else 0.0
+    if leg.after is not None:
+        return poly, cum, float(cum[1]), float(leg.rem_after)
+    u = (poly[-1] - poly[-2]) / max(cum[-1] - cum[-2], 1e-12)
+    ext = p.v_max * p.horizon + p.lookahead
+    poly = np.vstack([poly, poly[-1] + u * ext])
+    return poly, np.append(cum, cum[-1] + ext), float(cum[-1]), 0.0
+
+
+def make_context(v: np.ndarray, w: np.ndarray, xs: np.ndarray, ys: np.ndarray, ths: np.ndarray,
+                 min_clear: np.ndarray, x0: float, y0: float, leg: Leg, p: DWAParams) -> Context:
+    """Place every rollout's end on the path (current and next segment) and pick its aim point."""
+    poly, cum, s_target, rem_last = leg_polyline(leg, p)
+    s_end = float(cum[-1]) if leg.after is not None else s_target  # where the remaining length is 0
     xe, ye = xs[:, -1], ys[:, -1]
     s_e, d_e = _on_path(xe, ye, poly, cum)
     aim_s = np.where(s_target - s_e >= p.lookahead, s_target, np.minimum(s_e + p.lookahead, cum[-1]))
     ax, ay = _point_at(aim_s, poly, cum)
     s0, d0 = _on_path(np.array([x0]), np.array([y0]), poly, cum)
-    rem0 = float(d0[0] + (cum[-1] - s0[0]) + rem_last)
-    rem_end = d_e + (cum[-1] - s_e) + rem_last
+    rem0 = float(d0[0] + abs(s_end - s0[0]) + rem_last)
+    rem_end = d_e + np.abs(s_end - s_e) + rem_last
     return Context(v, w, xs, ys, ths, min_clear, leg.target, ax, ay, d_e, rem0, rem_end)
 
 

@@ -128,11 +128,13 @@ class DWAController:
         sub = self.sub
         sub.update(s.x, s.y)
         gx, gy = sub.goal
-        if sub.is_last and math.hypot(gx - s.x, gy - s.y) <= self.p.goal_tolerance \
-                and abs(s.v) <= self.p.stop_speed:
-            self.state = "reached"
+        if sub.is_last and math.hypot(gx - s.x, gy - s.y) <= self.p.goal_tolerance:
+            # inside the goal circle: stop there (the speed profile has slowed the approach)
             v, w = _stop(s, win)
-            return DWAOutput(v, w, "reached", "", sub.index, obstacle_cells=cells)
+            if abs(s.v) <= self.p.stop_speed:
+                self.state = "reached"
+                return DWAOutput(v, w, "reached", "", sub.index, obstacle_cells=cells)
+            return DWAOutput(v, w, "following", "stopping at the goal", sub.index, obstacle_cells=cells)
 
         replan, reason = False, ""
         if len(cells) and self._path_blocked(s, cells):
@@ -215,16 +217,18 @@ class DWAController:
         keep = (r <= self.p.sensed_range) & (r > 1e-9)
         xy, rel, r = xy[keep], rel[keep], r[keep]
         g = self.grid
-        # a hit lies on an obstacle's surface. Within a hundredth of a cell of a static cell it
-        # is the static map (nothing new); otherwise nudge it away from the robot, into the
-        # obstacle, so that a hit on a cell face lands in the blocked cell, not the free one
+        # a hit lies on (or just inside) an obstacle's surface. Within a hundredth of a cell of
+        # a static cell it is the static map (nothing new); otherwise it is nudged by 1e-7 of a
+        # cell along the beam, so that a hit exactly on a cell face lands in the blocked cell
+        # and not in the free one before it, while a hit already inside a cell (even next to
+        # its corner) stays there
         eps = 1e-2 * g.resolution
         static = np.zeros(len(xy), dtype=bool)
         for ex, ey in ((0.0, 0.0), (eps, eps), (eps, -eps), (-eps, eps), (-eps, -eps)):
             cij = g.world_to_cells(xy + (ex, ey))
             inside = (cij[:, 0] >= 0) & (cij[:, 0] < g.width) & (cij[:, 1] >= 0) & (cij[:, 1] < g.height)
             static[inside] |= g.blocked[cij[inside, 1], cij[inside, 0]]
-        ij = g.world_to_cells(xy + rel / r[:, None] * (1e-3 * g.resolution))
+        ij = g.world_to_cells(xy + rel / r[:, None] * (1e-7 * g.resolution))
         on = (ij[:, 0] >= 0) & (ij[:, 0] < g.width) & (ij[:, 1] >= 0) & (ij[:, 1] < g.height)
         # hits on the known map add nothing; the rest are remembered as points
         self.obstacles.add_points(xy[~static & on])

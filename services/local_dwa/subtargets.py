@@ -130,6 +130,5 @@ class SubTargets:
         tx, ty = self.target
         d0 = math.hypot(tx - x, ty - y)
         s = d0 + (self.tail[self.index] - self.tail[self.index:])
-        s[-1] = max(s[-1] - 0.5 * self.p.goal_tolerance, 0.0)
         caps = np.sqrt(self.v_corner[self.index:] ** 2 + 2.0 * self.p.profile_decel * s)
         return float(min(self.p.v_max, caps.min()))

@@ -57,9 +57,9 @@ def test_speed_cap_brakes_for_the_corner_and_stops_at_the_goal():
     assert s.speed_cap(5.0 - 1.0, 0.0) == pytest.approx(math.sqrt(v90**2 + 2 * P.profile_decel * 1.0))
     assert s.speed_cap(0.0, 0.0) == P.v_max
     s.update(5.0, 0.1)
-    # the goal is met at rest half the threshold before it
-    assert s.speed_cap(5.0, 5.0 - 0.25) == pytest.approx(0.0)
-    assert s.speed_cap(5.0, 3.0) == pytest.approx(math.sqrt(2 * P.profile_decel * 1.75))
+    # the goal is met at rest
+    assert s.speed_cap(5.0, 5.0) == pytest.approx(0.0)
+    assert s.speed_cap(5.0, 3.0) == pytest.approx(math.sqrt(2 * P.profile_decel * 2.0))
 
 
 def test_bad_waypoints():
