@@ -455,6 +455,23 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
+def _document(report: dict[str, Any], table: str) -> str:
+    """The Markdown file of ``--markdown-out``: command, date, machine, the tables."""
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    return (
+        "# Global planner benchmark: latest results\n\n"
+        f"Date: {report['date']}. Command: `{report['command']}`\n\n"
+        f"Machine: {os.cpu_count()} cores, load average {load:.1f} at the end of the run (shared "
+        "machine: absolute times are noisy; ratios compare planners measured in the same run).\n"
+        "Maps: `paper25` (bundled; the paper's query (1.5, 1.5) -> (23.5, 23.5) plus random free "
+        "pairs, optimum from our octile A*) and each Moving AI map with its `.scen` (half "
+        "hardest-bucket, half middle-bucket queries). Columns: see "
+        "[planners.md](planners.md#agv-nav-bench-planners).\n\n" + table
+    )
+
+
 def _command(args: argparse.Namespace) -> str:
     """The command line that reproduces this run (non-default options only)."""
     parts = ["agv-nav bench planners"]
@@ -534,9 +551,6 @@ def main(args: argparse.Namespace) -> int:
             )
     text = markdown(report)
     if args.markdown_out:
-        Path(args.markdown_out).write_text(
-            f"# Global planner benchmark\n\n{report['date']}: `{report['command']}`\n\n{text}",
-            encoding="utf-8",
-        )
+        Path(args.markdown_out).write_text(_document(report, text), encoding="utf-8")
     print(json.dumps(_jsonable(report), indent=1, allow_nan=False) if args.json else text)
     return 0

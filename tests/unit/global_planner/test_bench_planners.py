@@ -96,6 +96,7 @@ def test_command_runs_end_to_end_and_writes_markdown(tmp_path, capsys):
     assert report["maps"][0]["planners"]["pyastar2d"]["expanded_mean"] is None
     text = out.read_text()
     assert "| paper25 | astar:octile |" in text and report["date"] in text
+    assert f"Command: `{report['command']}`" in text
 
 
 def test_progress_bar_plain_stream_prints_deciles():
