@@ -67,7 +67,7 @@ def _search(free, si, sj, gi, gj, kind, di, dj, cost):  # pragma: no cover - com
     hgt, wid = free.shape
     n = hgt * wid
     g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
+    parent = np.full(n, -1, dtype=np.int32)  # int32: half the memory on large maps
     closed = np.zeros(n, dtype=np.uint8)
     cap = 1024
     hf = np.empty(cap)
