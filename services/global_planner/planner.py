@@ -13,6 +13,7 @@ the key-point graph, and the next ``plan`` uses them.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -97,6 +98,25 @@ def _cells(name: str, cells: Any, grid: Grid) -> np.ndarray:
     return arr
 
 
+@functools.cache
+def _warm_up(algorithm: str, keypoints: str, heuristic: str) -> None:
+    """Load the compiled kernels once per process (numba's cache: 0.05-0.2 s) on a 4 x 4 grid,
+    so that the first real ``plan`` is not slowed by it."""
+    b = np.zeros((4, 4), dtype=bool)
+    b[1:3, 1] = True
+    if algorithm == "astar":
+        warm_up()
+    elif algorithm == "theta":
+        from .theta import theta_star
+
+        theta_star(b, (0, 0), (3, 3), heuristic)
+    else:
+        from .improved import KeyPointGraph
+
+        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (3.5, 3.5), heuristic)
+    compress_path(np.zeros((3, 2)))
+
+
 class GlobalPlanner:
     """Plan on a static map with sensed updates; see the module docstring.
 
@@ -148,12 +168,11 @@ class GlobalPlanner:
         self._free = np.ascontiguousarray(~self._infl, dtype=np.uint8)  # A*'s view, kept in step
         self._graph: Any = None
         t0 = time.perf_counter()
+        _warm_up(algorithm, keypoints, heuristic)
         if algorithm == "improved":
-            from .improved import KeyPointGraph  # the key-point module is optional at import time
+            from .improved import KeyPointGraph
 
             self._graph = KeyPointGraph(self._infl, mode=keypoints)
-        elif algorithm == "astar":
-            warm_up()
         self.preprocessing_ms = (time.perf_counter() - t0) * 1e3
 
     # -- state ----------------------------------------------------------------------------------
