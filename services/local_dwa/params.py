@@ -9,12 +9,15 @@ Angles are stored in radians; the paper's Table 2 gives degrees, noted in each c
 
 from __future__ import annotations
 
+import json
 import math
+import tomllib
+from pathlib import Path
 from typing import Annotated
 
 import msgspec
 
-__all__ = ["DWAParams", "ParamsError", "paper_params"]
+__all__ = ["DWAParams", "ParamsError", "load_params", "paper_params"]
 
 Pos = Annotated[float, msgspec.Meta(gt=0.0)]
 NonNeg = Annotated[float, msgspec.Meta(ge=0.0)]
@@ -58,7 +61,7 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     safety_margin: NonNeg = 0.05  # [m] added to the footprint radius for the collision test
     clearance_cap: Pos = 0.15  # [m] free margin above this scores as this: the margin the repaired path keeps
     # extra evaluation terms beyond eq. 8 (0 disables; paper_params() sets them to 0)
-    progress_weight: Weight = 0.1  # [-] reward for the drop in distance to the sub-target along the rollout
+    progress_weight: Weight = 0.1  # [-] reward for the path length a rollout eats (critics.progress_term)
     path_weight: Weight = 0.05  # [-] reward for ending near the current path segment
     path_cap: Pos = 1.0  # [m] rollouts ending farther than this from the path score 0 on the path term
 
@@ -140,6 +143,33 @@ def paper_params(**overrides: object) -> DWAParams:
                                    corner_tolerance=1e6, turn_speed_min=1.0)
     base.update(overrides)
     return DWAParams(**base)  # type: ignore[arg-type]
+
+
+def load_params(path: str | Path) -> DWAParams:
+    """``DWAParams`` from a TOML or JSON file (a flat table; a ``[dwa]`` table in TOML also works).
+
+    Raises ``ParamsError`` naming the file and the offending field; unknown keys are errors.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParamsError(f"{path}: cannot read DWA parameters: {exc.strerror or exc}") from exc
+    kind = "JSON" if path.suffix.lower() == ".json" else "TOML"
+    try:
+        if kind == "JSON":
+            table = json.loads(text)
+        else:
+            table = tomllib.loads(text)
+            table = table.get("dwa", table) if isinstance(table.get("dwa"), dict) else table
+    except (ValueError, tomllib.TOMLDecodeError) as exc:
+        raise ParamsError(f"{path}: not valid {kind}: {exc}") from exc
+    if not isinstance(table, dict):
+        raise ParamsError(f"{path}: DWA parameters must be a table of name = value")
+    try:
+        return msgspec.convert(table, DWAParams)
+    except (msgspec.ValidationError, ParamsError) as exc:
+        raise ParamsError(f"{path}: {exc}") from exc
 
 
 # A field-for-field copy of DWAParams without __post_init__, used only to run the Meta checks.

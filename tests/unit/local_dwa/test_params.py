@@ -4,6 +4,7 @@ import msgspec
 import pytest
 
 from services.local_dwa import DWAParams, ParamsError, paper_params
+from services.local_dwa.params import load_params
 
 
 def test_defaults_equal_tables_2_and_3():
@@ -53,3 +54,22 @@ def test_paper_preset_keeps_only_eq8_terms():
     assert not p.pass_switch and p.lookahead == 0.0 and p.path_clearance == 0.0
     assert (p.alpha, p.beta, p.gamma, p.sigma) == (0.05, 0.2, 0.1, 3.0)
     assert paper_params(alpha=0.1).alpha == 0.1
+
+
+def test_load_params_from_toml_and_json(tmp_path):
+    t = tmp_path / "dwa.toml"
+    t.write_text("[dwa]\nv_max = 0.8\nhorizon = 3.0\n")
+    assert load_params(t).v_max == 0.8
+    j = tmp_path / "dwa.json"
+    j.write_text('{"alpha": 0.1}')
+    assert load_params(j).alpha == 0.1
+    bad = tmp_path / "bad.toml"
+    bad.write_text("beta = -1.0\n")
+    with pytest.raises(ParamsError, match=r"bad.toml: .*beta"):
+        load_params(bad)
+    with pytest.raises(ParamsError, match=r"nope.toml: cannot read"):
+        load_params(tmp_path / "nope.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("v_max = = 1\n")
+    with pytest.raises(ParamsError, match="broken.toml: not valid TOML"):
+        load_params(broken)
