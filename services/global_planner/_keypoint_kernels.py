@@ -455,13 +455,17 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, 
 @numba.njit(cache=True)
 def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
            direct, direct_via, gx, gy, hkind, g, parent, via, seen, closed, gstamp, gcost, gvia, sv, hk, hv,
-           path):
+           path, prune):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
     Virtual start: its successors are ``s_ids`` at ``s_cost``; ``g_ids`` reach the goal at
     ``g_cost``; ``direct`` (inf if none) is the start-goal cost. Returns (status, expanded,
     path length in ``path`` ids, goal-side via flag, start-side via flag of the first node):
     status 1 found, 0 no path, -1 heap full (caller grows it and retries).
+
+    ``prune``: only follow edges that turn around the node's own obstacle (a shortest path
+    is taut: it bends toward the corner it wraps, never away from it). Exact for an admissible
+    heuristic in corners mode; the caller re-runs without it if it finds nothing.
     """
     size = 0
     expanded = 0
@@ -519,10 +523,35 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
                     return -1, expanded, 0, 0, 0
                 size = heap_push(hk, hv, size, c, goal)
         p0 = ptr[u]
+        ux, uy = node_pos(u, w, lattice)
+        turn = prune and parent[u] >= 0
+        dix = 0.0
+        diy = 0.0
+        ru = rflat[u]
+        if turn:
+            qx, qy = node_pos(parent[u], w, lattice)
+            dix = ux - qx
+            diy = uy - qy
         for e in range(p0, p0 + cnt[u]):
             v = pool_nb[e]
             if rflat[v] == 0 or closed[v] == sv:
                 continue
+            if turn:
+                vx, vy = node_pos(v, w, lattice)
+                dox = vx - ux
+                doy = vy - uy
+                cr = dix * doy - diy * dox
+                if cr == 0.0:
+                    if dix * dox + diy * doy <= 0.0:
+                        continue
+                else:
+                    ok = False
+                    for k in range(4):
+                        if ru & (1 << k):
+                            if (dix * QSY[k] - diy * QSX[k]) * cr > 0.0:
+                                ok = True
+                    if not ok:
+                        continue
             ng = gu + pool_len[e]
             if seen[v] != sv or ng < g[v]:
                 seen[v] = sv

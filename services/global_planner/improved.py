@@ -52,9 +52,29 @@ from ._kernels import HEURISTICS, segment_free
 from .errors import NoPath
 from .keypoints import MODES, keypoint_coords, keypoint_roles, update_roles
 
-__all__ = ["KeyPointGraph"]
+__all__ = ["KeyPointGraph", "warm_up"]
 
 _REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
+_WARM = False
+
+
+def warm_up() -> None:
+    """Load every compiled kernel once (a few tens of ms from numba's cache), so that the
+    first real query of a process is timed like the others."""
+    global _WARM
+    if _WARM:
+        return
+    _WARM = True
+    b = np.zeros((4, 5), dtype=bool)
+    b[1:3, 2] = True
+    for mode in MODES:
+        g = KeyPointGraph(b, mode)
+        for s, t, h in (((0.5, 1.5), (4.5, 2.5), "euclidean"), ((0.2, 1.7), (4.6, 2.1), "manhattan")):
+            try:
+                g.search(s, t, h)
+            except NoPath:  # the paper reading finds no key point on this grid
+                pass
+        g.update(np.array([[2, 3]]), b)
 
 
 def _as_grid(blocked: np.ndarray) -> np.ndarray:
@@ -99,11 +119,12 @@ class KeyPointGraph:
         self._gcost = np.zeros(n, dtype=np.float64)
         self._gvia = np.zeros(n, dtype=np.int8)
         self._qsv = 0
-        self._hk = np.empty(max(4096, self._pool_n // 8), dtype=np.float64)
+        self._hk = np.empty(max(1 << 16, n), dtype=np.float64)  # grown (and the query rerun) if full
         self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
         self._out = np.empty(n, dtype=np.int64)
         self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
+        warm_up()
 
     # -- public state ------------------------------------------------------------------------
     @property
@@ -226,6 +247,8 @@ class KeyPointGraph:
                     if d < direct:
                         direct, direct_pts = d, pts
         hkind = HEURISTICS[heuristic]
+        prune = True
+        total = 0
         while True:
             self._qsv += 1
             status, expanded, n, gvia, svia = _kk.search(
@@ -233,12 +256,18 @@ class KeyPointGraph:
                 self._pool_nb, self._pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
-                self._out,
+                self._out, prune,
             )
-            if status != -1:
-                break
-            self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
-            self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
+            if status == -1:
+                self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
+                self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
+                continue
+            total += expanded
+            if status == 0 and prune:  # completeness does not rest on the pruning
+                prune = False
+                continue
+            break
+        expanded = total
         if status == 0:
             raise NoPath(
                 f"no path from ({s[0]:g}, {s[1]:g}) to ({g[0]:g}, {g[1]:g}) through the "
