@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import queue
 import sys
 import time
 
@@ -43,7 +44,6 @@ def main(args: argparse.Namespace) -> int:
 
     from .pubsub import RELIABLE, declare_publisher, subscribe
     from .session import Service
-    from .slots import LatestSlot
 
     if not valid_robot_id(args.robot):
         print(
@@ -54,10 +54,15 @@ def main(args: argparse.Namespace) -> int:
         print("agv-nav goal: X and Y must be finite numbers of metres", file=sys.stderr)
         return 2
     with Service("goal", args, health=False) as svc:
-        slot: LatestSlot[NavStatus] = LatestSlot()
+        statuses: queue.Queue[NavStatus] = queue.Queue()  # every status, in order (not just the latest)
         sub = (
             subscribe(
-                svc.session, svc.keys.status(args.robot), NavStatus, slot.put, svc.rejections, keys=svc.keys
+                svc.session,
+                svc.keys.status(args.robot),
+                NavStatus,
+                statuses.put,
+                svc.rejections,
+                keys=svc.keys,
             )
             if args.wait
             else None
@@ -87,20 +92,25 @@ def main(args: argparse.Namespace) -> int:
         if sub is None:
             return 0
         deadline = None if args.timeout is None else time.monotonic() + args.timeout
-        version, last_state, started = 0, None, False
+        last_state, started, tagged = None, False, False
         while svc.running:
             remaining = None if deadline is None else deadline - time.monotonic()
             if remaining is not None and remaining <= 0:
                 print(f"agv-nav goal: no result within {args.timeout:g} s", file=sys.stderr)
                 return 3
-            status, version = slot.wait_newer(version, 0.2 if remaining is None else min(0.2, remaining))
-            if status is None or (status.mission_id and status.mission_id != mission):
-                continue  # nothing yet, or another mission's status
+            try:
+                status = statuses.get(timeout=0.2 if remaining is None else max(0.0, min(0.2, remaining)))
+            except queue.Empty:
+                continue
+            if status.mission_id == mission:
+                tagged = True  # the services echo mission ids: from now on only ours count
+            elif status.mission_id or tagged:
+                continue  # another mission's status (or an untagged one once ours are tagged)
             terminal = status.state in ("reached", "failed")
             if not terminal:
                 started = True
             elif not status.mission_id and not started:
-                continue  # a result without mission id, seen before our mission started: a stale one
+                continue  # an untagged result seen before our mission started: a stale one
             if (status.state, status.reason) != last_state:
                 last_state = (status.state, status.reason)
                 why = f" ({status.reason})" if status.reason else ""
