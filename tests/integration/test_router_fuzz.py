@@ -89,7 +89,7 @@ def test_fuzz_the_running_services(launcher):
 def test_a_mission_reaches_its_goal_while_being_fuzzed(launcher):
     endpoint, services = start_services(launcher)
     mission = launcher.start(
-        "goal", "goal", "--connect", endpoint, "23.5", "23.5", "--wait", "--timeout", "150"
+        "goal", "goal", "--connect", endpoint, "23.5", "23.5", "--wait", "--timeout", "90"
     )
     deadline = time.monotonic() + 30.0
     while "goal sent" not in mission.output() and time.monotonic() < deadline:
