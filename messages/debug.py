@@ -32,7 +32,11 @@ __all__ = ["DWADebug"]
 
 
 class DWADebug(msgspec.Struct, frozen=True, kw_only=True):
-    """Candidates, totals and per-term scores (paper eq. 5 terms) of one DWA cycle."""
+    """Candidates, totals and per-term scores of one DWA cycle.
+
+    The terms are those of the paper's evaluation function G(v, w) (eq. 8: heading, obstacle
+    distance, velocity), plus any the controller adds; the window is that of eqs. 5-7.
+    """
 
     stamp_ns: StampNs
     robot_id: RobotId

@@ -31,7 +31,7 @@ class Odometry(msgspec.Struct, frozen=True, kw_only=True):
 
 
 class Twist(msgspec.Struct, frozen=True, kw_only=True):
-    """A velocity command. The simulator clamps it to the AGV's limits (paper Table 2)."""
+    """A velocity command. The simulator clamps it to the AGV's limits (paper Table 2, eqs. 5-6)."""
 
     stamp_ns: StampNs
     robot_id: RobotId
