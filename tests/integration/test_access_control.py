@@ -34,7 +34,7 @@ USERS = dict(line.split(":", 1) for line in (ACL_CONFIG.parent / "users.txt").re
 
 
 def make_certs(d: Path) -> dict[str, Path]:
-    """A throw-away CA and a router certificate for 127.0.0.1 / localhost."""
+    """A throw-away CA, a router certificate for 127.0.0.1 / localhost, a client certificate (CN dwa)."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -73,59 +73,57 @@ def make_certs(d: Path) -> dict[str, Path]:
         )
         .sign(ca_key, hashes.SHA256())
     )
-    key = ec.generate_private_key(ec.SECP256R1())
-    cert = (
-        builder("router", ca_name, key)
-        .add_extension(
-            x509.SubjectAlternativeName(
-                [x509.IPAddress(ipaddress.ip_address("127.0.0.1")), x509.DNSName("localhost")]
-            ),
-            critical=False,
-        )
-        .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-        .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH]), critical=False)
-        .sign(ca_key, hashes.SHA256())
-    )
-    assert cert.version == x509.Version.v3
-    paths = {"ca": d / "ca.pem", "cert": d / "router.pem", "key": d / "router.key"}
-    paths["ca"].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
-    paths["cert"].write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-    paths["key"].write_bytes(
-        key.private_bytes(
+
+    def pem_key(k) -> bytes:
+        return k.private_bytes(
             serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
         )
-    )
-    return paths
+
+    def leaf(cn: str, usage, san: bool) -> tuple[bytes, bytes]:
+        key = ec.generate_private_key(ec.SECP256R1())
+        b = builder(cn, ca_name, key)
+        if san:
+            names = [x509.IPAddress(ipaddress.ip_address("127.0.0.1")), x509.DNSName("localhost")]
+            b = b.add_extension(x509.SubjectAlternativeName(names), critical=False)
+        b = b.add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+        cert = b.add_extension(x509.ExtendedKeyUsage([usage]), critical=False).sign(ca_key, hashes.SHA256())
+        assert cert.version == x509.Version.v3
+        return cert.public_bytes(serialization.Encoding.PEM), pem_key(key)
+
+    paths = {name: d / name for name in ("ca.pem", "router.pem", "router.key", "dwa.pem", "dwa.key")}
+    paths["ca.pem"].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    cert, key = leaf("router", ExtendedKeyUsageOID.SERVER_AUTH, san=True)
+    paths["router.pem"].write_bytes(cert)
+    paths["router.key"].write_bytes(key)
+    cert, key = leaf("dwa", ExtendedKeyUsageOID.CLIENT_AUTH, san=False)
+    paths["dwa.pem"].write_bytes(cert)
+    paths["dwa.key"].write_bytes(key)
+    return {"ca": paths["ca.pem"], "cert": paths["router.pem"], "key": paths["router.key"],
+            "client_cert": paths["dwa.pem"], "client_key": paths["dwa.key"]}  # fmt: skip
 
 
-@pytest.fixture
-def secure_router(launcher, tmp_path):
-    certs = make_certs(tmp_path)
-    proc = launcher.start(
-        "router",
-        "router",
-        "--config",
-        str(ACL_CONFIG),
-        "--listen",
-        "tls/127.0.0.1:0",
-        "--tls-cert",
-        str(certs["cert"]),
-        "--tls-key",
-        str(certs["key"]),
-        stdout_pipe=True,
-    )
+def read_locator(proc) -> str:
+    """The router's JSON line (zenoh's own logs may share its stdout)."""
     deadline = time.monotonic() + 20.0
     while time.monotonic() < deadline:
         line = proc.popen.stdout.readline()
         if not line and not proc.alive():
             raise RuntimeError(f"router exited early:\n{proc.output()}")
         try:
-            endpoint = json.loads(line)["locators"][0]
+            return json.loads(line)["locators"][0]
         except (ValueError, KeyError, IndexError, TypeError):
             continue
-        assert endpoint.startswith("tls/127.0.0.1:")
-        return endpoint, certs["ca"]
     raise RuntimeError("router printed no locator line")
+
+
+@pytest.fixture
+def secure_router(launcher, tmp_path):
+    certs = make_certs(tmp_path)
+    args = ["--config", str(ACL_CONFIG), "--listen", "tls/127.0.0.1:0", "--tls-cert", str(certs["cert"]),
+            "--tls-key", str(certs["key"])]  # fmt: skip
+    endpoint = read_locator(launcher.start("router", "router", *args, stdout_pipe=True))
+    assert endpoint.startswith("tls/127.0.0.1:")
+    return endpoint, certs["ca"]
 
 
 def as_user(name: str, endpoint: str, ca: Path, password: str | None = None, **kw) -> Service:
@@ -276,3 +274,18 @@ def test_the_simulated_agv_does_not_move_from_an_intruders_commands(secure_route
                 moved = o
             time.sleep(0.02)
         assert moved is not None
+
+
+def test_mutual_tls_admits_only_clients_with_a_certificate(launcher, tmp_path):
+    certs = make_certs(tmp_path)
+    args = ["--listen", "tls/127.0.0.1:0", "--tls-cert", str(certs["cert"]), "--tls-key", str(certs["key"]),
+            "--tls-root-ca", str(certs["ca"]), "--mtls"]  # fmt: skip
+    endpoint = read_locator(launcher.start("router", "router", *args, stdout_pipe=True))
+    ok = ZenohSettings(connect=(endpoint,), tls_root_ca=str(certs["ca"]), tls_cert=str(certs["client_cert"]),
+                       tls_key=str(certs["client_key"]), connect_timeout=10.0)  # fmt: skip
+    with Service("dwa", settings=ok, signals=False) as s:
+        assert s.session is not None
+    no_cert = ZenohSettings(connect=(endpoint,), tls_root_ca=str(certs["ca"]), connect_timeout=1.0)
+    with pytest.raises(SessionTimeout):
+        with Service("anon", settings=no_cert, signals=False):
+            pass
