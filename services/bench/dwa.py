@@ -112,7 +112,7 @@ def record_states(n: int, seed: int = 0, every: int = 3) -> tuple[list[Recorded]
                 win = dynamic_window(v, w, ctrl.p, ctrl.sub.speed_cap(x, y))
                 states.append(Recorded(x, y, th, v, w, tuple(win), tuple(ctrl.sub.leg()),
                                        ctrl.obstacles.points.copy()))
-            if out.state in ("reached", "failed"):
+            if out.state in ("reached", "failed") or len(states) >= n:
                 break
             if len(out.obstacle_cells):
                 known[out.obstacle_cells[:, 1], out.obstacle_cells[:, 0]] = True

@@ -202,3 +202,12 @@ def test_tiny_loop_goes_around_an_unknown_obstacle_on_paper25():
     world[1:3, 8] = True  # two cells across the first segment, unknown to the controller
     out, t, min_clear, _ = _drive(grid, world, PAPER25_PATH)
     assert out.state == "reached" and min_clear > 0.0
+
+
+def test_holonomic_option_commands_a_lateral_velocity_within_its_window():
+    p = DWAParams(vy_max=0.3)
+    c = DWAController(_room(), p, robot_radius=R)
+    c.set_path(np.array([[5.0, 5.0], [5.0, 8.0]]))  # the target is to the robot's left
+    out = c.step(RobotState(5.0, 5.0, 0.0, 0.0, 0.0, vy=0.0))
+    assert out.state == "following"
+    assert 0.0 < out.vy <= p.acc_v * p.dt + 1e-12  # strafing toward it is part of the choice
