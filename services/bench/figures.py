@@ -59,7 +59,8 @@ def plot_fig11(
     goal,
 ) -> Path:
     """Trajectories: one row per environment (``envs[name] = (obstacles, {planner: Trace})``),
-    one column per planner; the first global path dashed, the driven trajectory solid."""
+    one column per planner; the first global path dashed, the last replanned one dotted, the
+    driven trajectory solid."""
     plt = _plt()
     planners = list(labels)
     fig, axes = plt.subplots(
@@ -75,11 +76,22 @@ def plot_fig11(
                     p = np.asarray(tr.paths[0])
                     ax.plot(p[:, 0], p[:, 1], "--", color="k", lw=1, label="global path", zorder=3)
                     ax.plot(p[1:-1, 0], p[1:-1, 1], "o", color="k", ms=3, zorder=3)
+                if len(tr.paths) > 1:
+                    q = np.asarray(tr.paths[-1])
+                    ax.plot(
+                        q[:, 0],
+                        q[:, 1],
+                        ":",
+                        color="0.35",
+                        lw=1.2,
+                        zorder=3,
+                        label=f"last of {len(tr.paths) - 1} replans",
+                    )
                 ax.plot(tr.x, tr.y, color=COLOURS.get(name, "tab:blue"), lw=2, label="AGV", zorder=4)
             ax.plot(*start, "s", color="tab:orange", ms=7, zorder=5)
             ax.plot(*goal, "*", color="tab:purple", ms=11, zorder=5)
             ax.set_title(f"({chr(97 + 2 * c + r)}) {labels[name]}\n{env}", fontsize=9)
-            if r == 0 and c == 0:
+            if (c == 0 or len(getattr(tr, "paths", ())) > 1) and ax.get_legend_handles_labels()[0]:
                 ax.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
     out = Path(path)
@@ -109,7 +121,8 @@ def plot_fig12(path: str | Path, envs: Mapping[str, Mapping[str, object]], label
             ax.tick_params(labelsize=7)
             if r == 0:
                 ax.set_title(f"({chr(97 + c)}, {chr(99 + c)}, {chr(101 + c)}) {env}", fontsize=9)
-                ax.legend(fontsize=7)
+                if ax.get_legend_handles_labels()[0]:
+                    ax.legend(fontsize=7)
         axes[-1][c].set_xlabel("simulated time [s]", fontsize=8)
     fig.tight_layout()
     out = Path(path)

@@ -56,3 +56,30 @@ def test_obstacle_range_argument():
         _range("a-b")
     with pytest.raises(ValueError, match="LO <= HI"):
         _range("9-3")
+
+
+def test_figures_are_written(tmp_path):
+    import numpy as np
+
+    from services.bench.figures import plot_fig11, plot_fig12
+    from services.global_planner.grid import Grid
+    from sim import CellObstacle, DiscObstacle, State, Trace
+
+    tr = Trace()
+    for k in range(20):
+        tr.add(0.1 * k, State(1.5 + 0.1 * k, 1.5, 0.05 * k, 0.5, 0.1), 1.0)
+    tr.paths += [np.array([[1.5, 1.5], [3.5, 1.5]]), np.array([[2.0, 1.5], [3.5, 2.5]])]
+    labels = {"astar": "A*", "improved": "improved"}
+    grid = Grid(np.eye(5, dtype=bool))
+    obs = [CellObstacle(i=3, j=0), DiscObstacle(x=1.0, y=4.0, r=0.3)]
+    f11 = plot_fig11(
+        tmp_path / "f11.png",
+        grid,
+        {"free": ([], {"astar": tr}), "rand": (obs, {"improved": tr})},
+        labels,
+        (1.5, 1.5),
+        (3.5, 3.5),
+    )
+    f12 = plot_fig12(tmp_path / "f12.png", {"free": {"astar": tr}, "rand": {"improved": tr}}, labels)
+    for f in (f11, f12):
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 10_000
