@@ -211,3 +211,23 @@ def test_holonomic_option_commands_a_lateral_velocity_within_its_window():
     out = c.step(RobotState(5.0, 5.0, 0.0, 0.0, 0.0, vy=0.0))
     assert out.state == "following"
     assert 0.0 < out.vy <= p.acc_v * p.dt + 1e-12  # strafing toward it is part of the choice
+
+
+@pytest.mark.parametrize("res", [0.1, 0.25])
+def test_clearance_term_in_metres_on_a_fine_handmade_world(res):
+    n = int(round(10 / res))
+    b = np.zeros((n, n), dtype=bool)
+    b[:, int(round(7.0 / res)):] = True  # a wall filling x >= 7 m
+    c = DWAController(Grid(b, res), robot_radius=R, debug=True)
+    c.set_path(np.array([[6.6, 2.0], [6.6, 8.0]]))  # along the wall, 0.4 m from it
+    out = c.step(RobotState(6.6, 2.0, math.pi / 2, 0.0, 0.0))
+    ev = c.last_eval
+    still = np.flatnonzero((ev.v == 0.0) & (ev.w == 0.0))[0]
+    assert ev.min_clear[still] == pytest.approx(0.4 - R, abs=1e-6)  # 0.1 m, not 1 m or 0.01 m
+    assert out.state == "following"
+    c2 = DWAController(Grid(b, res), robot_radius=R)
+    c2.set_path(np.array([[5.0, 2.0], [5.0, 8.0]]))
+    c2.step(RobotState(5.0, 2.0, math.pi / 2, 0.0, 0.0))
+    ev2 = c2.last_eval
+    still = np.flatnonzero((ev2.v == 0.0) & (ev2.w == 0.0))[0]
+    assert ev2.min_clear[still] == pytest.approx(2.0 - R, abs=1e-6)
