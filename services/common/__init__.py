@@ -22,6 +22,8 @@ _EXPORTS = {
     "install_signal_handlers": "session",
     "setup_logging": "session",
     "SessionTimeout": "session",
+    "check_goal": "boundary",
+    "check_point": "boundary",
     "LatestSlot": "slots",
     "Rejections": "rejections",
     "declare_health_token": "health",
