@@ -37,9 +37,17 @@ def _pa(x: float, y: float) -> float:
 @numba.njit(cache=True)
 def _iv_insert(lo: np.ndarray, hi: np.ndarray, n: int, a: float, c: float) -> int:
     """Union the open interval (a, c) into the sorted disjoint set; returns the new size."""
+    # first interval ending after a (binary search: hi is sorted too)
     i = 0
-    while i < n and hi[i] <= a:
-        i += 1
+    k = n
+    while i < k:
+        m = (i + k) >> 1
+        if hi[m] <= a:
+            i = m + 1
+        else:
+            k = m
+    if i < n and lo[i] <= a and c <= hi[i]:
+        return n  # already inside one shadow
     j = i
     while j < n and lo[j] < c:
         if lo[j] < a:
@@ -618,3 +626,26 @@ def refine_centres(b, pts):
             break
     return p[:n].copy()
 
+
+
+@numba.njit(cache=True)
+def drop_collinear(pts):
+    """Remove repeated points and interior points where the heading does not change."""
+    n = pts.shape[0]
+    out = np.empty_like(pts)
+    m = 0
+    for k in range(n):
+        if m > 0 and math.hypot(pts[k, 0] - out[m - 1, 0], pts[k, 1] - out[m - 1, 1]) <= 1e-12:
+            continue
+        if m >= 2:
+            ax = out[m - 1, 0] - out[m - 2, 0]
+            ay = out[m - 1, 1] - out[m - 2, 1]
+            cx = pts[k, 0] - out[m - 1, 0]
+            cy = pts[k, 1] - out[m - 1, 1]
+            cr = ax * cy - ay * cx
+            if abs(cr) <= 1e-9 * math.hypot(ax, ay) * math.hypot(cx, cy) and ax * cx + ay * cy > 0.0:
+                m -= 1  # the previous point lies on the straight line: drop it
+        out[m, 0] = pts[k, 0]
+        out[m, 1] = pts[k, 1]
+        m += 1
+    return out[:m].copy()

@@ -110,7 +110,7 @@ class KeyPointGraph:
         self._pool_n = 0
         self._scan(nodes)
         # per-query state, reused (stamps avoid clearing)
-        self._g = np.zeros(n, dtype=np.float64)
+        self._g = np.full(n, 0.0)  # written now, so the first query does not pay the page faults
         self._parent = np.zeros(n, dtype=np.int64)
         self._via = np.zeros(n, dtype=np.int8)
         self._seen = np.zeros(n, dtype=np.int32)
@@ -287,7 +287,9 @@ class KeyPointGraph:
             pts = np.vstack(parts)
         if self.mode == "cells":  # local shortening, turning points stay on cell centres
             pts = _kk.refine_centres(b, np.ascontiguousarray(pts, dtype=float))
-        pts = _drop_collinear(pts)
+        pts = _kk.drop_collinear(np.ascontiguousarray(pts, dtype=float))
+        if len(pts) == 1:  # start and goal closer than the tolerance
+            pts = np.vstack([pts, pts])
         pts[0], pts[-1] = s, g
         return pts, int(expanded)
 
@@ -322,20 +324,3 @@ class KeyPointGraph:
         if self._pool_n > 4 * max(self.n_edges, 1) + (1 << 20):
             self._compact()
 
-
-def _drop_collinear(pts: np.ndarray) -> np.ndarray:
-    """Remove repeated points and interior points where the heading does not change."""
-    keep = [0]
-    for k in range(1, len(pts)):
-        if np.hypot(*(pts[k] - pts[keep[-1]])) > 1e-12:
-            keep.append(k)
-    p = pts[keep]
-    if len(p) <= 2:
-        return p
-    out = [p[0]]
-    for k in range(1, len(p) - 1):
-        a, c = p[k] - out[-1], p[k + 1] - p[k]
-        if abs(a[0] * c[1] - a[1] * c[0]) > 1e-9 * (np.hypot(*a) * np.hypot(*c)) or a @ c < 0:
-            out.append(p[k])
-    out.append(p[-1])
-    return np.array(out)
