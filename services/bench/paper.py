@@ -440,7 +440,8 @@ def report(
     free = summary[("obstacle-free", "improved")]["time_to_goal"][0]
     L += [
         "",
-        f"Kinematic bound on obstacle-free paper25 (shortest path / v_max + v_max / a): {bound:.1f} s; "
+        f"Kinematic bound on obstacle-free paper25 (shortest any-angle path / v_max + v_max / a): "
+        f"{bound:.1f} s; "
         f"improved A* + DWA takes {free:.1f} s = {free / bound:.2f} x the bound (target <= 1.3 x)."
         if math.isfinite(free)
         else f"Kinematic bound: {bound:.1f} s; improved A* + DWA did not reach the goal.",
@@ -468,6 +469,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print every mission's metrics as JSON lines")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def _shortest_length(map_name: str) -> float:
+    """Length [m] of the shortest any-angle path (key points at the obstacle corners), for the
+    kinematic bound on the time to goal; NaN when that planner mode is unavailable."""
+    from services.global_planner import GlobalPlanner, PlanningError
+
+    try:
+        gp = GlobalPlanner(_grid(map_name), algorithm="improved", keypoints="corners", heuristic="euclidean")
+        return float(gp.plan(START, GOAL).length)
+    except (PlanningError, ImportError, ValueError):
+        return math.nan
 
 
 def _range(text: str) -> tuple[int, int]:
@@ -516,6 +529,9 @@ def main(args: argparse.Namespace) -> int:
         and isinstance(r.get("path_length"), float)
         and math.isfinite(r["path_length"])
     ]
+    shortest = _shortest_length(args.map)
+    if math.isfinite(shortest):
+        lengths.append(shortest)
     bound = (min(lengths) / sp.v_max + sp.v_max / sp.a_v) if lengths else math.nan
     figures: list[str] = []
     if args.out is not None:
