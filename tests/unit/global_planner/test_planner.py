@@ -209,3 +209,32 @@ def test_theta_through_the_facade():
     assert tuple(res.waypoints[0]) == (1.5, 1.5) and tuple(res.waypoints[-1]) == (23.5, 23.5)
     assert res.length <= ref.length + 1e-9 and res.turning_points < ref.turning_points
     assert path_free(grid.blocked, res.waypoints / grid.resolution)
+
+
+@pytest.mark.parametrize(
+    "algorithm,keypoints", [("improved", "cells"), ("improved", "corners"), ("theta", "cells")]
+)
+def test_any_angle_planners_agree_with_astar_on_random_grids(algorithm, keypoints):
+    """Complete (a path whenever A* finds one), collision-free, never longer than octile A*."""
+    pytest.importorskip("services.global_planner.improved")
+    pytest.importorskip("services.global_planner.theta")
+    from services.global_planner.los import path_free
+
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        g = Grid(rng.random((18, 22)) < 0.3, resolution=0.5, origin_x=1.0, origin_y=-2.0)
+        ref = GlobalPlanner(g, algorithm="astar", heuristic="octile")
+        p = GlobalPlanner(g, algorithm=algorithm, keypoints=keypoints, heuristic="euclidean")
+        free = np.argwhere(~g.blocked)
+        for a, b in free[rng.choice(len(free), (4, 2))]:
+            start = g.cell_center(a[1], a[0])
+            goal = g.cell_center(b[1], b[0])
+            try:
+                best = ref.plan(start, goal)
+            except NoPath:
+                with pytest.raises(NoPath):
+                    p.plan(start, goal)
+                continue
+            res = p.plan(start, goal)
+            assert res.length <= best.length + 1e-9
+            assert path_free(g.blocked, (res.waypoints - (1.0, -2.0)) / 0.5)
