@@ -13,6 +13,17 @@ import msgspec
 
 __all__ = ["SensorParams", "SimParams"]
 
+
+def _check(obj: msgspec.Struct, positive: tuple[str, ...], non_negative: tuple[str, ...]) -> None:
+    """The Meta range checks, also on direct construction (msgspec runs them only on decode)."""
+    name = type(obj).__name__
+    for f in positive + non_negative:
+        v = getattr(obj, f)
+        if not math.isfinite(v) or v < 0 or (v == 0 and f in positive):
+            need = "> 0" if f in positive else ">= 0"
+            raise ValueError(f"{name}.{f} must be a finite number {need}, got {v}")
+
+
 Pos = Annotated[float, msgspec.Meta(gt=0.0)]
 NonNeg = Annotated[float, msgspec.Meta(ge=0.0)]
 
@@ -28,6 +39,13 @@ class SensorParams(msgspec.Struct, frozen=True, kw_only=True):
     fov: Annotated[float, msgspec.Meta(gt=0.0, le=2 * math.pi)] = 2 * math.pi  # [rad] centred ahead
     max_range: Pos = 5.0  # [m] rays that hit nothing report this range
     range_noise: NonNeg = 0.0  # [m] std of Gaussian noise added to each hit range (0 = exact)
+
+    def __post_init__(self) -> None:
+        _check(self, ("fov", "max_range"), ("range_noise",))
+        if not 1 <= self.beams <= 100_000:
+            raise ValueError(f"SensorParams.beams must be in [1, 100000], got {self.beams}")
+        if self.fov > 2 * math.pi + 1e-12:
+            raise ValueError(f"SensorParams.fov must be <= 2 pi rad, got {self.fov}")
 
 
 class SimParams(msgspec.Struct, frozen=True, kw_only=True):
@@ -50,6 +68,23 @@ class SimParams(msgspec.Struct, frozen=True, kw_only=True):
     sensor: SensorParams = SensorParams()
 
     def __post_init__(self) -> None:
+        _check(
+            self,
+            (
+                "dt",
+                "v_max",
+                "w_max",
+                "a_v",
+                "a_w",
+                "robot_radius",
+                "cmd_timeout",
+                "collision_step",
+                "clearance_cap",
+            ),
+            ("odom_noise_xy", "odom_noise_theta"),
+        )
+        if not math.isfinite(self.v_min):
+            raise ValueError(f"SimParams.v_min must be finite, got {self.v_min}")
         if self.v_min > self.v_max:
             raise ValueError(f"SimParams.v_min ({self.v_min}) must not exceed v_max ({self.v_max})")
         if self.v_min < -self.v_max:

@@ -38,6 +38,14 @@ class Collision:
     other: str  # "world" (map or random obstacle) or the other robot's id
 
 
+def _command(robot_id: str, cmd) -> tuple[float, float]:
+    try:
+        v, w = (float(c) for c in cmd)
+    except (TypeError, ValueError):
+        raise ValueError(f"command for robot {robot_id!r} must be (v, w) numbers, got {cmd!r}") from None
+    return v, w
+
+
 @dataclass
 class _Robot:
     state: State
@@ -125,13 +133,13 @@ class Simulator:
         unknown = set(commands) - set(self._robots)
         if unknown:
             raise KeyError(f"commands for unknown robot(s): {sorted(unknown)}")
+        parsed = {rid: _command(rid, c) for rid, c in commands.items()}  # all checked before any move
         t_end = (self.k + 1) * p.dt
         if len(self.world.movers):
             self.world.move_obstacles(p.dt, self._discs(exclude=None))
         for rid, rob in self._robots.items():
-            if rid in commands:
-                v_cmd, w_cmd = commands[rid]
-                rob.cmd, rob.last_cmd_t, rob.braking = (float(v_cmd), float(w_cmd)), self.t, False
+            if rid in parsed:
+                rob.cmd, rob.last_cmd_t, rob.braking = parsed[rid], self.t, False
             elif self.t - rob.last_cmd_t >= p.cmd_timeout - 1e-9:
                 rob.braking = True
             s = rob.state

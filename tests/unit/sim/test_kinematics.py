@@ -46,3 +46,13 @@ def test_integrate_is_eq_4_with_the_heading_at_the_start_of_the_step():
     assert (x, y, th) == pytest.approx((1.0, 2.05, math.pi / 2 + 0.1))
     assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_angle(math.pi) == pytest.approx(math.pi)
+
+
+@pytest.mark.parametrize("field", ["dt", "v_max", "a_v", "robot_radius", "cmd_timeout", "collision_step"])
+def test_direct_construction_checks_ranges_too(field):
+    with pytest.raises(ValueError, match=rf"SimParams\.{field} must be a finite number > 0"):
+        SimParams(**{field: 0.0})
+    with pytest.raises(ValueError, match="SensorParams.beams"):
+        SensorParams(beams=0)
+    with pytest.raises(ValueError, match="odom_noise_xy"):
+        SimParams(odom_noise_xy=float("nan"))

@@ -97,6 +97,9 @@ def test_bad_setup_is_rejected_clearly():
         sim.step({"b": (1.0, 0.0)})
     with pytest.raises(KeyError, match="unknown robot"):
         sim.state("b")
+    with pytest.raises(ValueError, match=r"command for robot 'a' must be \(v, w\)"):
+        sim.step({"a": (1.0,)})
+    assert sim.k == 0  # nothing moved
 
 
 def test_deterministic_noisy_odometry_for_a_seed():
