@@ -460,10 +460,65 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, 
     return pool_nb, pool_len, pool_n, sv
 
 
+@numba.njit(cache=True, inline="always")
+def _h(hkind, dx, dy, lm, lmg, v):
+    h = heuristic(hkind, dx, dy)
+    for k in range(lm.shape[0]):
+        a = lmg[k]
+        c = lm[k, v]
+        if a == np.inf or c == np.inf:
+            if a != c:
+                return np.inf  # v and the goal lie in different components
+            continue
+        d = a - c if a > c else c - a
+        if d > h:
+            h = d
+    return h
+
+
+@numba.njit(cache=True)
+def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
+    """Dijkstra over the key-point graph from each source node: (L, N) distances."""
+    n = ptr.shape[0]
+    out = np.full((sources.shape[0], n), np.inf)
+    cap = 1 << 16
+    for li in range(sources.shape[0]):
+        d = out[li]
+        done = np.zeros(n, dtype=np.bool_)
+        hk = np.empty(cap, dtype=np.float64)
+        hv = np.empty(cap, dtype=np.int64)
+        d[sources[li]] = 0.0
+        size = heap_push(hk, hv, 0, 0.0, sources[li])
+        while size > 0:
+            u = hv[0]
+            size = heap_pop(hk, hv, size)
+            if done[u]:
+                continue
+            done[u] = True
+            du = d[u]
+            for e in range(ptr[u], ptr[u] + cnt[u]):
+                v = pool_nb[e]
+                if rflat[v] == 0 or done[v]:
+                    continue
+                nd = du + pool_len[e]
+                if nd < d[v]:
+                    d[v] = nd
+                    if size >= cap:
+                        cap *= 2
+                        hk2 = np.empty(cap, dtype=np.float64)
+                        hv2 = np.empty(cap, dtype=np.int64)
+                        hk2[:size] = hk[:size]
+                        hv2[:size] = hv[:size]
+                        hk = hk2
+                        hv = hv2
+                    size = heap_push(hk, hv, size, nd, v)
+    return out
+
+
 @numba.njit(cache=True)
 def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
            direct, direct_via, gx, gy, hkind, g, parent, via, seen, closed, gstamp, gcost, gvia, sv, hk, hv,
-           path, prune):
+           path, prune, lm, lmg):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
     Virtual start: its successors are ``s_ids`` at ``s_cost``; ``g_ids`` reach the goal at
@@ -474,6 +529,10 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
     ``prune``: only follow edges that turn around the node's own obstacle (a shortest path
     is taut: it bends toward the corner it wraps, never away from it). Exact for an admissible
     heuristic in corners mode; the caller re-runs without it if it finds nothing.
+
+    ``lm`` (L, N) graph distances from L landmarks and ``lmg`` (L,) their distances to the
+    goal: H is raised to max_L |lmg - lm[:, v]| (the triangle inequality, still admissible
+    and consistent), used with the Euclidean heuristic only; L = 0 disables it.
     """
     size = 0
     expanded = 0
@@ -495,7 +554,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
             vx, vy = node_pos(v, w, lattice)
             if size >= hk.shape[0]:
                 return -1, expanded, 0, 0, 0
-            size = heap_push(hk, hv, size, g[v] + heuristic(hkind, gx - vx, gy - vy), v)
+            size = heap_push(hk, hv, size, g[v] + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
     goal = -2
     if best < np.inf:
         size = heap_push(hk, hv, size, best, goal)
@@ -568,7 +627,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
                 vx, vy = node_pos(v, w, lattice)
                 if size >= hk.shape[0]:
                     return -1, expanded, 0, 0, 0
-                size = heap_push(hk, hv, size, ng + heuristic(hkind, gx - vx, gy - vy), v)
+                size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
     if best < np.inf:  # only the direct connection was left in the heap
         n = 0
         x = best_par

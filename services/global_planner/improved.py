@@ -89,9 +89,11 @@ class KeyPointGraph:
 
     ``blocked[j, i]`` is the inflated (configuration-space) grid; coordinates are continuous
     cell units (cell ``(i, j)`` spans ``[i, i+1) x [j, j+1)``). ``mode`` in ``MODES``.
+    ``landmarks``: graph distances from that many far-apart key points are kept to sharpen
+    the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
     """
 
-    def __init__(self, blocked: np.ndarray, mode: str = "cells") -> None:
+    def __init__(self, blocked: np.ndarray, mode: str = "cells", landmarks: int = 4) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown key-point mode {mode!r}; expected one of {', '.join(MODES)}")
         self.mode = mode
@@ -124,6 +126,10 @@ class KeyPointGraph:
         self._out = np.empty(n, dtype=np.int64)
         self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
+        self._lm = np.empty((0, n), dtype=np.float64)
+        self._lm_ids = np.empty(0, dtype=np.int64)
+        if landmarks > 0:
+            self._build_landmarks(nodes, landmarks)
         warm_up()
 
     # -- public state ------------------------------------------------------------------------
@@ -144,6 +150,24 @@ class KeyPointGraph:
         """Directed tangent edges currently stored (each undirected edge twice)."""
         live = self._roles.ravel() != 0
         return int(self._cnt[live].sum())
+
+    def _build_landmarks(self, nodes: np.ndarray, count: int) -> None:
+        """Pick far-apart key points (farthest-point order) and store graph distances from them."""
+        if len(nodes) == 0:
+            return
+        xy = self._node_xy(nodes)
+        centre = xy.mean(axis=0)
+        picks = [int(np.argmax(np.hypot(*(xy - centre).T)))]
+        dmin = np.hypot(*(xy - xy[picks[0]]).T)
+        while len(picks) < min(count, len(nodes)):
+            k = int(np.argmax(dmin))
+            if dmin[k] == 0:
+                break
+            picks.append(k)
+            dmin = np.minimum(dmin, np.hypot(*(xy - xy[k]).T))
+        self._lm_ids = nodes[picks]
+        self._lm = _kk.landmark_distances(self._ptr, self._cnt, self._pool_nb, self._pool_len,
+                                          self._roles.ravel(), self._lm_ids)
 
     # -- preprocessing -----------------------------------------------------------------------
     def _scan(self, nodes: np.ndarray) -> None:
@@ -247,6 +271,10 @@ class KeyPointGraph:
                     if d < direct:
                         direct, direct_pts = d, pts
         hkind = HEURISTICS[heuristic]
+        lm, lmg = self._lm[:0], np.empty(0)
+        if hkind == HEURISTICS["euclidean"] and len(self._lm) and len(g_ids):
+            lm = self._lm
+            lmg = np.min(lm[:, g_ids] + g_cost[None, :], axis=1)  # landmark -> goal, via its key points
         prune = True
         total = 0
         while True:
@@ -256,7 +284,7 @@ class KeyPointGraph:
                 self._pool_nb, self._pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
-                self._out, prune,
+                self._out, prune, lm, lmg,
             )
             if status == -1:
                 self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
@@ -310,6 +338,7 @@ class KeyPointGraph:
         self._b = nb
         if ch.size == 0:
             return
+        self._lm = self._lm[:0]  # landmark distances describe the old map: stop using them
         touched = update_roles(self._roles, nb, self.mode, ch)
         keys = np.flatnonzero(self._roles.ravel())
         xy = self._node_xy(keys)

@@ -167,3 +167,20 @@ def test_keypoints_exposed(paper25: np.ndarray) -> None:
     assert np.all(kp == np.round(kp))  # lattice points
     c = KeyPointGraph(paper25, "cells").keypoints
     assert np.all(c % 1 == 0.5)
+
+
+def test_landmark_heuristic_keeps_the_optimum_and_saves_expansions() -> None:
+    rng = np.random.default_rng(5)
+    b = rng.random((40, 40)) < 0.3
+    plain, lm = KeyPointGraph(b, "corners", landmarks=0), KeyPointGraph(b, "corners", landmarks=4)
+    labels, _ = ndimage.label(~b)
+    saved = 0
+    for s, t in random_free_pairs(b, rng, 30):
+        if labels[int(s[1]), int(s[0])] != labels[int(t[1]), int(t[0])]:
+            with pytest.raises(NoPath):
+                lm.search(s, t, "euclidean")
+            continue
+        (p0, e0), (p1, e1) = plain.search(s, t, "euclidean"), lm.search(s, t, "euclidean")
+        assert length(p1) == pytest.approx(length(p0), rel=1e-9)
+        saved += e0 - e1
+    assert saved > 0
