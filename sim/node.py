@@ -87,6 +87,7 @@ class _Mission:
     paths: list[Path] = field(default_factory=list)
     latency_ms: list[float] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
+    missed: int = 0  # steps without a command for this step (lockstep) / without a fresh one
     end: tuple[str, str] | None = None  # (status, reason) once over
 
 
@@ -145,6 +146,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step-timeout", type=float, default=1.0,
                         help="lockstep: longest wait [s, wall] for a command before it counts as missing")
     parser.add_argument("--max-time", type=float, default=300.0, help="mission time limit [s, simulated]")
+    parser.add_argument("--plan-timeout", type=float, default=30.0,
+                        help="lockstep: longest wall time [s] the clock waits for a mission's first plan")
     parser.add_argument("--once", action="store_true", help="exit after the first mission ends")
     parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save a Rerun recording")
     parser.add_argument("--spawn", action="store_true", help="stream to a spawned Rerun viewer")
@@ -291,12 +294,14 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
         next_wall = time.perf_counter()
         done = 0
 
-        def publish(k: int) -> None:
+        def publish(k: int) -> dict[str, Any]:
+            """Send scan + odometry of step ``k`` for every robot; return the scans (for the record)."""
             stamp = k * dt_ns if not args.realtime else time.time_ns()
             step = k if not args.realtime else -1
+            scans = {}
             for r in ids:
                 o = sim.odometry(r)
-                sc = sim.scan(r)
+                sc = scans[r] = sim.scan(r)
                 ang = np.asarray(sc.angles, dtype=float)
                 inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
                 rng = np.minimum(np.asarray(sc.ranges, dtype=float), sp.sensor.max_range)
@@ -307,10 +312,27 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                                          step=step, collided=bool(sim.collisions and sim.collisions[-1].robot == r
                                                                   and sim.collisions[-1].k == sim.k)))
                 sent_wall[r] = time.perf_counter()
+            return scans
+
+        def bookkeeping(scans: dict[str, Any], stepped: list[str]) -> None:
+            """Trace, time limits, collision events and the recording of the state just published.
+
+            Runs after ``publish``, while the controllers compute: off the lockstep's critical path.
+            """
+            for r in ids:
+                clear = sim.clearance(r)
+                st = sim.state(r)
+                m = missions.get(r)
+                if r in stepped and m is not None:
+                    m.trace.add(sim.t, st, clear)
+                    if (sim.k - m.k0) * sp.dt >= args.max_time - 1e-9 and m.end is None:
+                        finish(r, m, "timeout", f"no arrival within {args.max_time:g} s")
                 if rec is not None:
-                    st = sim.state(r)
-                    rec.log_state(sim.k, sim.t, r, st.x, st.y, st.theta, st.v, st.w,
-                                  clearance=sim.clearance(r), scan_xy=sc.points_xy)
+                    rec.log_state(sim.k, sim.t, r, st.x, st.y, st.theta, st.v, st.w, clearance=clear,
+                                  scan_xy=scans[r].points_xy)
+            for c in sim.collisions:
+                if c.k == sim.k:
+                    event(c.robot, f"collision with {c.other} at ({c.x:.2f}, {c.y:.2f})", "ERROR")
 
         def event(r: str, text: str, level: str = "INFO", always: bool = False) -> None:
             """A text event: into the recording and the mission's summary."""
@@ -346,7 +368,7 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
             extra = {"cmd_latency_median_ms": float(np.median(lat)) if len(lat) else float("nan"),
                      "cmd_latency_p99_ms": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
                      "sim_speed": speed, "realtime": float(bool(args.realtime)), "k_end": float(sim.k),
-                     "k_start": float(m.k0)}
+                     "k_start": float(m.k0), "missed_commands": float(m.missed)}
             sum_pub[r].put(MissionSummary(
                 stamp_ns=time.time_ns(), robot_id=r, reached=metrics.reached, collisions=metrics.collisions,
                 steps=metrics.steps, metrics=metrics_dict(metrics, extra), events=m.events[-4000:],
@@ -356,19 +378,30 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                      metrics.collisions)
             done += 1
 
+        def start_mission(r: str, goal: Goal, how: str = "goal") -> _Mission:
+            tr = Trace()
+            m = missions[r] = _Mission(goal=goal, k0=sim.k, wall0=time.perf_counter(), trace=tr,
+                                       collisions0=len(sim.collisions))
+            tr.add(sim.t, sim.state(r), sim.clearance(r))
+            event(r, f"{how} ({goal.x:.2f}, {goal.y:.2f})")
+            return m
+
         def handle_events() -> None:
             for kind, msg in inbox.take_events():
                 r = msg.robot_id if hasattr(msg, "robot_id") else ""
                 if kind == "goal":
-                    tr = Trace()
-                    missions[r] = _Mission(goal=msg, k0=sim.k, wall0=time.perf_counter(), trace=tr,
-                                           collisions0=len(sim.collisions))
-                    tr.add(sim.t, sim.state(r), sim.clearance(r))
-                    event(r, f"goal ({msg.x:.2f}, {msg.y:.2f})")
+                    start_mission(r, msg)
                 elif kind == "plan":
                     m = missions.get(r)
+                    if m is None or (msg.mission_id and msg.mission_id != m.goal.mission_id):
+                        # a plan for a mission whose goal we missed (sent before we were up)
+                        x, y = msg.waypoints[-1] if msg.waypoints else (float("nan"), float("nan"))
+                        m = start_mission(r, Goal(stamp_ns=msg.stamp_ns, robot_id=r, x=x, y=y,
+                                                  mission_id=msg.mission_id), "goal taken from its plan")
                     if m is not None and m.end is None and not any(p.seq == msg.seq and p.stamp_ns == msg.stamp_ns
                                                                    for p in m.paths):
+                        if not m.paths:
+                            m.wall0 = time.perf_counter()  # the speed counts from the first plan
                         m.paths.append(msg)
                     if rec is not None:
                         rec.log_plan(sim.k, sim.t, r, msg.waypoints_array())
@@ -402,13 +435,21 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
         def active() -> list[str]:
             return [r for r, m in missions.items() if m.end is None]
 
-        publish(sim.k)
+        bookkeeping(publish(sim.k), [])
         while svc.running:
             handle_events()
             if args.once and done and not active():
                 break  # the summary went out at this step: the recording ends with it
             act = active()
             lock = not args.realtime and bool(act)
+            if lock and any(not missions[r].paths and time.perf_counter() - missions[r].wall0 < args.plan_timeout
+                            and health.is_alive("planner") for r in act):
+                # lockstep: simulated time stands still until a new mission's first plan arrives, so
+                # the planner's wall time does not show up as simulated waiting (as in agv-nav run)
+                with inbox.cond:
+                    if not inbox.events:
+                        inbox.cond.wait(0.01)
+                continue
             cmds: dict[str, tuple[float, float]] = {}
             k = sim.k
             if lock:
@@ -439,18 +480,13 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                     if m is not None and m.end is None and r in sent_wall:
                         m.latency_ms.append((inbox.twist_wall[r] - sent_wall[r]) * 1e3)
                 inbox.fresh.clear()
+            for r in act:
+                if r not in cmds:
+                    missions[r].missed += 1  # no command for this step: the watchdog counts
             if not svc.running:
                 break
             sim.step(cmds)
-            for r in act:
-                m = missions[r]
-                m.trace.add(sim.t, sim.state(r), sim.clearance(r))
-                if (sim.k - m.k0) * sp.dt >= args.max_time - 1e-9 and m.end is None:
-                    finish(r, m, "timeout", f"no arrival within {args.max_time:g} s")
-            for c in sim.collisions:
-                if c.k == sim.k:
-                    event(c.robot, f"collision with {c.other} at ({c.x:.2f}, {c.y:.2f})", "ERROR")
-            publish(sim.k)
+            bookkeeping(publish(sim.k), act)
         health.undeclare()
     return 0
 
