@@ -32,6 +32,7 @@ DEFAULT_PLANNERS = (
     "improved-cells",
     "improved-corners",
     "improved-cells:manhattan",
+    "improved-paper:manhattan",
     "theta",
     "pyastar2d",
     "pathfinding",

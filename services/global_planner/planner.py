@@ -100,20 +100,20 @@ def _cells(name: str, cells: Any, grid: Grid) -> np.ndarray:
 
 @functools.cache
 def _warm_up(algorithm: str, keypoints: str, heuristic: str) -> None:
-    """Load the compiled kernels once per process (numba's cache: 0.05-0.2 s) on a 4 x 4 grid,
+    """Load the compiled kernels once per process (numba's cache: 0.05-0.2 s) on an 8 x 8 grid,
     so that the first real ``plan`` is not slowed by it."""
-    b = np.zeros((4, 4), dtype=bool)
-    b[1:3, 1] = True
+    b = np.zeros((8, 8), dtype=bool)
+    b[3:5, 3:5] = True  # a block on the diagonal: the search must turn at a key point
     if algorithm == "astar":
         warm_up()
     elif algorithm == "theta":
         from .theta import theta_star
 
-        theta_star(b, (0, 0), (3, 3), heuristic)
+        theta_star(b, (0, 0), (7, 7), heuristic)
     else:
         from .improved import KeyPointGraph
 
-        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (3.5, 3.5), heuristic)
+        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (7.5, 7.5), heuristic)
     compress_path(np.zeros((3, 2)))
 
 

@@ -173,6 +173,14 @@ def test_improved_through_the_facade():
     assert corners.length == pytest.approx(33.66, abs=0.01)
 
 
+def test_every_keypoint_mode_constructs_and_plans():
+    pytest.importorskip("services.global_planner.improved")
+    grid = load_map("paper25")
+    for mode in ("cells", "corners", "paper"):
+        res = GlobalPlanner(grid, keypoints=mode, heuristic="manhattan").plan((1.5, 1.5), (23.5, 23.5))
+        assert res.length > 0 and tuple(res.waypoints[-1]) == (23.5, 23.5)
+
+
 def test_improved_with_radius_and_updates_uses_the_new_map():
     pytest.importorskip("services.global_planner.improved")
     from services.global_planner.los import path_free
