@@ -410,6 +410,10 @@ def report(
         for label, f in fails:
             if f:
                 L.append(f"- {label}: " + ", ".join(f"seed {sd}: {st} ({why})" for sd, st, why in f))
+        L.append(
+            "\nEach failed seed's scenario is in `bench-paper-scenarios/seed<S>.json` next to this report; "
+            "replay one with `agv-nav run --scenario bench-paper-scenarios/seed<S>.json --planner P`."
+        )
     L += [
         "",
         "## Improved A* + DWA against traditional A* + DWA",
@@ -469,6 +473,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print every mission's metrics as JSON lines")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def _save_failed_scenarios(folder: Path, map_name: str, records: list[dict], scen: dict) -> None:
+    """One replayable scenario file per random-obstacle seed that some hybrid did not finish."""
+    from sim.obstacles import Scenario, save_scenario
+
+    seeds = sorted({r["seed"] for r in records if r["env"] == "random obstacles" and not r["reached"]})
+    if not seeds:
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        reach = next((r.get("goal_reachable") for r in records if r["seed"] == seed), None)
+        save_scenario(
+            folder / f"seed{seed}.json",
+            Scenario(
+                map=map_name, start=START, goal=GOAL, seed=seed, reachable=reach, obstacles=list(scen[seed])
+            ),
+        )
 
 
 def _shortest_length(map_name: str) -> float:
@@ -553,6 +575,7 @@ def main(args: argparse.Namespace) -> int:
     text = report(summary, scen, command.strip(), args.seeds, lo, hi, bound, figures, elapsed)
     if args.out is not None:
         (args.out / "bench-paper.md").write_text(text)
+        _save_failed_scenarios(args.out / "bench-paper-scenarios", args.map, records, dict(scen))
     if args.json:
         for r in records:
             print(msgspec.json.encode(r).decode())

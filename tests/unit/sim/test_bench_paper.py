@@ -83,3 +83,15 @@ def test_figures_are_written(tmp_path):
     f12 = plot_fig12(tmp_path / "f12.png", {"free": {"astar": tr}, "rand": {"improved": tr}}, labels)
     for f in (f11, f12):
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 10_000
+
+
+def test_failed_seeds_are_saved_as_replayable_scenarios(tmp_path):
+    from services.bench.paper import _save_failed_scenarios
+    from sim import CellObstacle, load_scenario
+
+    records = [rec("random obstacles", "astar", 3, reached=False), rec("random obstacles", "astar", 4)]
+    scen = {3: [CellObstacle(i=5, j=5)], 4: [CellObstacle(i=6, j=6)]}
+    _save_failed_scenarios(tmp_path / "sc", "paper25", records, scen)
+    assert sorted(p.name for p in (tmp_path / "sc").iterdir()) == ["seed3.json"]
+    sc = load_scenario(tmp_path / "sc" / "seed3.json")
+    assert sc.obstacles == scen[3] and sc.seed == 3 and sc.map == "paper25" and sc.reachable
