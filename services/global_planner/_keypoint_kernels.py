@@ -470,9 +470,10 @@ def _h(hkind, dx, dy, lm, lmg, v):
             if a != c:
                 return np.inf  # v and the goal lie in different components
             continue
-        d = a - c if a > c else c - a
-        if d > h:
-            h = d
+        # only L -> goal minus L -> v: the graph distance to v over-estimates the true one
+        # (its last edge must be tangent at v), which keeps this bound and never the reverse
+        if a - c > h:
+            h = a - c
     return h
 
 
@@ -531,7 +532,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
     heuristic in corners mode; the caller re-runs without it if it finds nothing.
 
     ``lm`` (L, N) graph distances from L landmarks and ``lmg`` (L,) their distances to the
-    goal: H is raised to max_L |lmg - lm[:, v]| (the triangle inequality, still admissible
+    goal: H is raised to max_L (lmg - lm[:, v]) (the triangle inequality, still admissible
     and consistent), used with the Euclidean heuristic only; L = 0 disables it.
     """
     size = 0
