@@ -90,10 +90,11 @@ class KeyPointGraph:
     ``blocked[j, i]`` is the inflated (configuration-space) grid; coordinates are continuous
     cell units (cell ``(i, j)`` spans ``[i, i+1) x [j, j+1)``). ``mode`` in ``MODES``.
     ``landmarks``: graph distances from that many far-apart key points are kept to sharpen
-    the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
+    the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update;
+    default 16, or 4 on graphs of more than a million edges).
     """
 
-    def __init__(self, blocked: np.ndarray, mode: str = "cells", landmarks: int = 4) -> None:
+    def __init__(self, blocked: np.ndarray, mode: str = "cells", landmarks: int | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown key-point mode {mode!r}; expected one of {', '.join(MODES)}")
         self.mode = mode
@@ -128,6 +129,8 @@ class KeyPointGraph:
         self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._lm = np.empty((0, n), dtype=np.float64)
         self._lm_ids = np.empty(0, dtype=np.int64)
+        if landmarks is None:  # each costs one Dijkstra over the graph at construction
+            landmarks = 16 if self._pool_n <= 1_000_000 else 4
         if landmarks > 0:
             self._build_landmarks(nodes, landmarks)
         warm_up()
