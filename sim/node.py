@@ -342,17 +342,24 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
             if m is not None and (m.end is None or always):
                 m.events.append(f"{sim.t:.1f} s: {text}"[:256])
 
-        def finish(r: str, m: _Mission, status: str, reason: str) -> None:
+        def finish(r: str, m: _Mission, status: str, reason: str, k_end: int | None = None) -> None:
+            """End mission ``m``; ``k_end``: the step the deciding status answered (lockstep), so
+            the metrics cover the same steps as ``agv-nav run`` (which stops at that step)."""
             nonlocal done
             event(r, f"mission {status} {reason}".strip(), "INFO" if status == "reached" else "WARN")
             m.end = (status, reason)
             first = m.paths[0] if m.paths else None
+            if k_end is None or not (m.k0 <= k_end <= sim.k):
+                k_end = sim.k
+            n = k_end - m.k0 + 1
+            for name in ("t", "x", "y", "theta", "v", "w", "clearance"):
+                del getattr(m.trace, name)[n:]
             st = sim.state(r)
             metrics = compute_metrics(
                 m.trace, reached=status == "reached", status=status, reason=reason,
                 collisions=len(sim.collisions) - m.collisions0,
-                time_to_goal=(sim.k - m.k0) * sp.dt if status == "reached" else None,
-                sim_time=(sim.k - m.k0) * sp.dt, goal_error=math.hypot(st.x - m.goal.x, st.y - m.goal.y),
+                time_to_goal=(k_end - m.k0) * sp.dt if status == "reached" else None,
+                sim_time=(k_end - m.k0) * sp.dt, goal_error=math.hypot(st.x - m.goal.x, st.y - m.goal.y),
                 path_length=float(first.length) if first else float("nan"),
                 turning_points=int(first.turning_points) if first else 0,
                 planning_time_ms=float(first.planning_time_ms) if first else 0.0,
@@ -419,7 +426,7 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                         event(r, f"{msg.source}: {msg.state} ({msg.reason})", "WARN")
                     last_state[r] = (msg.state, msg.reason)
                     if m is not None and m.end is None and _ends(m, msg):
-                        finish(r, m, msg.state, msg.reason)
+                        finish(r, m, msg.state, msg.reason, msg.step if msg.step >= 0 else None)
                 elif kind == "debug" and rec is not None:
                     cand = msg.candidates_array()
                     rec.log_debug(sim.k, sim.t, r, list(cand), msg.chosen)

@@ -331,26 +331,29 @@ def main(args: argparse.Namespace) -> int:
                     break
 
         threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
-        _, odom_slot = subscribe_latest(s, keys.odom(robot), Odometry, rej, keys=keys)
         _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys)
+
+        def on_odom(odom: Odometry) -> None:
+            """One control cycle, run on the odometry subscriber's own thread.
+
+            Running here instead of handing the sample to the main thread saves one thread
+            wake-up per cycle on the lockstep's critical path. Samples of one subscriber are
+            delivered one after the other, so cycles never overlap.
+            """
+            while core.holding() and svc.running:
+                core.plan_arrived.wait(0.005)
+            if odom.step >= 0:  # lockstep: the scan of this very step (published just before)
+                scan = scan_slot.wait_for(lambda m, k=odom.step: m.step >= k, timeout=0.05, stop=svc.stop)
+            else:
+                scan = None
+            core.step(odom, scan or scan_slot.get())
+
         subscribe_latched(s, keys.map(), OccupancyGrid, core.on_map, rej)
         subscribe_latched(s, keys.plan(robot), Path, core.on_plan, rej, keys=keys)
         subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
         subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
+        subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
         log.info("dwa for %s ready", robot)
-
-        version = 0
-        while svc.running:
-            odom, v = odom_slot.wait_newer(version, timeout=0.1)
-            if odom is None or v == version:
-                continue
-            version = v
-            while core.holding() and svc.running:
-                core.plan_arrived.wait(0.005)
-            if odom.step >= 0:
-                scan = scan_slot.wait_for(lambda m, k=odom.step: m.step >= k, timeout=0.05, stop=svc.stop)
-            else:
-                scan = scan_slot.get()
-            core.step(odom, scan or scan_slot.get())
+        svc.wait()
         health.undeclare()
     return 0
