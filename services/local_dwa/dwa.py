@@ -16,9 +16,10 @@ import numpy as np
 
 from services.global_planner.grid import Grid
 
-from .evaluate import Evaluation, evaluate
+from .evaluate import Evaluation, collision_limit, evaluate
+from .motion import wrap_angle
 from .params import DWAParams
-from .recovery import ProgressMonitor, brake_command, rotate_command
+from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
 from .repair import repair_path
 from .rollout import ObstacleModel
 from .subtargets import SubTargets
@@ -74,6 +75,7 @@ class DWAController:
         self.state = "idle"
         self.reason = ""
         self._recover_until = -1.0
+        self._escape: list | None = None  # [bearing, x0, y0, creeping] of the recovery manoeuvre
         self._blocked = 0
         self._last_replan = -math.inf
         self._pending = False  # a path-blocking sensed cell waits for the replan period
@@ -98,6 +100,7 @@ class DWAController:
             wp = repair_path(wp, self.obstacles, need)
         self.sub = SubTargets(wp, self.p)
         self._pending = False
+        self._escape = None  # a new path: choose the escape bearing again
         self.state = "following"
         self.reason = ""
         self._blocked = 0
@@ -151,8 +154,8 @@ class DWAController:
         self.last_eval = ev
         vy = 0.0
         if ev.best >= 0 and abs(s.v) <= self.p.dec_v * self.p.dt and ev.v[ev.best] <= 0.0 \
-                and abs(ev.w[ev.best]) < 1e-9:
-            self._blocked += 1  # standing still by choice: counts as blocked too
+                and self.t >= self._recover_until:
+            self._blocked += 1  # standing (or turning on the spot) by choice counts as blocked too
         elif ev.best < 0 and abs(s.v) <= self.p.dec_v * self.p.dt:
             self._blocked += 1
         else:
@@ -163,15 +166,9 @@ class DWAController:
             self._start_recovery()
 
         if self.t < self._recover_until:
-            tx, ty = sub.target
-            v, w, err = rotate_command(s.theta, s.w, math.atan2(ty - s.y, tx - s.x), win, self.p)
-            forward_ok = bool((ev.admissible & (ev.v > 0)).any())
-            if abs(err) < self.p.recovery_heading and forward_ok:
-                self._recover_until = -1.0  # aligned and free to go: back to following
-            else:
-                self.state = "recovering"
-                return self._out(v, w, 0.0, "recovering", reason or "recovery: turning toward the sub-target",
-                                 replan, cells, ev, -1)
+            out = self._recover(s, win, ev, reason, replan, cells)
+            if out is not None:
+                return out
         if ev.best < 0:
             v, w = brake_command(s.v, s.w, win)
             self.state = "recovering"
@@ -186,7 +183,48 @@ class DWAController:
     # -- helpers -------------------------------------------------------------------------------
     def _start_recovery(self) -> None:
         self._recover_until = self.t + self.p.recovery_time
+        self._escape = None
         self.monitor.reset(self.t)
+
+    def _recover(self, s: RobotState, win, ev: Evaluation, reason: str, replan: bool,
+                 cells: np.ndarray) -> DWAOutput | None:
+        """The recovery manoeuvre: turn in place toward the escape bearing, then creep along it.
+
+        Returns None once the escape is driven (back to following), else the command.
+        """
+        assert self.sub is not None
+        if self._escape is None:
+            c0 = float(self.obstacles.clearance(np.array([s.x]), np.array([s.y]), 2.0)[0])
+            limit = collision_limit(c0, self.radius, self.p)
+            bearing = escape_bearing(self.obstacles, s.x, s.y, limit, self.sub.leg(), self.p,
+                                     self.p.escape_distance)
+            self._escape = [bearing, s.x, s.y, False]  # bearing, start of the creep, creeping
+        bearing, x0, y0, creeping = self._escape
+        err = float(wrap_angle(bearing - s.theta))
+        if not creeping and abs(err) < self.p.recovery_heading and abs(s.w) <= self.p.acc_w * self.p.dt:
+            self._escape = [bearing, s.x, s.y, True]
+            creeping, x0, y0 = True, s.x, s.y
+        if creeping:
+            if math.hypot(s.x - x0, s.y - y0) >= self.p.escape_distance:
+                self._recover_until = -1.0  # escaped: back to following
+                self._escape = None
+                return None
+            fwd = np.flatnonzero(ev.admissible & (ev.v > 0))
+            if len(fwd) == 0:  # the way is shut after all: choose again
+                self._escape = None
+                v, w = brake_command(s.v, s.w, win)
+                return self._out(v, w, 0.0, "recovering", reason or "recovery: escape blocked",
+                                 replan, cells, ev, -1)
+            # slow, straight: the admissible forward command nearest to (creep speed, no turn)
+            cost = np.abs(ev.v[fwd] - self.p.escape_speed) + 0.5 * np.abs(ev.w[fwd] + err / self.p.dt * 0.1)
+            b = int(fwd[int(np.argmin(cost))])
+            self.state = "recovering"
+            return self._out(float(ev.v[b]), float(ev.w[b]), 0.0, "recovering",
+                             reason or "recovery: creeping out", replan, cells, ev, b)
+        v, w, _ = rotate_command(s.theta, s.w, bearing, win, self.p)
+        self.state = "recovering"
+        return self._out(v, w, 0.0, "recovering", reason or "recovery: turning to the escape bearing",
+                         replan, cells, ev, -1)
 
     def _out(self, v: float, w: float, vy: float, state: str, reason: str, replan: bool,
              cells: np.ndarray, ev: Evaluation, b: int) -> DWAOutput:

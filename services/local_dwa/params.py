@@ -82,7 +82,9 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     progress_distance: Pos = 0.5  # [m] the remaining path must shrink by this ...
     progress_time: Pos = 12.0  # [s] ... within this time, or the robot is stuck (> 9.4 s of a U-turn)
     blocked_cycles: Annotated[int, msgspec.Meta(ge=1)] = 5  # stopped with no admissible command this long
-    recovery_heading: Pos = math.radians(15.0)  # [rad] rotate in place until facing the target within this
+    recovery_heading: Pos = math.radians(15.0)  # [rad] rotate in place until facing the escape within this
+    escape_distance: Pos = 0.6  # [m] straight escape driven by the recovery manoeuvre
+    escape_speed: Pos = 0.15  # [m/s] creep speed of that escape
     recovery_time: Pos = 20.0  # [s] give up one recovery manoeuvre after this and ask again for a plan
     replan_period: Pos = 1.0  # [s] at most one path-blocked replan request per period (Nav2: 1 Hz)
     sensed_spacing: Pos = 0.05  # [m] sensed points closer than this are merged in the obstacle memory

@@ -6,6 +6,9 @@
 * ``rotate_command``: the recovery manoeuvre, turning in place toward a bearing within the
   dynamic window (decelerate to a stop, accelerate the turn, brake the turn to land on the
   bearing). A disc footprint cannot collide by rotating in place.
+* ``escape_bearing``: where to go when stuck: of 72 headings, those whose straight 0.6 m
+  keeps the collision clearance, the one that leaves the least path to go (measured like the
+  ``progress`` term); if none is free, the one that gains the most clearance.
 * ``brake_command``: decelerate within the limits, keeping the path's curvature, so the AGV
   stops on the arc that was checked free one cycle earlier.
 """
@@ -14,11 +17,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from .critics import Leg, _on_path, leg_polyline
 from .motion import wrap_angle
 from .params import DWAParams
+from .rollout import ObstacleModel
 from .window import Window
 
-__all__ = ["ProgressMonitor", "brake_command", "rotate_command"]
+__all__ = ["ProgressMonitor", "brake_command", "escape_bearing", "rotate_command"]
 
 
 class ProgressMonitor:
@@ -70,3 +77,28 @@ def rotate_command(theta: float, w: float, bearing: float, win: Window, p: DWAPa
     w_goal = math.copysign(min(p.w_max, math.sqrt(2.0 * p.dec_w * abs(err))), err)
     v_new = _toward(0.0, 0.0, win.v_lo, win.v_hi)
     return v_new, _toward(w, w_goal, win.w_lo, win.w_hi), err
+
+
+def escape_bearing(model: ObstacleModel, x: float, y: float, limit: float, leg: Leg, p: DWAParams,
+                   length: float = 0.6, headings: int = 72) -> float:
+    """Bearing [rad] of the best straight escape of ``length`` [m] from ``(x, y)``.
+
+    Candidates: ``headings`` directions, each checked every 5 cm for clearance >= ``limit``
+    [m] (the controller's collision limit). Among the free ones, the one whose end leaves the
+    least path to go (distance to the leg's polyline plus the path length from there); if
+    none is free, the one whose worst point is farthest from obstacles.
+    """
+    ang = np.linspace(-math.pi, math.pi, headings, endpoint=False)
+    r = np.arange(1, int(round(length / 0.05)) + 1) * 0.05
+    px = x + np.cos(ang)[:, None] * r
+    py = y + np.sin(ang)[:, None] * r
+    c = model.clearance(px, py, limit + 1.0)
+    free = (c >= limit).all(axis=1)
+    if not free.any():
+        return float(ang[int(np.argmax(c.min(axis=1)))])
+    poly, cum, s_target, rem_last = leg_polyline(leg, p)
+    s_end = float(cum[-1]) if leg.after is not None else s_target
+    s_e, d_e = _on_path(px[:, -1], py[:, -1], poly, cum)
+    rem = d_e + np.abs(s_end - s_e) + rem_last
+    rem = np.where(free, rem, np.inf)
+    return float(ang[int(np.argmin(rem))])

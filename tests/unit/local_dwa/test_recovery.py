@@ -54,3 +54,25 @@ def test_brake_keeps_the_curvature():
     v, w = brake_command(0.5, 0.2, win)
     assert v == pytest.approx(0.48)
     assert w / v == pytest.approx(0.2 / 0.5)
+
+
+def test_escape_bearing_goes_around_the_corner_toward_the_path():
+    import numpy as np
+
+    from services.global_planner.grid import Grid
+    from services.local_dwa.critics import Leg
+    from services.local_dwa.recovery import escape_bearing
+    from services.local_dwa.rollout import ObstacleModel
+
+    b = np.zeros((30, 30), dtype=bool)
+    m = ObstacleModel(Grid(b, 1.0))
+    # the bottom and right faces of a sensed cell spanning x in [21, 22], y in [18, 19]
+    face = np.vstack([np.stack([np.linspace(21, 22, 21), np.full(21, 18.0)], 1),
+                      np.stack([np.full(21, 22.0), np.linspace(18, 19, 21)], 1)])
+    m.add_points(face)
+    # the AGV just right of the cell's lower corner; the path runs west below the cell
+    leg = Leg((23.5, 15.5), (21.5, 17.5), (18.5, 17.5), 3.0, 0.0)
+    bearing = escape_bearing(m, 22.33, 17.91, 0.35, leg, P)
+    assert -math.pi < bearing < -math.pi / 2  # south-west: under the corner, toward the path
+    # straight west (along the face) would not keep the clearance
+    assert m.clearance(np.array([21.8]), np.array([17.91]))[0] < 0.35
