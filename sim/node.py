@@ -219,15 +219,33 @@ def main(args: argparse.Namespace) -> int:
     if args.cmd_timeout is not None:
         sp = msgspec.structs.replace(sp, cmd_timeout=float(args.cmd_timeout))
     rec = None
+    made: dict[str, Any] = {}
+    opener = None
+    if args.record or args.spawn:
+        ids = [r.robot_id for r in args.robot] if args.robot else ["agv1"]
+
+        def open_recorder() -> None:
+            """Import rerun and open the recording while the world is built (start-up time)."""
+            try:
+                from sim.recorder import Recorder
+
+                made["rec"] = Recorder(ids, path=args.record, spawn=args.spawn, robot_radius=sp.robot_radius)
+            except Exception as exc:  # reported in the main thread
+                made["error"] = exc
+
+        opener = threading.Thread(target=open_recorder, name="recorder-open", daemon=True)
+        opener.start()
     try:
         grid, obstacles, robots, goal, _ = _world(args, sp.robot_radius)
     except (OSError, ValueError) as exc:
         raise SystemExit(f"agv-nav sim: {exc}") from exc
-    if args.record or args.spawn:
-        from sim.recorder import Recorder
-
-        rec = Recorder([r.robot_id for r in robots], path=args.record, spawn=args.spawn,
-                       robot_radius=sp.robot_radius)
+    finally:
+        if opener is not None:
+            opener.join()
+    if "error" in made:
+        raise SystemExit(f"agv-nav sim: cannot record: {made['error']}")
+    rec = made.get("rec")
+    if rec is not None:
         rec.log_map(grid.blocked, grid.resolution, grid.origin_x, grid.origin_y)
         _log_obstacles(rec, grid, obstacles)
     try:

@@ -11,8 +11,9 @@ processes, exactly as ``agv-nav demo`` starts them):
   receiving the command that answers it (transport both ways + one DWA cycle), median and
   p99, over ``--realtime-seconds`` of a real-time mission. Reference: the in-process DWA
   cycle time of the same mission.
-* readiness: from process launch to its liveliness token (``agv/health/<service>``); the
-  simulator is started with a Rerun recording, as in the demo.
+* readiness: from process launch to its liveliness token (``agv/health/<service>``), each
+  service started alone, and all three at once as the demo does (they then share the cores);
+  the simulator is started with a Rerun recording.
 
 Numbers are printed, never asserted (the machine is shared; see docs/bench-e2e.md).
 """
@@ -66,6 +67,31 @@ def _inprocess(ns: argparse.Namespace) -> Any:
     return run_mission(grid, (1.5, 1.5), (23.5, 23.5), obstacles=obstacles, planner=ns.planner, seed=ns.seed)
 
 
+def _readiness(tmp: Path, record: bool) -> dict[str, float]:
+    """Each service started alone (nothing else starting): launch -> liveliness token [s]."""
+    import time
+
+    from messages.keys import Keys
+    from services.common.health import HealthMonitor
+    from services.demo import Stack, client_session
+
+    out: dict[str, float] = {}
+    with Stack(tmp) as stack:
+        endpoint = stack.start_router()
+        session = client_session(endpoint)
+        try:
+            health = HealthMonitor(session, Keys())
+            sim = ["sim", "--record", str(tmp / "ready.rrd")] if record else ["sim"]
+            for token, args in (("planner", ["planner"]), ("dwa.agv1", ["dwa"]), ("simulator", sim)):
+                proc = stack.start(args[0], *args)
+                if health.wait_for([token], timeout=60.0):
+                    out[token] = time.monotonic() - proc.started
+            health.undeclare()
+        finally:
+            session.close()
+    return out
+
+
 def _stats(xs: list[float]) -> str:
     xs = [x for x in xs if x is not None and math.isfinite(x)]
     if not xs:
@@ -100,7 +126,10 @@ def main(args: argparse.Namespace) -> int:
                                     "sim_time": summ.metrics.get("sim_time"), "collisions": summ.collisions,
                                     "latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
                                     "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms")})
-            res["ready"].append(ready)
+            res["ready_concurrent"] = res.get("ready_concurrent", []) + [ready]
+            rdir = Path(tmp) / f"ready{i}"
+            rdir.mkdir()
+            res["ready"].append(_readiness(rdir, record=not args.no_record))
             out.write(f"lockstep run {i + 1}/{args.runs}: {summ.metrics.get('sim_speed', float('nan')):.1f}x real "
                       f"time (in-process {res['inprocess'][-1]['speed']:.1f}x), reached={summ.reached}\n")
         if args.realtime_seconds > 0:
@@ -140,8 +169,11 @@ def main(args: argparse.Namespace) -> int:
     names = sorted({k for r in res["ready"] for k in r})
     for n in names:
         target = "3.0 (with Rerun)" if n == "simulator" else "1.5"
-        print(f"  ready {n:<12} [s]                          {_stats([r.get(n) for r in res['ready']])}"
+        print(f"  ready {n:<10} alone [s]                    {_stats([r.get(n) for r in res['ready']])}"
               f"   (target {target})")
+    for n in names:
+        print(f"  ready {n:<10} all at once [s]              "
+              f"{_stats([r.get(n) for r in res.get('ready_concurrent', [])])}")
     print(f"  missions reached: lockstep {sum(r['reached'] for r in lock)}/{len(lock)}, "
           f"collisions {sum(r['collisions'] for r in lock)}")
     return 0
