@@ -519,7 +519,7 @@ def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
 @numba.njit(cache=True)
 def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
            direct, direct_via, gx, gy, hkind, g, parent, via, seen, closed, gstamp, gcost, gvia, sv, hk, hv,
-           path, prune, lm, lmg):
+           path, prune, lm, lmg, nxy):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
     Virtual start: its successors are ``s_ids`` at ``s_cost``; ``g_ids`` reach the goal at
@@ -531,6 +531,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
     is taut: it bends toward the corner it wraps, never away from it). Exact for an admissible
     heuristic in corners mode; the caller re-runs without it if it finds nothing.
 
+    ``nxy`` (N, 2): node positions [cells] (a lookup is cheaper than the id division).
     ``lm`` (L, N) graph distances from L landmarks and ``lmg`` (L,) their distances to the
     goal: H is raised to max_L (lmg - lm[:, v]) (the triangle inequality, still admissible
     and consistent), used with the Euclidean heuristic only; L = 0 disables it.
@@ -552,7 +553,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
             g[v] = s_cost[k]
             parent[v] = -1
             via[v] = s_via[k]
-            vx, vy = node_pos(v, w, lattice)
+            vx, vy = (nxy[v, 0], nxy[v, 1])
             if size >= hk.shape[0]:
                 return -1, expanded, 0, 0, 0
             size = heap_push(hk, hv, size, g[v] + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
@@ -591,13 +592,13 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
                     return -1, expanded, 0, 0, 0
                 size = heap_push(hk, hv, size, c, goal)
         p0 = ptr[u]
-        ux, uy = node_pos(u, w, lattice)
+        ux, uy = (nxy[u, 0], nxy[u, 1])
         turn = prune and parent[u] >= 0
         dix = 0.0
         diy = 0.0
         ru = rflat[u]
         if turn:
-            qx, qy = node_pos(parent[u], w, lattice)
+            qx, qy = (nxy[parent[u], 0], nxy[parent[u], 1])
             dix = ux - qx
             diy = uy - qy
         for e in range(p0, p0 + cnt[u]):
@@ -605,7 +606,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
             if rflat[v] == 0 or closed[v] == sv:
                 continue
             if turn:
-                vx, vy = node_pos(v, w, lattice)
+                vx, vy = (nxy[v, 0], nxy[v, 1])
                 dox = vx - ux
                 doy = vy - uy
                 cr = dix * doy - diy * dox
@@ -625,7 +626,7 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
                 seen[v] = sv
                 g[v] = ng
                 parent[v] = u
-                vx, vy = node_pos(v, w, lattice)
+                vx, vy = (nxy[v, 0], nxy[v, 1])
                 if size >= hk.shape[0]:
                     return -1, expanded, 0, 0, 0
                 size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)

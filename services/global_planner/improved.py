@@ -105,26 +105,28 @@ class KeyPointGraph:
         self._ptr = np.zeros(n, dtype=np.int64)
         self._cnt = np.zeros(n, dtype=np.int64)
         self._reach = np.full(n, -1, dtype=np.int64)
-        self._stamp = np.zeros(n, dtype=np.int32)
+        self._stamp = np.full(n, 0, dtype=np.int32)
         self._sv = 0
         nodes = np.flatnonzero(self._roles.ravel())
         self._pool_nb = np.empty(max(1024, 16 * len(nodes)), dtype=np.int32)
         self._pool_len = np.empty(self._pool_nb.shape[0], dtype=np.float64)
         self._pool_n = 0
         self._scan(nodes)
-        # per-query state, reused (stamps avoid clearing)
-        self._g = np.full(n, 0.0)  # written now, so the first query does not pay the page faults
-        self._parent = np.zeros(n, dtype=np.int64)
-        self._via = np.zeros(n, dtype=np.int8)
-        self._seen = np.zeros(n, dtype=np.int32)
-        self._closed = np.zeros(n, dtype=np.int32)
-        self._gstamp = np.zeros(n, dtype=np.int32)
-        self._gcost = np.zeros(n, dtype=np.float64)
-        self._gvia = np.zeros(n, dtype=np.int8)
+        # per-query state, reused (stamps avoid clearing); written once here so that the
+        # first queries do not pay the page faults of freshly mapped memory
+        self._g = np.full(n, 0.0)
+        self._parent = np.full(n, 0, dtype=np.int64)
+        self._via = np.full(n, 0, dtype=np.int8)
+        self._seen = np.full(n, 0, dtype=np.int32)
+        self._closed = np.full(n, 0, dtype=np.int32)
+        self._gstamp = np.full(n, 0, dtype=np.int32)
+        self._gcost = np.full(n, 0.0)
+        self._gvia = np.full(n, 0, dtype=np.int8)
         self._qsv = 0
+        self._nxy = np.ascontiguousarray(self._node_xy(np.arange(n)))
         self._hk = np.empty(max(1 << 16, n), dtype=np.float64)  # grown (and the query rerun) if full
         self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
-        self._out = np.empty(n, dtype=np.int64)
+        self._out = np.full(n, 0, dtype=np.int64)
         self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._lm = np.empty((0, n), dtype=np.float64)
@@ -287,7 +289,7 @@ class KeyPointGraph:
                 self._pool_nb, self._pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
-                self._out, prune, lm, lmg,
+                self._out, prune, lm, lmg, self._nxy,
             )
             if status == -1:
                 self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
