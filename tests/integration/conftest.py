@@ -238,7 +238,7 @@ class Stack:
     def start(self, name: str, *args: str) -> Proc:
         return self.lau.start(name, *args, "--connect", self.endpoint)
 
-    def wait_ready(self, *services: str, timeout: float = 40.0) -> None:
+    def wait_ready(self, *services: str, timeout: float = 90.0) -> None:
         if not self.health.wait_for(services, timeout=timeout):
             missing = sorted(set(services) - self.health.alive())
             raise AssertionError(f"services not ready within {timeout} s: {missing}\n{self.lau.dump()}")

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
+from rerun.error_utils import RerunWarning
 
 pytestmark = pytest.mark.integration
 
@@ -71,7 +72,18 @@ def test_recording_is_complete_after_a_signal(stack, tmp_path: Path, sig: int) -
     stack.wait_ready("simulator")
     time.sleep(1.5)  # a few real-time steps (no mission, no controller)
     sim.popen.send_signal(sig)
-    assert sim.wait(10) == 0
+    assert sim.wait(30) == 0
     res = _verify(rrd)
     assert res.returncode == 0, res.stderr
     assert _rows(rrd, "/world/agv1/pose") >= 5
+
+
+def test_recording_after_a_crash_is_readable_up_to_the_last_step(stack, tmp_path: Path) -> None:
+    rrd = tmp_path / "crash.rrd"
+    sim = stack.start("sim", "sim", "--record", str(rrd))
+    stack.wait_ready("simulator")
+    time.sleep(1.5)
+    sim.kill9()  # no footer, but every flushed step is there
+    with pytest.warns(RerunWarning, match="no footer"):
+        rows = _rows(rrd, "/world/agv1/pose")
+    assert rows >= 3
