@@ -295,7 +295,18 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
         from messages.debug import DWADebug
 
         subscribe(s, keys.cmd_vel("*"), Twist, on_twist, rej, keys=keys)
-        subscribe(s, keys.goal("*"), Goal, mine("goal"), rej, keys=keys)
+        def on_goal(goal: Goal) -> None:
+            from messages.codec import MessageError
+            from services.common.boundary import check_goal
+
+            try:  # the planner refuses these too: the running mission must go on
+                check_goal(goal, grid, known_robots=known)
+            except MessageError as err:
+                rej.reject_error(err)
+                return
+            inbox.put_event("goal", goal)
+
+        subscribe(s, keys.goal("*"), Goal, on_goal, rej, keys=keys)
         subscribe(s, keys.status("*"), NavStatus, mine("status"), rej, keys=keys)
         subscribe(s, keys.plan("*"), Path, mine("plan"), rej, keys=keys)
         if rec is not None:

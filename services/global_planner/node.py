@@ -61,6 +61,7 @@ class PlannerCore:
     keypoints: str = "cells"
     robot_radius: float = 0.3  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
     rejected: Callable[[], dict[str, int]] = dict
+    reject_error: Callable[[Any], None] = lambda err: None  # Rejections.reject_error
     planner: Any = None  # GlobalPlanner once a map arrived
     map_stamp: int = -1
     odom: dict[str, Odometry] = field(default_factory=dict)
@@ -103,16 +104,41 @@ class PlannerCore:
                 self._plan_mission(robot, m, why=f"map update from {msg.source or 'unknown'}")
 
     def on_goal(self, msg: Goal) -> None:
-        """A new mission: plan from the robot's latest odometry to the goal."""
+        """A new mission: plan from the robot's latest odometry to the goal.
+
+        A goal off the map, inside an obstacle of the map, or for a robot nobody simulates
+        (once odometry of some robot is known) is rejected at the boundary: counted, dropped,
+        and the running mission of that robot is left alone (issue 5).
+        """
+        if not self._goal_ok(msg):
+            return
         m = _Mission(goal=msg)
         self.missions[msg.robot_id] = m
         self._plan_mission(msg.robot_id, m, why="goal")
 
     def pending(self) -> None:
         """Retry missions that waited for a map or an odometry sample (called periodically)."""
-        for robot, m in self.missions.items():
+        for robot, m in list(self.missions.items()):
             if m.pending and self.planner is not None and robot in self.odom:
+                if not self._goal_ok(m.goal):
+                    del self.missions[robot]
+                    continue
                 self._plan_mission(robot, m, why="goal (deferred)")
+
+    def _goal_ok(self, goal: Goal) -> bool:
+        from messages.codec import MessageError
+        from services.common.boundary import check_goal
+
+        known = set(self.odom) if self.odom else None
+        try:
+            if self.planner is not None:
+                check_goal(goal, self.planner.grid, known_robots=known)
+            elif known is not None and goal.robot_id not in known:
+                check_goal(goal, None, known_robots=known)
+        except MessageError as err:
+            self.reject_error(err)
+            return False
+        return True
 
     def on_request(self, req: PlanRequest) -> PlanReply:
         """Answer a ``PlanRequest``; with ``replan`` it also becomes the robot's current plan."""
@@ -293,7 +319,8 @@ def main(args: argparse.Namespace) -> int:
             pub.put(st)
 
         core = PlannerCore(publish_plan, publish_status, algorithm=args.algorithm, heuristic=args.heuristic,
-                           keypoints=args.keypoints, robot_radius=args.radius, rejected=rej.counts)
+                           keypoints=args.keypoints, robot_radius=args.radius, rejected=rej.counts,
+                           reject_error=rej.reject_error)
 
         def handle(req: PlanRequest) -> PlanReply:
             """Runs on the queryable's thread: hand the request to the worker, wait for its answer."""

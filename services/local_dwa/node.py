@@ -77,6 +77,7 @@ class DWACore:
     status_every: int = 10  # re-publish an unchanged status every N cycles
     plan_wait: float = 0.5  # [s] wall clock: longest hold of a command while a plan is awaited
     rejected: Callable[[], dict[str, int]] = dict
+    reject_error: Callable[[Any], None] = lambda err: None  # Rejections.reject_error
     clock: Callable[[], float] = time.monotonic
     ctrl: Any = None
     path: Path | None = None
@@ -116,7 +117,18 @@ class DWACore:
             self.plan_arrived.set()
 
     def on_goal(self, goal: Goal) -> None:
+        """A new mission starts: await its plan. Goals off the map or inside an obstacle are
+        rejected (counted, dropped): the planner refuses them too, the mission goes on."""
+        from messages.codec import MessageError
+        from services.common.boundary import check_point
+
         with self._lock:
+            if self.ctrl is not None:
+                try:
+                    check_point(goal.x, goal.y, self.ctrl.grid)
+                except MessageError as err:
+                    self.reject_error(err)
+                    return
             self.goal = goal
             self.awaiting_since = self.clock()
             self.plan_arrived.clear()
@@ -304,7 +316,7 @@ def main(args: argparse.Namespace) -> int:
 
         core = DWACore(robot, cmd_pub.put, status_pub.put, debug_pub.put, update_pub.put, request_plan,
                        robot_radius=args.radius, params=params, debug_every=max(0, args.debug_every),
-                       plan_wait=args.plan_wait, rejected=rej.counts)
+                       plan_wait=args.plan_wait, rejected=rej.counts, reject_error=rej.reject_error)
 
         def requester() -> None:
             """Send replan requests; while no planner answers, wait for its token and retry."""

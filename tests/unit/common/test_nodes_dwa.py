@@ -116,3 +116,14 @@ def test_failed_replan_reply_fails_the_mission(core) -> None:
     core.on_reply(PlanReply(ok=False, code="no_path", reason="no way"))
     core.step(_odom(1), None)
     assert core.bus.statuses[-1].state == "failed"
+
+
+def test_goal_inside_an_obstacle_is_rejected_and_the_plan_kept(core) -> None:
+    kinds: list[str] = []
+    core.reject_error = lambda err: kinds.append(err.kind)
+    core.on_map(_open_grid())
+    core.on_plan(_path())
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=0.25, y=0.25))  # the wall cell (0, 0)
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=50.0, y=0.25))
+    assert kinds == ["goal_in_obstacle", "goal_out_of_bounds"]
+    assert not core.holding() and core.goal is None

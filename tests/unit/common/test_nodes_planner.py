@@ -49,13 +49,19 @@ def test_goal_waits_for_odometry_then_plans_from_it(bus) -> None:
     assert statuses[-1].source == "planner"
 
 
-def test_goal_inside_an_obstacle_fails_with_its_code(bus) -> None:
+def test_goals_that_make_no_sense_are_rejected_and_leave_the_mission_alone(bus) -> None:
     core, plans, statuses, _ = bus
+    kinds: list[str] = []
+    core.reject_error = lambda err: kinds.append(err.kind)
     core.on_odom(_odom(0.75, 0.75))
-    core.on_goal(Goal(stamp_ns=2, robot_id="r1", x=2.25, y=1.75, mission_id="m2"))
-    assert not plans
-    assert (statuses[-1].state, statuses[-1].reason) == ("failed", "goal_occupied")
-    assert statuses[-1].mission_id == "m2"
+    core.on_goal(Goal(stamp_ns=2, robot_id="r1", x=4.25, y=0.75, mission_id="good"))
+    n_plans, n_status = len(plans), len(statuses)
+    core.on_goal(Goal(stamp_ns=3, robot_id="r1", x=2.25, y=1.75))  # inside the island
+    core.on_goal(Goal(stamp_ns=4, robot_id="r1", x=-3.0, y=0.75))  # off the map
+    core.on_goal(Goal(stamp_ns=5, robot_id="ghost", x=4.25, y=0.75))  # nobody simulates it
+    assert kinds == ["goal_in_obstacle", "goal_out_of_bounds", "unknown_robot"]
+    assert (len(plans), len(statuses)) == (n_plans, n_status)
+    assert core.missions["r1"].goal.mission_id == "good"
 
 
 def test_query_errors_are_replies_with_codes(bus) -> None:
