@@ -710,3 +710,121 @@ def drop_collinear(pts):
         out[m, 1] = pts[k, 1]
         m += 1
     return out[:m].copy()
+
+
+@numba.njit(cache=True)
+def sees_cell(b, ox, oy, ci0, cj0):
+    """Conservative: False only when no line from o can reach the interior or boundary of
+    cell (ci0, cj0), the cell itself counted free (what a map update needs to know).
+
+    For each quadrant around o the cell meets, the directions outside the cell's angular
+    window start shadowed and the blocked cells of the rings before the cell's ring add their
+    shadows; the window fully shadowed means the cell is hidden.
+    """
+    for q in range(4):
+        sx = QSX[q]
+        sy = QSY[q]
+        # the cell in this quadrant's coordinates x' = sx (x - ox), y' = sy (y - oy)
+        xa = sx * (ci0 - ox)
+        xb = sx * (ci0 + 1.0 - ox)
+        ya = sy * (cj0 - oy)
+        yb = sy * (cj0 + 1.0 - oy)
+        x0 = min(xa, xb)
+        x1 = max(xa, xb)
+        y0 = min(ya, yb)
+        y1 = max(ya, yb)
+        if x1 < 0.0 or y1 < 0.0:
+            continue
+        if x0 <= 0.0 and y0 <= 0.0:
+            return True  # o touches the cell
+        wlo = _pa(x1, max(y0, 0.0)) - 1e-9
+        whi = _pa(max(x0, 0.0), y1) + 1e-9
+        if sx > 0:
+            ci = math.ceil(ox)
+            ex = ci - ox
+        else:
+            ci = math.floor(ox)
+            ex = ox - ci
+        if sy > 0:
+            cj = math.ceil(oy)
+            ey = cj - oy
+        else:
+            cj = math.floor(oy)
+            ey = oy - cj
+        if ex < EPS:
+            ex = 0.0
+        if ey < EPS:
+            ey = 0.0
+        # ring of the cell: its column/row index in this quadrant
+        a_c = int(math.floor(x1 - ex + 0.5))
+        b_c = int(math.floor(y1 - ey + 0.5))
+        rc_cell = max(a_c, b_c)
+        lo = np.empty(256, dtype=np.float64)
+        hi = np.empty(256, dtype=np.float64)
+        gl = np.empty(257, dtype=np.float64)
+        gh = np.empty(257, dtype=np.float64)
+        lo[0] = -3.0
+        hi[0] = wlo
+        lo[1] = whi
+        hi[1] = 3.0
+        n = 2
+        hidden = False
+        for r in range(rc_cell):
+            m = _gaps(lo, hi, n, gl, gh)
+            for gi in range(m):
+                amin, amax, bmin, bmax = _ring_ranges(gl[gi], gh[gi], ex, ey, r)
+                for k in range(amin, amax + 1 + (bmax - bmin + 1 if bmax >= bmin else 0)):
+                    if k <= amax:
+                        a = k
+                        bb = r
+                    else:
+                        a = r
+                        bb = bmin + k - amax - 1
+                    cx1 = ex + a
+                    cy1 = ey + bb
+                    if cx1 <= 0.0 or cy1 <= 0.0:
+                        continue
+                    i = ci + a - 1 if sx > 0 else ci - a
+                    j = cj + bb - 1 if sy > 0 else cj - bb
+                    if (i == ci0 and j == cj0) or not cell_blocked(b, i, j):
+                        continue
+                    cx0 = cx1 - 1.0
+                    cy0 = cy1 - 1.0
+                    tlo = _pa(cx1, cy0) if cy0 >= 0.0 else -1.0
+                    thi = _pa(cx0, cy1) if cx0 >= 0.0 else 2.0
+                    n = _iv_insert(lo, hi, n, tlo, thi)
+            if n == 1 and lo[0] < -2.0 and hi[0] > 2.0:
+                hidden = True
+                break
+        if not hidden:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def nodes_seeing(b, nxy, keys, reach, cells, pad):
+    """Key nodes that may see one of the changed cells (old or new grid: pass the one with
+    the changed cells free): a Chebyshev pre-filter on the node's last scan reach, then
+    ``sees_cell``."""
+    out = np.empty(keys.shape[0], dtype=np.int64)
+    m = 0
+    for t in range(keys.shape[0]):
+        u = keys[t]
+        ux = nxy[u, 0]
+        uy = nxy[u, 1]
+        if reach[u] < 0:
+            out[m] = u
+            m += 1
+            continue
+        for c in range(cells.shape[0]):
+            i = cells[c, 0]
+            j = cells[c, 1]
+            dx = max(i - ux, ux - (i + 1.0), 0.0)
+            dy = max(j - uy, uy - (j + 1.0), 0.0)
+            if max(dx, dy) > reach[u] + pad:
+                continue
+            if max(dx, dy) <= 2.0 or sees_cell(b, ux, uy, i, j):
+                out[m] = u
+                m += 1
+                break
+    return out[:m].copy()

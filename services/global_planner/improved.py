@@ -330,8 +330,8 @@ class KeyPointGraph:
     def update(self, changed_ij: np.ndarray, blocked: np.ndarray) -> None:
         """Take the new inflated grid and the (K, 2) int cells ``(i, j)`` whose state changed.
 
-        Key points are recomputed around the changed cells; nodes whose visibility may have
-        changed (a changed cell within their scan reach) are scanned again; nothing else.
+        Key points are recomputed around the changed cells; nodes that can see a changed cell
+        (in the old or the new map) are scanned again; nothing else.
         """
         nb = _as_grid(blocked)
         if nb.shape != self._b.shape:
@@ -340,20 +340,26 @@ class KeyPointGraph:
         h, w = nb.shape
         if ch.size and (ch.min() < 0 or np.any(ch[:, 0] >= w) or np.any(ch[:, 1] >= h)):
             raise ValueError(f"changed cells must lie in the {w} x {h} grid")
+        old = self._b
         self._b = nb
         if ch.size == 0:
             return
         self._lm = self._lm[:0]  # landmark distances describe the old map: stop using them
         touched = update_roles(self._roles, nb, self.mode, ch)
+        # a node's edges can only change if it sees a changed cell, in the old or the new
+        # map: test against the union of both with the changed cells themselves free
+        either = old & nb
+        either[ch[:, 1], ch[:, 0]] = False
+        probe = ch
+        if not self._lattice:  # a cell-centre key point that appeared or changed role lies
+            # in the 3 x 3 block around a changed cell: whoever sees it sees its cell
+            off = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)])
+            probe = (ch[:, None, :] + off[None, :, :]).reshape(-1, 2)
+            probe = np.unique(probe[(probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)], axis=0)
         keys = np.flatnonzero(self._roles.ravel())
-        xy = self._node_xy(keys)
-        reach = self._reach[keys]
-        hit = reach < 0
-        for i, j in ch:
-            dx = np.maximum(np.maximum(i - xy[:, 0], xy[:, 0] - (i + 1)), 0.0)
-            dy = np.maximum(np.maximum(j - xy[:, 1], xy[:, 1] - (j + 1)), 0.0)
-            hit |= np.maximum(dx, dy) <= reach + _REACH_PAD
-        nodes = np.union1d(keys[hit], touched)
+        hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach,
+                               np.ascontiguousarray(probe), float(_REACH_PAD))
+        nodes = np.union1d(hit, touched)
         self._scan(nodes)
         if self._pool_n > 4 * max(self.n_edges, 1) + (1 << 20):
             self._compact()
