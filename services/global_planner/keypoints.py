@@ -73,28 +73,30 @@ def update_roles(roles: np.ndarray, blocked: np.ndarray, mode: str, changed_ij: 
     """Recompute ``roles`` in place around the changed cells; return the node ids touched.
 
     Only the 2 x 2 lattice points (corners) or 3 x 3 cells (cells, paper) around each changed
-    cell can change; the window is the bounding box of those, so the cost is local.
+    cell can change; each changed cell gets its own small window, so cells far apart cost no
+    more than the same number of cells side by side.
     """
-    ch = np.asarray(changed_ij, dtype=np.int64).reshape(-1, 2)
+    ch = np.unique(np.asarray(changed_ij, dtype=np.int64).reshape(-1, 2), axis=0)
     if ch.size == 0:
         return np.empty(0, dtype=np.int64)
     h, w = blocked.shape
-    i0, j0 = ch.min(axis=0) - 1
-    i1, j1 = ch.max(axis=0) + 1
     P = _padded(blocked, 1)
-    if mode == "corners":  # lattice points X in [i0 + 1, i1], Y in [j0 + 1, j1]
-        x0, x1 = max(i0 + 1, 0), min(i1, w)
-        y0, y1 = max(j0 + 1, 0), min(j1, h)
-        win = P[y0 : y1 + 2, x0 : x1 + 2]  # padded cells x0-1 .. x1
+    ids = []
+    for ci, cj in ch:
+        if mode == "corners":  # lattice points X in [ci, ci + 1], Y in [cj, cj + 1]
+            x0, x1 = max(ci, 0), min(ci + 1, w)
+            y0, y1 = max(cj, 0), min(cj + 1, h)
+            win = P[y0 : y1 + 2, x0 : x1 + 2]  # padded cells x0-1 .. x1
+            stride = w + 1
+        else:
+            x0, x1 = max(ci - 1, 0), min(ci + 1, w - 1)
+            y0, y1 = max(cj - 1, 0), min(cj + 1, h - 1)
+            win = P[y0 : y1 + 3, x0 : x1 + 3]  # padded cells x0-1 .. x1+1
+            stride = w
         roles[y0 : y1 + 1, x0 : x1 + 1] = _roles_window(win, mode)
         xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
-        return (ys * (w + 1) + xs).ravel()
-    x0, x1 = max(i0, 0), min(i1, w - 1)
-    y0, y1 = max(j0, 0), min(j1, h - 1)
-    win = P[y0 : y1 + 3, x0 : x1 + 3]  # padded cells x0-1 .. x1+1
-    roles[y0 : y1 + 1, x0 : x1 + 1] = _roles_window(win, mode)
-    xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
-    return (ys * w + xs).ravel()
+        ids.append((ys * stride + xs).ravel())
+    return np.unique(np.concatenate(ids))
 
 
 def node_xy(node_ids: np.ndarray, shape: tuple[int, int], mode: str) -> np.ndarray:
