@@ -59,7 +59,7 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     # the classic admissible set: the AGV can still stop before the first collision on the rollout
     strict_horizon: bool = False
     safety_margin: NonNeg = 0.05  # [m] added to the footprint radius for the collision test
-    clearance_cap: Pos = 0.15  # [m] free margin above this scores as this: the margin the repaired path keeps
+    clearance_cap: Pos = 0.1  # [m] free margin above this scores as this (= path_clearance)
     # extra evaluation terms beyond eq. 8 (0 disables; paper_params() sets them to 0)
     progress_weight: Weight = 0.1  # [-] reward for the path length a rollout eats (critics.progress_term)
     path_weight: Weight = 0.05  # [-] reward for ending near the current path segment
@@ -71,7 +71,7 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     path_clearance: NonNeg = 0.1
     # [m] within this path distance of the sub-target the heading aim slides on along the next
     # segment (critics.Context); 0 = always aim at the sub-target itself (the paper)
-    lookahead: NonNeg = 1.0
+    lookahead: NonNeg = 1.5
     pass_switch: bool = True  # also switch when the sub-target is passed along the path direction
     corner_tolerance: Pos = 0.5  # [m] allowed overshoot of a turn: sets the approach speed of a corner
     turn_speed_min: Pos = 0.1  # [m/s] never plan a corner slower than this

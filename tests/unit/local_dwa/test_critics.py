@@ -38,9 +38,9 @@ def test_heading_is_pi_minus_the_angle_to_the_sub_target():
 
 def test_heading_aim_slides_around_the_corner_within_lookahead():
     leg = Leg((0.0, 0.0), (5.0, 0.0), (5.0, 5.0), 5.0, 0.0)
-    # 0.2 m before the corner, heading +x: the aim is 0.8 m up the next segment, not the corner
+    # 0.2 m before the corner, heading +x: the aim is lookahead - 0.2 m up the next segment
     c = _ctx([[4.8, 0.0]], [0.0], leg=leg)
-    assert (c.aim_x[0], c.aim_y[0]) == pytest.approx((5.0, 0.8))
+    assert (c.aim_x[0], c.aim_y[0]) == pytest.approx((5.0, P.lookahead - 0.2))
     # far from it the aim is the sub-target itself (the paper)
     c = _ctx([[1.0, 0.0]], [0.0], leg=leg)
     assert (c.aim_x[0], c.aim_y[0]) == pytest.approx((5.0, 0.0))
