@@ -23,6 +23,7 @@ Ctrl-C. The node holds no algorithm: ``Simulator`` moves, senses and detects col
 from __future__ import annotations
 
 import argparse
+import sys
 import logging
 import math
 import threading
@@ -40,6 +41,11 @@ from messages.navigation import Goal, MissionSummary, NavStatus, Path
 log = logging.getLogger("agv_nav.sim")
 
 SERVICE = "simulator"
+# [s] Python's GIL switch interval (default 5 ms). A Zenoh callback thread waiting for the GIL
+# while the main or control thread computes waits up to this long (STACK_NOTES 1.4): in the
+# lockstep loop that is latency on every step.
+_SWITCH_INTERVAL = 0.0005
+
 __all__ = ["RobotSpec", "parse_robot", "metrics_dict", "add_arguments", "main"]
 
 
@@ -213,6 +219,7 @@ def _log_obstacles(rec: Any, grid: Any, obstacles: list) -> None:
 def main(args: argparse.Namespace) -> int:
     from sim.params import SimParams
 
+    sys.setswitchinterval(_SWITCH_INTERVAL)  # hand the GIL to a waiting Zenoh callback sooner
     sp = SimParams()
     if args.radius is not None:
         sp = msgspec.structs.replace(sp, robot_radius=float(args.radius))

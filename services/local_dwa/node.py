@@ -18,6 +18,7 @@ The node holds no algorithm: ``DWAController.step`` decides every command.
 from __future__ import annotations
 
 import argparse
+import sys
 import logging
 import math
 import threading
@@ -34,6 +35,11 @@ from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
 
 log = logging.getLogger("agv_nav.dwa")
+
+# [s] Python's GIL switch interval (default 5 ms). A Zenoh callback thread waiting for the GIL
+# while the main or control thread computes waits up to this long (STACK_NOTES 1.4): in the
+# lockstep loop that is latency on every step.
+_SWITCH_INTERVAL = 0.0005
 
 __all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
 
@@ -295,6 +301,7 @@ def main(args: argparse.Namespace) -> int:
 
     import services.local_dwa  # noqa: F401 - heavy imports before the health token says "ready"
 
+    sys.setswitchinterval(_SWITCH_INTERVAL)  # hand the GIL to a waiting Zenoh callback sooner
     robot = args.robot
     if not valid_robot_id(robot):
         raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
