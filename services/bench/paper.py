@@ -338,11 +338,10 @@ def report(
         "three planners' routes, unknown to the planners; the same obstacles for all three hybrids. "
         "Means ± standard deviations are over the reached runs of seeds whose goal is reachable.",
         "",
-        'The paper\'s "planning time" is the MATLAB wall time of the whole simulated run; ours is given as '
-        "wall time of the whole run (Python, this machine) and separately as the global planning time; "
-        "the simulated time to goal is what the AGV would take.",
+        "The paper's numbers are printed next to ours; how its tables are read is explained at the end.",
         "",
     ]
+    L += _verdict(summary, bound)
     L += [
         "## Table 4: time and path length",
         "",
@@ -441,19 +440,71 @@ def report(
             f"| {env} | time (paper: planning wall time; ours: time to goal) | {_rel(pb[0], pa[0])} | "
             f"{_rel(b['time_to_goal'][0], a['time_to_goal'][0])} |"
         )
-    free = summary[("obstacle-free", "improved")]["time_to_goal"][0]
     L += [
         "",
         f"Kinematic bound on obstacle-free paper25 (shortest any-angle path / v_max + v_max / a): "
-        f"{bound:.1f} s; "
-        f"improved A* + DWA takes {free:.1f} s = {free / bound:.2f} x the bound (target <= 1.3 x)."
-        if math.isfinite(free)
-        else f"Kinematic bound: {bound:.1f} s; improved A* + DWA did not reach the goal.",
+        f"{bound:.1f} s. Time to goal / bound: "
+        + ", ".join(
+            f"{label} {summary[('obstacle-free', p)]['time_to_goal'][0] / bound:.2f}"
+            for p, label in PLANNERS.items()
+        )
+        + ".",
     ]
     if figures:
         L += ["", "## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
     L += ["", READING]
     return "\n".join(L) + "\n"
+
+
+def _verdict(summary: dict, bound: float) -> list[str]:
+    """The issue's targets, each with what was measured and whether it is met."""
+    rows = []
+    solvable = sum(summary[(e, p)]["solvable"] for e in ENVS for p in PLANNERS)
+    reached = sum(summary[(e, p)]["reached"] for e in ENVS for p in PLANNERS)
+    coll = sum(summary[(e, p)]["collisions"] for e in ENVS for p in PLANNERS)
+    clear = min(summary[(e, p)]["min_clearance_min"] for e in ENVS for p in PLANNERS)
+    free = summary[("obstacle-free", "improved")]["time_to_goal"][0]
+    a = {e: summary[(e, "astar")] for e in ENVS}
+    b = {e: summary[(e, "improved")] for e in ENVS}
+
+    def yes(ok: bool) -> str:
+        return "met" if ok else "**not met**"
+
+    rows.append(
+        (
+            "random obstacles: reached wherever a path exists",
+            f"{reached}/{solvable}",
+            yes(reached == solvable),
+        )
+    )
+    rows.append(("collisions (all runs)", str(coll), yes(coll == 0)))
+    rows.append(("minimum clearance never below 0", f"{clear:.3f} m", yes(clear >= 0)))
+    rows.append(
+        (
+            "obstacle-free time to goal (improved) <= 1.3 x bound",
+            f"{free:.1f} s = {free / bound:.2f} x {bound:.1f} s",
+            yes(free <= 1.3 * bound),
+        )
+    )
+    for label, field in (
+        ("fewer turning points", "turning_points"),
+        ("shorter driven path", "driven_length"),
+        ("lower linear-velocity variance", "var_v"),
+    ):
+        parts = [
+            f"{e}: {b[e][field][0]:.4g} vs {a[e][field][0]:.4g} ({_rel(b[e][field][0], a[e][field][0])})"
+            for e in ENVS
+        ]
+        rows.append(
+            (
+                f"improved vs traditional: {label}",
+                "; ".join(parts),
+                yes(all(b[e][field][0] < a[e][field][0] for e in ENVS)),
+            )
+        )
+    out = ["## Targets", "", "| target | measured | |", "|---|---|---|"]
+    out += [f"| {t} | {m} | {v} |" for t, m, v in rows]
+    return out + [""]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
