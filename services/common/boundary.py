@@ -43,8 +43,12 @@ def check_point(
 
 
 def check_goal(goal: Goal, grid: Any, *, known_robots: Collection[str] | None = None, key: str = "") -> None:
-    """Refuse a goal for an unknown robot, outside the map, or inside an obstacle."""
+    """Refuse a goal for an unknown robot, outside the map, or inside an obstacle.
+
+    ``known_robots`` None skips the robot check; ``grid`` None (no map yet) skips the map checks.
+    """
     if known_robots is not None and goal.robot_id not in known_robots:
         known = ", ".join(sorted(known_robots))
         raise MessageError("unknown_robot", f"no robot {goal.robot_id!r} here (known: {known})", "Goal", key)
-    check_point(goal.x, goal.y, grid, key=key)
+    if grid is not None:
+        check_point(goal.x, goal.y, grid, key=key)

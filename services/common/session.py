@@ -37,8 +37,19 @@ log = logging.getLogger("agv_nav.session")
 __all__ = ["Service", "open_session", "install_signal_handlers", "setup_logging", "SessionTimeout"]
 
 
-class SessionTimeout(RuntimeError):
-    """No router answered within ``--connect-timeout``."""
+class SessionTimeout(SystemExit):
+    """No router answered within ``--connect-timeout``.
+
+    A ``SystemExit`` whose code is the readable message: uncaught, the command ends with that
+    one line on stderr and exit status 1, no traceback.
+    """
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
 
 
 def setup_logging(service: str, level: int | str = logging.INFO) -> None:
@@ -104,7 +115,8 @@ def open_session(
                 log.warning("waiting for the %s: %s", what, str(exc).split(" at ", 1)[0])
                 logged = True
             if deadline is not None and time.monotonic() >= deadline:
-                raise SessionTimeout(f"no {what} answered within {timeout} s: {exc}") from exc
+                reason = str(exc).split(" at ", 1)[0]
+                raise SessionTimeout(f"no {what} answered within {timeout:g} s: {reason}") from exc
             if stop is not None and stop.wait(0.05):
                 raise SystemExit(0) from None
 
@@ -153,7 +165,10 @@ class Service:
             conf = build_config(self.settings)
         except ConfigError as exc:
             raise SystemExit(f"agv-nav {self.name}: {exc}") from exc
-        self.session = open_session(conf, stop=self.stop, timeout=self.settings.connect_timeout)
+        try:
+            self.session = open_session(conf, stop=self.stop, timeout=self.settings.connect_timeout)
+        except SessionTimeout as exc:
+            raise SessionTimeout(f"agv-nav {self.name}: {exc.message}") from exc.__cause__
         try:
             if self._health:
                 from .health import declare_health_token

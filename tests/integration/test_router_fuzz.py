@@ -83,9 +83,6 @@ def test_fuzz_the_running_services(launcher):
     assert not [q for q in report["bad_plan_queries"] if q["kind"] != "start_occupied"], report
 
 
-@pytest.mark.xfail(reason="the planner node still plans goals outside the map or inside obstacles, and the "
-                   "resulting 'failed' status can end a mission running meanwhile (issue 5; reported)",
-                   strict=False)  # fmt: skip
 def test_a_mission_reaches_its_goal_while_being_fuzzed(launcher):
     endpoint, services = start_services(launcher)
     mission = launcher.start(

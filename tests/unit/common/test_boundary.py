@@ -37,3 +37,9 @@ def test_start_points_get_their_own_kinds():
     with pytest.raises(MessageError) as e:
         check_point(1.25, 0.25, GRID, what="start", type_name="PlanRequest")
     assert e.value.kind == "start_in_obstacle" and "PlanRequest" in str(e.value)
+
+
+def test_without_a_map_only_the_robot_is_checked():
+    check_goal(goal(1e6, 1e6), None, known_robots={"agv1"})
+    with pytest.raises(MessageError, match="no robot"):
+        check_goal(goal(0, 0, "ghost"), None, known_robots={"agv1"})
