@@ -329,6 +329,7 @@ def report(
         f"# Tables 4 and 5 of the paper, reproduced ({today})",
         "",
         f"Command: `{command}`  ",
+        f"Code: {_revision()}  ",
         f"Suite wall time: {elapsed:.0f} s.",
         "",
         "Map paper25 (25 x 25 cells of 1 m), start (1.5, 1.5), goal (23.5, 23.5), AGV of Table 2, "
@@ -454,6 +455,33 @@ def report(
         L += ["", "## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
     L += ["", READING]
     return "\n".join(L) + "\n"
+
+
+def _revision() -> str:
+    """The git commit the suite ran on, and whether the code had uncommitted changes."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "services", "sim", "messages"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (not a git checkout)"
+    return f"commit {head}" + (" plus uncommitted changes in the working tree" if dirty else "")
 
 
 def _verdict(summary: dict, bound: float) -> list[str]:
