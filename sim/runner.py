@@ -279,18 +279,22 @@ def main(args: argparse.Namespace) -> int:
                 obstacles=obstacles,
             ),
         )
-    m = run_mission(
-        grid,
-        start,
-        goal,
-        obstacles=obstacles,
-        planner=args.planner,
-        heuristic=args.heuristic,
-        max_time=args.max_time,
-        sim_params=sp,
-        seed=args.seed,
-        theta0=args.theta,
-    )
+    try:
+        m = run_mission(
+            grid,
+            start,
+            goal,
+            obstacles=obstacles,
+            planner=args.planner,
+            heuristic=args.heuristic,
+            max_time=args.max_time,
+            sim_params=sp,
+            seed=args.seed,
+            theta0=args.theta,
+        )
+    except ValueError as exc:  # e.g. the AGV's footprint overlaps an obstacle at the start
+        print(f"agv-nav run: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         print(msgspec.json.encode(m).decode())
     else:

@@ -87,3 +87,9 @@ def test_seeded_hybrid_run_on_paper25_reaches_the_goal_without_collision(paper25
     assert m.collisions == 0 and m.min_clearance >= 0.0
     assert m.goal_error <= 0.5 and m.time_to_goal == pytest.approx(tr.t[-1])
     assert m.driven_length >= np.hypot(22.0, 22.0)
+
+
+def test_cli_rejects_a_start_whose_footprint_touches_a_wall(capsys):
+    # (2.75, 3.5) is in a free cell next to the block at x >= 3: the 0.3 m disc overlaps it
+    assert main(build_parser().parse_args(["run", "--planner", "astar", "--start", "2.75,3.5"])) == 2
+    assert "overlaps an obstacle" in capsys.readouterr().err
