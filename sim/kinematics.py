@@ -11,17 +11,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from services.local_dwa.motion import propagate
 from sim.params import SimParams
-
-try:
-    from services.local_dwa.motion import propagate
-except ImportError:  # pragma: no cover - only while the DWA package is not installed alongside
-
-    def propagate(x, y, theta, v, w, dt, vy=0.0):
-        """Eq. 4, as ``services.local_dwa.motion.propagate``."""
-        c, s = math.cos(theta), math.sin(theta)
-        return x + (v * c - vy * s) * dt, y + (v * s + vy * c) * dt, theta + w * dt
-
 
 __all__ = ["State", "clamp_command", "brake_command", "integrate", "wrap_angle"]
 
