@@ -28,6 +28,7 @@ from typing import Any, TextIO
 __all__ = ["Stack", "add_arguments", "main", "format_summary"]
 
 SERVICES = ("planner", "dwa", "sim")
+READY_TIMEOUT = 60.0  # [s] from launch to the liveliness tokens (a loaded machine is slow to import)
 
 
 def _xy(text: str) -> tuple[float, float]:
@@ -253,7 +254,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
         try:
             health = HealthMonitor(session, keys)
             ready: dict[str, float] = {}
-            deadline = time.monotonic() + 30.0
+            deadline = time.monotonic() + READY_TIMEOUT
             while len(ready) < len(started) and time.monotonic() < deadline:
                 for name, proc in started.items():
                     if name not in ready and health.is_alive(name):
@@ -266,7 +267,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
                 time.sleep(0.02)
             if len(ready) < len(started):
                 missing = sorted(set(started) - set(ready))
-                _say(out, f"services not ready after 30 s: {', '.join(missing)}; logs in {logdir}")
+                _say(out, f"services not ready after {READY_TIMEOUT:g} s: {', '.join(missing)}; logs in {logdir}")
                 return 2, None, ready
             rej = Rejections("demo")
             summary: LatestSlot = LatestSlot()

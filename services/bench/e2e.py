@@ -118,9 +118,10 @@ def main(args: argparse.Namespace) -> int:
             logdir = Path(tmp) / f"lock{i}"
             logdir.mkdir()
             record = None if args.no_record else str(Path(tmp) / f"run{i}.rrd")
-            code, summ, ready = run_demo(_demo_args(args, realtime=False, record=record), logdir, out=_Null())
+            said = _Null()
+            code, summ, ready = run_demo(_demo_args(args, realtime=False, record=record), logdir, out=said)
             if summ is None:
-                out.write(f"lockstep run {i}: no summary (exit {code}); logs lost with the temp dir\n")
+                out.write(f"lockstep run {i + 1}: no summary (exit {code}): {said.last()}\n")
                 continue
             res["lockstep"].append({"speed": summ.metrics.get("sim_speed"), "reached": summ.reached,
                                     "sim_time": summ.metrics.get("sim_time"), "collisions": summ.collisions,
@@ -136,9 +137,10 @@ def main(args: argparse.Namespace) -> int:
             for i in range(args.runs):
                 logdir = Path(tmp) / f"rt{i}"
                 logdir.mkdir()
-                code, summ, ready = run_demo(_demo_args(args, realtime=True, record=None), logdir, out=_Null())
+                said = _Null()
+                code, summ, ready = run_demo(_demo_args(args, realtime=True, record=None), logdir, out=said)
                 if summ is None:
-                    out.write(f"real-time run {i}: no summary (exit {code})\n")
+                    out.write(f"real-time run {i + 1}: no summary (exit {code}): {said.last()}\n")
                     continue
                 res["realtime"].append({"latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
                                         "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms"),
@@ -180,7 +182,16 @@ def main(args: argparse.Namespace) -> int:
 
 
 class _Null:
+    """Swallows the demo's progress lines, keeping the last few for a failure report."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def last(self) -> str:
+        return " | ".join(x.strip() for x in self.lines[-3:])
+
     def write(self, text: str) -> int:
+        self.lines = (self.lines + [text])[-10:]
         return len(text)
 
     def flush(self) -> None:
