@@ -23,7 +23,6 @@ import numpy as np
 
 from ._kernels import EPS, cell_blocked, heap_pop, heap_push, heuristic, point_blocked, segment_free
 
-T_GAP = 1e-12  # [-] shadows closer than this in pseudo-angle count as touching
 IV_CAP = 4096  # shadow intervals per quadrant; beyond it a shadow is dropped (pruning only)
 QSX = np.array([1, -1, -1, 1], dtype=np.int64)
 QSY = np.array([1, 1, -1, -1], dtype=np.int64)
@@ -110,12 +109,9 @@ def _iv_near_end(lo: np.ndarray, hi: np.ndarray, n: int, t: float, tol: float) -
 
 @numba.njit(cache=True)
 def _iv_full(lo: np.ndarray, hi: np.ndarray, n: int) -> bool:
-    if n == 0 or lo[0] > T_GAP or hi[n - 1] < 1.0 - T_GAP:
-        return False
-    for k in range(n - 1):
-        if lo[k + 1] - hi[k] > T_GAP:
-            return False
-    return True
+    """The shadows cover every direction of the quadrant, leaving no gap, not even one of
+    zero width: a line through the point where two shadows touch (a graze) may see on."""
+    return n == 1 and lo[0] <= 0.0 and hi[0] >= 1.0
 
 
 @numba.njit(cache=True)
@@ -263,11 +259,14 @@ def _axis_walks(b, roles, ox, oy, out, nout, stamp, sv):
 
 
 @numba.njit(cache=True)
-def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi):
+def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi, wl, wh, nw):
     """Append to ``out`` the key points visible from ``o`` and tangent there; see the module doc.
 
     ``lattice``: key points are lattice points (corners) or cell centres. ``qmask``: bit k
-    scans quadrant ``(QSX[k], QSY[k])``. Returns (new count, Chebyshev reach in cells).
+    scans quadrant ``(QSX[k], QSY[k])``. ``nw[q] >= 0`` restricts quadrant q to the
+    pseudo-angle windows ``[wl[q, k], wh[q, k]]`` (everything else starts shadowed; 0 windows
+    skips the quadrant); ``nw[q] < 0`` scans it whole. Nodes already stamped ``sv`` are
+    skipped. Returns (new count, Chebyshev reach in cells).
     """
     h = b.shape[0]
     w = b.shape[1]
@@ -301,6 +300,16 @@ def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi)
         else:
             lag = 1 if max(ex, ey) <= 0.5 else 2
         n = 0
+        if nw[q] == 0:
+            continue
+        if nw[q] > 0:  # start with everything outside the windows in shadow
+            prev = -3.0
+            for k in range(nw[q]):
+                if wl[q, k] > prev:
+                    n = _iv_insert(lo, hi, n, prev, wl[q, k])
+                if wh[q, k] > prev:
+                    prev = wh[q, k]
+            n = _iv_insert(lo, hi, n, prev, 3.0)
         r = 0
         while r <= rmax:
             # (A) shadows of the blocked cells of ring r - lag that are not in shadow yet
@@ -429,6 +438,9 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, 
     out = np.empty(rflat.shape[0], dtype=np.int64)
     lo = np.empty(IV_CAP, dtype=np.float64)
     hi = np.empty(IV_CAP, dtype=np.float64)
+    wl0 = np.empty((4, 1), dtype=np.float64)
+    wh0 = np.empty((4, 1), dtype=np.float64)
+    nw0 = np.full(4, -1, dtype=np.int64)
     sv = sv0
     for u in nodes:
         role = rflat[u]
@@ -439,7 +451,8 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, 
         sv += 1
         ox, oy = node_pos(u, w, lattice)
         stamp[u] = sv
-        m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi)
+        m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi,
+                             wl0, wh0, nw0)
         if pool_n + m > pool_nb.shape[0]:
             cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
             nb2 = np.empty(cap, dtype=np.int32)
@@ -828,3 +841,112 @@ def nodes_seeing(b, nxy, keys, reach, cells, pad):
                 m += 1
                 break
     return out[:m].copy()
+
+
+@numba.njit(cache=True)
+def _cell_windows(ox, oy, cells, wl, wh, nw):
+    """Per quadrant, the sorted pseudo-angle windows of the directions from o that touch
+    each cell's closed square (padded by 1e-9)."""
+    for q in range(4):
+        nw[q] = 0
+        sx = QSX[q]
+        sy = QSY[q]
+        for c in range(cells.shape[0]):
+            xa = sx * (cells[c, 0] - ox)
+            xb = sx * (cells[c, 0] + 1.0 - ox)
+            ya = sy * (cells[c, 1] - oy)
+            yb = sy * (cells[c, 1] + 1.0 - oy)
+            x0 = min(xa, xb)
+            x1 = max(xa, xb)
+            y0 = min(ya, yb)
+            y1 = max(ya, yb)
+            if x1 < 0.0 or y1 < 0.0:
+                continue
+            if x0 <= 0.0 and y0 <= 0.0:
+                a = -3.0
+                z = 3.0
+            else:
+                a = _pa(x1, max(y0, 0.0)) - 1e-9
+                z = _pa(max(x0, 0.0), y1) + 1e-9
+            # insertion sort by lower end
+            k = nw[q]
+            while k > 0 and wl[q, k - 1] > a:
+                wl[q, k] = wl[q, k - 1]
+                wh[q, k] = wh[q, k - 1]
+                k -= 1
+            wl[q, k] = a
+            wh[q, k] = z
+            nw[q] += 1
+
+
+@numba.njit(cache=True)
+def _in_windows(dx, dy, wl, wh, nw):
+    for q in range(4):
+        sx = QSX[q]
+        sy = QSY[q]
+        xp = sx * dx
+        yp = sy * dy
+        if xp < 0.0 or yp < 0.0 or xp + yp <= 0.0:
+            continue
+        t = _pa(xp, yp)
+        for k in range(nw[q]):
+            if wl[q, k] <= t <= wh[q, k]:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_len, pool_n, ptr, cnt, reach):
+    """Map update for nodes whose key role did not change: keep the edges whose direction
+    misses every changed cell, scan again only the directions that touch one."""
+    w = b.shape[1]
+    rflat = roles.ravel()
+    out = np.empty(rflat.shape[0], dtype=np.int64)
+    lo = np.empty(IV_CAP, dtype=np.float64)
+    hi = np.empty(IV_CAP, dtype=np.float64)
+    nc = cells.shape[0]
+    wl = np.empty((4, nc + 1), dtype=np.float64)
+    wh = np.empty((4, nc + 1), dtype=np.float64)
+    nw = np.zeros(4, dtype=np.int64)
+    sv = sv0
+    for u in nodes:
+        role = rflat[u]
+        if role == 0:
+            cnt[u] = 0
+            reach[u] = -1
+            continue
+        sv += 1
+        ox, oy = node_pos(u, w, lattice)
+        stamp[u] = sv
+        _cell_windows(ox, oy, cells, wl, wh, nw)
+        m = 0
+        for e in range(ptr[u], ptr[u] + cnt[u]):
+            v = pool_nb[e]
+            if rflat[v] == 0 or stamp[v] == sv:
+                continue
+            vx, vy = node_pos(v, w, lattice)
+            if not _in_windows(vx - ox, vy - oy, wl, wh, nw):
+                stamp[v] = sv
+                out[m] = v
+                m += 1
+        m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi,
+                             wl, wh, nw)
+        if pool_n + m > pool_nb.shape[0]:
+            cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
+            nb2 = np.empty(cap, dtype=np.int32)
+            ln2 = np.empty(cap, dtype=np.float64)
+            nb2[:pool_n] = pool_nb[:pool_n]
+            ln2[:pool_n] = pool_len[:pool_n]
+            pool_nb = nb2
+            pool_len = ln2
+        ptr[u] = pool_n
+        cnt[u] = m
+        if rr > reach[u]:
+            reach[u] = rr
+        for k in range(m):
+            v = out[k]
+            vx, vy = node_pos(v, w, lattice)
+            pool_nb[pool_n] = v
+            pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
+            pool_n += 1
+    return pool_nb, pool_len, pool_n, sv

@@ -56,6 +56,8 @@ __all__ = ["KeyPointGraph", "warm_up"]
 
 _REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
 _WARM = False
+_NO_WL = np.empty((4, 1), dtype=np.float64)  # "no angular windows": scan whole quadrants
+_NO_NW = np.full(4, -1, dtype=np.int64)
 
 
 def warm_up() -> None:
@@ -218,7 +220,7 @@ class KeyPointGraph:
         """Key points visible from (x, y) in every direction, and their distances."""
         self._sv += 1
         m, _ = _kk.scan_visible(self._b, self._roles, self._lattice, x, y, 15, self._out, 0,
-                                self._stamp, self._sv, self._lo, self._hi)
+                                self._stamp, self._sv, self._lo, self._hi, _NO_WL, _NO_WL, _NO_NW)
         ids = self._out[:m].copy()
         xy = self._node_xy(ids)
         return ids, np.hypot(xy[:, 0] - x, xy[:, 1] - y)
@@ -359,8 +361,16 @@ class KeyPointGraph:
         keys = np.flatnonzero(self._roles.ravel())
         hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach,
                                np.ascontiguousarray(probe), float(_REACH_PAD))
-        nodes = np.union1d(hit, touched)
-        self._scan(nodes)
+        # key points that appeared or changed role get a full scan; nodes that merely see a
+        # changed cell keep their edges in the other directions and rescan only toward it
+        self._scan(touched)
+        rest = np.setdiff1d(hit, touched)
+        if len(rest):
+            self._pool_nb, self._pool_len, self._pool_n, self._sv = _kk.rescan_windowed(
+                nb, self._roles, self._lattice, rest.astype(np.int64), np.ascontiguousarray(probe),
+                self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_n,
+                self._ptr, self._cnt, self._reach,
+            )
         if self._pool_n > 4 * max(self.n_edges, 1) + (1 << 20):
             self._compact()
 
