@@ -726,7 +726,7 @@ def drop_collinear(pts):
 
 
 @numba.njit(cache=True)
-def sees_cell(b, ox, oy, ci0, cj0):
+def sees_cell(b, ox, oy, ci0, cj0, lo, hi, gl, gh):
     """Conservative: False only when no line from o can reach the interior or boundary of
     cell (ci0, cj0), the cell itself counted free (what a map update needs to know).
 
@@ -772,10 +772,6 @@ def sees_cell(b, ox, oy, ci0, cj0):
         a_c = int(math.floor(x1 - ex + 0.5))
         b_c = int(math.floor(y1 - ey + 0.5))
         rc_cell = max(a_c, b_c)
-        lo = np.empty(256, dtype=np.float64)
-        hi = np.empty(256, dtype=np.float64)
-        gl = np.empty(257, dtype=np.float64)
-        gh = np.empty(257, dtype=np.float64)
         lo[0] = -3.0
         hi[0] = wlo
         lo[1] = whi
@@ -820,6 +816,10 @@ def nodes_seeing(b, nxy, keys, reach, cells, pad):
     the changed cells free): a Chebyshev pre-filter on the node's last scan reach, then
     ``sees_cell``."""
     out = np.empty(keys.shape[0], dtype=np.int64)
+    lo = np.empty(256, dtype=np.float64)
+    hi = np.empty(256, dtype=np.float64)
+    gl = np.empty(257, dtype=np.float64)
+    gh = np.empty(257, dtype=np.float64)
     m = 0
     for t in range(keys.shape[0]):
         u = keys[t]
@@ -836,7 +836,7 @@ def nodes_seeing(b, nxy, keys, reach, cells, pad):
             dy = max(j - uy, uy - (j + 1.0), 0.0)
             if max(dx, dy) > reach[u] + pad:
                 continue
-            if max(dx, dy) <= 2.0 or sees_cell(b, ux, uy, i, j):
+            if max(dx, dy) <= 2.0 or sees_cell(b, ux, uy, i, j, lo, hi, gl, gh):
                 out[m] = u
                 m += 1
                 break
