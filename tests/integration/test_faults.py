@@ -74,7 +74,7 @@ def test_watchdog_stops_the_agv_when_the_dwa_dies_and_a_new_dwa_finishes(stack, 
     sim = stack.start("sim", "sim", "--record", str(rrd))
     stack.wait_ready("planner", "dwa.agv1", "simulator")
     mission = stack.goal(23.5, 23.5)
-    moving = _wait(lambda: (o := stack.odoms.get("agv1")) is not None and o.v > 0.6 and o, 60, "v > 0.6 m/s")
+    moving = _wait(lambda: (o := stack.odoms.get("agv1")) is not None and o.v > 0.9 and o, 60, "v > 0.9 m/s")
     dwa.kill9()  # a crash: no goodbye
     at_kill = stack.odoms["agv1"]
     stopped = _wait(lambda: _stopped(stack), 30, "the AGV to stop")
@@ -84,7 +84,7 @@ def test_watchdog_stops_the_agv_when_the_dwa_dies_and_a_new_dwa_finishes(stack, 
           f"(braking bound v^2/2a = {at_kill.v ** 2 / 0.4:.2f} m, + 0.5 s watchdog at speed = {bound:.2f} m)")
     assert dist <= bound + 0.05
     assert not stopped.collided
-    assert moving.v > 0.6
+    assert moving.v > 0.9
     time.sleep(0.5)
     assert _stopped(stack) is not None  # still standing: nobody drives it
     stack.start("dwa2", "dwa")  # picks up the latched plan and the odometry
