@@ -84,9 +84,14 @@ class Stack:
     def _popen(self, name: str, args: list[str], stdout: Any) -> _Proc:
         log = self.logdir / f"{name}.log"
         with open(log, "ab") as fh:
-            p = subprocess.Popen([sys.executable, "-m", "services.cli", *args], stdin=subprocess.DEVNULL,
-                                 stdout=stdout if stdout is not None else fh, stderr=fh, env=self._env(),
-                                 start_new_session=True)
+            p = subprocess.Popen(
+                [sys.executable, "-m", "services.cli", *args],
+                stdin=subprocess.DEVNULL,
+                stdout=stdout if stdout is not None else fh,
+                stderr=fh,
+                env=self._env(),
+                start_new_session=True,
+            )
         proc = _Proc(name, p, log, time.monotonic())
         self.procs.append(proc)
         return proc
@@ -165,19 +170,38 @@ def client_session(endpoint: str) -> Any:
 # ---------------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--map", default="paper25", help="bundled map name or map file (default: paper25)")
-    parser.add_argument("--random-obstacles", type=int, default=0, metavar="N",
-                        help="N random obstacles near the route, unknown to the planner (default 0)")
+    parser.add_argument(
+        "--random-obstacles",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N random obstacles near the route, unknown to the planner (default 0)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random obstacles (default 0)")
-    parser.add_argument("--start", type=_xy, default=(1.5, 1.5), metavar="X,Y", help="start [m] (default 1.5,1.5)")
-    parser.add_argument("--goal", type=_xy, default=(23.5, 23.5), metavar="X,Y",
-                        help="goal [m] (default 23.5,23.5, the far corner of paper25)")
-    parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved",
-                        help="global planner (default: improved)")
-    parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save the simulator's Rerun recording")
+    parser.add_argument(
+        "--start", type=_xy, default=(1.5, 1.5), metavar="X,Y", help="start [m] (default 1.5,1.5)"
+    )
+    parser.add_argument(
+        "--goal",
+        type=_xy,
+        default=(23.5, 23.5),
+        metavar="X,Y",
+        help="goal [m] (default 23.5,23.5, the far corner of paper25)",
+    )
+    parser.add_argument(
+        "--planner",
+        choices=("improved", "astar", "theta"),
+        default="improved",
+        help="global planner (default: improved)",
+    )
+    parser.add_argument(
+        "--record", metavar="FILE.rrd", default=None, help="save the simulator's Rerun recording"
+    )
     parser.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
     parser.add_argument("--timeout", type=float, default=180.0, help="wall-clock limit of the mission [s]")
-    parser.add_argument("--max-time", type=float, default=300.0,
-                        help="simulated-time limit of the mission [s] (default 300)")
+    parser.add_argument(
+        "--max-time", type=float, default=300.0, help="simulated-time limit of the mission [s] (default 300)"
+    )
     parser.add_argument("--logs", metavar="DIR", default=None, help="keep the services' logs in DIR")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
@@ -185,8 +209,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def format_summary(summary: Any, ready: dict[str, float]) -> str:
     """The human-readable summary: outcome, then the metrics table."""
     m = summary.metrics
-    lines = [f"mission {summary.reason or ('reached' if summary.reached else 'not reached')}"
-             f" - {'REACHED' if summary.reached else 'NOT REACHED'}"]
+    lines = [
+        f"mission {summary.reason or ('reached' if summary.reached else 'not reached')}"
+        f" - {'REACHED' if summary.reached else 'NOT REACHED'}"
+    ]
     rows = [
         ("reached", "yes" if summary.reached else "no"),
         ("collisions", f"{summary.collisions}"),
@@ -196,10 +222,14 @@ def format_summary(summary: Any, ready: dict[str, float]) -> str:
         ("turning points", _f(m.get("turning_points"), ".0f")),
         ("planning time [ms]", _f(m.get("planning_time_ms"), ".2f")),
         ("replans", _f(m.get("replans"), ".0f")),
-        ("odom->cmd (DWA cycle + transport) median / p95 [ms]",
-         f"{_f(m.get('dwa_cycle_median_ms'), '.2f')} / {_f(m.get('dwa_cycle_p95_ms'), '.2f')}"),
-        ("variance heading [rad^2] / v [(m/s)^2] / w [(rad/s)^2]",
-         f"{_f(m.get('var_heading'), '.4f')} / {_f(m.get('var_v'), '.4f')} / {_f(m.get('var_w'), '.4f')}"),
+        (
+            "odom->cmd (DWA cycle + transport) median / p95 [ms]",
+            f"{_f(m.get('dwa_cycle_median_ms'), '.2f')} / {_f(m.get('dwa_cycle_p95_ms'), '.2f')}",
+        ),
+        (
+            "variance heading [rad^2] / v [(m/s)^2] / w [(rad/s)^2]",
+            f"{_f(m.get('var_heading'), '.4f')} / {_f(m.get('var_v'), '.4f')} / {_f(m.get('var_w'), '.4f')}",
+        ),
         ("min clearance [m]", _f(m.get("min_clearance"), ".3f")),
         ("goal error [m]", _f(m.get("goal_error"), ".3f")),
         ("simulation speed [x real time]", _f(m.get("sim_speed"), ".1f")),
@@ -234,9 +264,23 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
     robot = "agv1"
     keys = Keys()
     sx, sy = args.start
-    sim_args = ["sim", "--map", args.map, "--robot", f"{robot}:{sx},{sy}", "--goal", f"{args.goal[0]},{args.goal[1]}",
-                "--random-obstacles", str(args.random_obstacles), "--seed", str(args.seed),
-                "--planner", args.planner, "--max-time", str(getattr(args, "max_time", 300.0))]
+    sim_args = [
+        "sim",
+        "--map",
+        args.map,
+        "--robot",
+        f"{robot}:{sx},{sy}",
+        "--goal",
+        f"{args.goal[0]},{args.goal[1]}",
+        "--random-obstacles",
+        str(args.random_obstacles),
+        "--seed",
+        str(args.seed),
+        "--planner",
+        args.planner,
+        "--max-time",
+        str(getattr(args, "max_time", 300.0)),
+    ]
     if args.record:
         sim_args += ["--record", str(Path(args.record).resolve())]
     if args.realtime:
@@ -267,7 +311,10 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
                 time.sleep(0.02)
             if len(ready) < len(started):
                 missing = sorted(set(started) - set(ready))
-                _say(out, f"services not ready after {READY_TIMEOUT:g} s: {', '.join(missing)}; logs in {logdir}")
+                _say(
+                    out,
+                    f"services not ready after {READY_TIMEOUT:g} s: {', '.join(missing)}; logs in {logdir}",
+                )
                 return 2, None, ready
             rej = Rejections("demo")
             summary: LatestSlot = LatestSlot()
@@ -277,7 +324,9 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
             def on_status(st: NavStatus) -> None:
                 if st.mission_id == mission and st.state != last[0]:
                     last[0] = st.state
-                    _say(out, f"{robot}: {st.state}{' (' + st.reason + ')' if st.reason else ''} [{st.source}]")
+                    _say(
+                        out, f"{robot}: {st.state}{' (' + st.reason + ')' if st.reason else ''} [{st.source}]"
+                    )
 
             def on_summary(s: MissionSummary) -> None:
                 if s.mission_id == mission:
@@ -286,8 +335,14 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
             subscribe(session, keys.status(robot), NavStatus, on_status, rej)
             subscribe(session, keys.summary(robot), MissionSummary, on_summary, rej)
             time.sleep(0.1)  # let the subscriptions reach the router before the goal goes out
-            goal = Goal(stamp_ns=time.time_ns(), robot_id=robot, x=args.goal[0], y=args.goal[1],
-                        algorithm=args.planner, mission_id=mission)
+            goal = Goal(
+                stamp_ns=time.time_ns(),
+                robot_id=robot,
+                x=args.goal[0],
+                y=args.goal[1],
+                algorithm=args.planner,
+                mission_id=mission,
+            )
             declare_publisher(session, keys.goal(robot), Goal, RELIABLE).put(goal)
             _say(out, f"goal sent: {robot} -> ({goal.x:g}, {goal.y:g}), mission {mission}")
             result = summary.wait_for(lambda s: True, timeout=args.timeout)

@@ -23,9 +23,9 @@ Ctrl-C. The node holds no algorithm: ``Simulator`` moves, senses and detects col
 from __future__ import annotations
 
 import argparse
-import sys
 import logging
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -105,7 +105,9 @@ class _Inbox:
     twists: dict[str, Twist] = field(default_factory=dict)
     twist_wall: dict[str, float] = field(default_factory=dict)
     fresh: set[str] = field(default_factory=set)  # robots with a command not yet applied
-    events: list[tuple[str, Any]] = field(default_factory=list)  # ("goal"|"plan"|"status"|"debug"|"update", msg)
+    events: list[tuple[str, Any]] = field(
+        default_factory=list
+    )  # ("goal"|"plan"|"status"|"debug"|"update", msg)
 
     def put_twist(self, t: Twist) -> None:
         with self.cond:
@@ -131,29 +133,65 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--map", default="paper25", help="bundled map name or map file (default: paper25)")
     parser.add_argument("--resolution", type=float, default=None, help="[m/cell] for image maps")
-    parser.add_argument("--robot", type=parse_robot, action="append", default=None, metavar="ID:X,Y[,THETA]",
-                        help="a robot and its start pose, repeatable (default: agv1:1.5,1.5)")
-    parser.add_argument("--random-obstacles", type=int, default=0, metavar="N",
-                        help="N random obstacles on or near the route to --goal, unknown to the planner")
-    parser.add_argument("--goal", type=_xy, default=None, metavar="X,Y",
-                        help="route end used to place random obstacles and to orient robots "
-                             "(default: 23.5,23.5 on paper25; other maps need it for --random-obstacles)")
-    parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved",
-                        help="planner of the route the random obstacles are placed near (default: improved)")
+    parser.add_argument(
+        "--robot",
+        type=parse_robot,
+        action="append",
+        default=None,
+        metavar="ID:X,Y[,THETA]",
+        help="a robot and its start pose, repeatable (default: agv1:1.5,1.5)",
+    )
+    parser.add_argument(
+        "--random-obstacles",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N random obstacles on or near the route to --goal, unknown to the planner",
+    )
+    parser.add_argument(
+        "--goal",
+        type=_xy,
+        default=None,
+        metavar="X,Y",
+        help="route end used to place random obstacles and to orient robots "
+        "(default: 23.5,23.5 on paper25; other maps need it for --random-obstacles)",
+    )
+    parser.add_argument(
+        "--planner",
+        choices=("improved", "astar", "theta"),
+        default="improved",
+        help="planner of the route the random obstacles are placed near (default: improved)",
+    )
     parser.add_argument("--obstacle-kind", choices=("cell", "disc"), default="cell")
     parser.add_argument("--obstacle-size", type=float, default=1.0, help="cells per side, or disc radius [m]")
-    parser.add_argument("--scenario", default=None, metavar="FILE",
-                        help="replay a scenario JSON (map, start, goal, obstacles; see docs/simulator.md)")
+    parser.add_argument(
+        "--scenario",
+        default=None,
+        metavar="FILE",
+        help="replay a scenario JSON (map, start, goal, obstacles; see docs/simulator.md)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the obstacles and any noise (default 0)")
     parser.add_argument("--radius", type=float, default=None, help="AGV footprint radius [m] (default 0.3)")
-    parser.add_argument("--cmd-timeout", type=float, default=None,
-                        help="watchdog [s]: brake to a stop without commands for this long (default 0.5)")
+    parser.add_argument(
+        "--cmd-timeout",
+        type=float,
+        default=None,
+        help="watchdog [s]: brake to a stop without commands for this long (default 0.5)",
+    )
     parser.add_argument("--realtime", action="store_true", help="step on the wall clock instead of lockstep")
-    parser.add_argument("--step-timeout", type=float, default=1.0,
-                        help="lockstep: longest wait [s, wall] for a command before it counts as missing")
+    parser.add_argument(
+        "--step-timeout",
+        type=float,
+        default=1.0,
+        help="lockstep: longest wait [s, wall] for a command before it counts as missing",
+    )
     parser.add_argument("--max-time", type=float, default=300.0, help="mission time limit [s, simulated]")
-    parser.add_argument("--plan-timeout", type=float, default=30.0,
-                        help="lockstep: longest wall time [s] the clock waits for a mission's first plan")
+    parser.add_argument(
+        "--plan-timeout",
+        type=float,
+        default=30.0,
+        help="lockstep: longest wall time [s] the clock waits for a mission's first plan",
+    )
     parser.add_argument("--once", action="store_true", help="exit after the first mission ends")
     parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save a Rerun recording")
     parser.add_argument("--spawn", action="store_true", help="stream to a spawned Rerun viewer")
@@ -185,11 +223,21 @@ def _world(args: argparse.Namespace, radius: float) -> tuple[Any, list, list[Rob
             log.warning("no route from the robots to %s: %s", goal, exc)
     if args.random_obstacles > 0:
         if route is None:
-            raise SystemExit("agv-nav sim: --random-obstacles needs a reachable --goal X,Y to place them near")
+            raise SystemExit(
+                "agv-nav sim: --random-obstacles needs a reachable --goal X,Y to place them near"
+            )
         r0 = robots[0]
-        obstacles += random_obstacles(grid, route, args.random_obstacles, seed=args.seed, start_xy=(r0.x, r0.y),
-                                      goal_xy=goal, kind=args.obstacle_kind, size=args.obstacle_size,
-                                      robot_radius=radius)
+        obstacles += random_obstacles(
+            grid,
+            route,
+            args.random_obstacles,
+            seed=args.seed,
+            start_xy=(r0.x, r0.y),
+            goal_xy=goal,
+            kind=args.obstacle_kind,
+            size=args.obstacle_size,
+            robot_radius=radius,
+        )
     fixed = []
     for k, r in enumerate(robots):
         th = r.theta
@@ -210,8 +258,10 @@ def _log_obstacles(rec: Any, grid: Any, obstacles: list) -> None:
     discs = [o for o in obstacles if not isinstance(o, CellObstacle)]
     res = grid.resolution
     if cells:
-        rec.log_obstacles(np.array([[grid.origin_x + o.i * res, grid.origin_y + o.j * res] for o in cells]),
-                          np.array([[o.size * res, o.size * res] for o in cells]))
+        rec.log_obstacles(
+            np.array([[grid.origin_x + o.i * res, grid.origin_y + o.j * res] for o in cells]),
+            np.array([[o.size * res, o.size * res] for o in cells]),
+        )
     if discs:
         rec.log_obstacle_discs(np.array([[o.x, o.y] for o in discs]), np.array([o.r for o in discs]))
 
@@ -263,8 +313,9 @@ def main(args: argparse.Namespace) -> int:
             log.info("recording closed: %s", args.record)
 
 
-def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots: list[RobotSpec],
-           rec: Any) -> int:
+def _serve(
+    args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots: list[RobotSpec], rec: Any
+) -> int:
     from services.common.health import HealthMonitor
     from services.common.pubsub import LATEST, declare_latched_publisher, declare_publisher, subscribe
     from services.common.session import Service
@@ -272,8 +323,9 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
     from sim.simulator import Simulator
     from sim.world import World
 
-    sim = Simulator(World(grid, obstacles), sp, robots={r.robot_id: (r.x, r.y, r.theta) for r in robots},
-                    seed=args.seed)
+    sim = Simulator(
+        World(grid, obstacles), sp, robots={r.robot_id: (r.x, r.y, r.theta) for r in robots}, seed=args.seed
+    )
     ids = [r.robot_id for r in robots]
     dt_ns = int(round(sp.dt * 1e9))
     with Service(SERVICE, args) as svc:
@@ -291,6 +343,7 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
             def cb(msg: Any) -> None:
                 if msg.robot_id in known:
                     inbox.put_event(kind, msg)
+
             return cb
 
         def on_twist(t: Twist) -> None:
@@ -302,6 +355,7 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
         from messages.debug import DWADebug
 
         subscribe(s, keys.cmd_vel("*"), Twist, on_twist, rej, keys=keys)
+
         def on_goal(goal: Goal) -> None:
             from messages.codec import MessageError
             from services.common.boundary import check_goal
@@ -319,8 +373,13 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
         if rec is not None:
             subscribe(s, keys.dwa_debug("*"), DWADebug, mine("debug"), rej, keys=keys)
             subscribe(s, keys.map_updates(), MapUpdate, lambda m: inbox.put_event("update", m), rej)
-        log.info("simulator ready: %s, %d random obstacles, robots %s, %s", grid.name or args.map, len(obstacles),
-                 ", ".join(ids), "real time" if args.realtime else "lockstep")
+        log.info(
+            "simulator ready: %s, %d random obstacles, robots %s, %s",
+            grid.name or args.map,
+            len(obstacles),
+            ", ".join(ids),
+            "real time" if args.realtime else "lockstep",
+        )
 
         missions: dict[str, _Mission] = {}
         last_sub: dict[str, int] = {}
@@ -341,12 +400,35 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                 ang = np.asarray(sc.angles, dtype=float)
                 inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
                 rng = np.minimum(np.asarray(sc.ranges, dtype=float), sp.sensor.max_range)
-                scan_pub[r].put(Scan(stamp_ns=stamp, robot_id=r, angle_min=float(ang[0] - o.theta) if len(ang) else 0.0,
-                                     angle_increment=inc, range_max=float(sp.sensor.max_range),
-                                     ranges=rng.tolist(), x=o.x, y=o.y, theta=o.theta, step=step))
-                odom_pub[r].put(Odometry(stamp_ns=stamp, robot_id=r, x=o.x, y=o.y, theta=o.theta, v=o.v, w=o.w,
-                                         step=step, collided=bool(sim.collisions and sim.collisions[-1].robot == r
-                                                                  and sim.collisions[-1].k == sim.k)))
+                scan_pub[r].put(
+                    Scan(
+                        stamp_ns=stamp,
+                        robot_id=r,
+                        angle_min=float(ang[0] - o.theta) if len(ang) else 0.0,
+                        angle_increment=inc,
+                        range_max=float(sp.sensor.max_range),
+                        ranges=rng.tolist(),
+                        x=o.x,
+                        y=o.y,
+                        theta=o.theta,
+                        step=step,
+                    )
+                )
+                odom_pub[r].put(
+                    Odometry(
+                        stamp_ns=stamp,
+                        robot_id=r,
+                        x=o.x,
+                        y=o.y,
+                        theta=o.theta,
+                        v=o.v,
+                        w=o.w,
+                        step=step,
+                        collided=bool(
+                            sim.collisions and sim.collisions[-1].robot == r and sim.collisions[-1].k == sim.k
+                        ),
+                    )
+                )
                 sent_wall[r] = time.perf_counter()
             return scans
 
@@ -364,8 +446,18 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                     if (sim.k - m.k0) * sp.dt >= args.max_time - 1e-9 and m.end is None:
                         finish(r, m, "timeout", f"no arrival within {args.max_time:g} s")
                 if rec is not None:
-                    rec.log_state(sim.k, sim.t, r, st.x, st.y, st.theta, st.v, st.w, clearance=clear,
-                                  scan_xy=scans[r].points_xy)
+                    rec.log_state(
+                        sim.k,
+                        sim.t,
+                        r,
+                        st.x,
+                        st.y,
+                        st.theta,
+                        st.v,
+                        st.w,
+                        clearance=clear,
+                        scan_xy=scans[r].points_xy,
+                    )
             for c in sim.collisions:
                 if c.k == sim.k:
                     event(c.robot, f"collision with {c.other} at ({c.x:.2f}, {c.y:.2f})", "ERROR")
@@ -392,39 +484,72 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                 del getattr(m.trace, name)[n:]
             st = sim.state(r)
             metrics = compute_metrics(
-                m.trace, reached=status == "reached", status=status, reason=reason,
+                m.trace,
+                reached=status == "reached",
+                status=status,
+                reason=reason,
                 collisions=len(sim.collisions) - m.collisions0,
                 time_to_goal=(k_end - m.k0) * sp.dt if status == "reached" else None,
-                sim_time=(k_end - m.k0) * sp.dt, goal_error=math.hypot(st.x - m.goal.x, st.y - m.goal.y),
+                sim_time=(k_end - m.k0) * sp.dt,
+                goal_error=math.hypot(st.x - m.goal.x, st.y - m.goal.y),
                 path_length=float(first.length) if first else float("nan"),
                 turning_points=int(first.turning_points) if first else 0,
                 planning_time_ms=float(first.planning_time_ms) if first else 0.0,
                 replan_time_ms=float(sum(p.planning_time_ms for p in m.paths[1:])),
-                replans=max(len(m.paths) - 1, 0), wall_time_s=time.perf_counter() - m.wall0,
-                planner=first.algorithm if first else "", seed=args.seed, obstacles=len(obstacles))
+                replans=max(len(m.paths) - 1, 0),
+                wall_time_s=time.perf_counter() - m.wall0,
+                planner=first.algorithm if first else "",
+                seed=args.seed,
+                obstacles=len(obstacles),
+            )
             lat = np.asarray(m.latency_ms, dtype=float)
             if len(lat):
-                metrics = msgspec.structs.replace(metrics, dwa_cycle_median_ms=float(np.median(lat)),
-                                                  dwa_cycle_p95_ms=float(np.percentile(lat, 95)))
+                metrics = msgspec.structs.replace(
+                    metrics,
+                    dwa_cycle_median_ms=float(np.median(lat)),
+                    dwa_cycle_p95_ms=float(np.percentile(lat, 95)),
+                )
             wall = time.perf_counter() - m.wall0
             speed = (sim.k - m.k0) * sp.dt / wall if wall > 0 else float("nan")
-            extra = {"cmd_latency_median_ms": float(np.median(lat)) if len(lat) else float("nan"),
-                     "cmd_latency_p99_ms": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
-                     "sim_speed": speed, "realtime": float(bool(args.realtime)), "k_end": float(sim.k),
-                     "k_start": float(m.k0), "missed_commands": float(m.missed)}
-            sum_pub[r].put(MissionSummary(
-                stamp_ns=time.time_ns(), robot_id=r, reached=metrics.reached, collisions=metrics.collisions,
-                steps=metrics.steps, metrics=metrics_dict(metrics, extra), events=m.events[-4000:],
-                reason=f"{status}: {reason}" if reason else status, mission_id=m.goal.mission_id))
-            log.info("%s: mission %s%s after %.1f s simulated (%.2f s wall, %.0fx real time), %d collisions", r,
-                     status, f" ({reason})" if reason else "", (sim.k - m.k0) * sp.dt, wall, speed,
-                     metrics.collisions)
+            extra = {
+                "cmd_latency_median_ms": float(np.median(lat)) if len(lat) else float("nan"),
+                "cmd_latency_p99_ms": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
+                "sim_speed": speed,
+                "realtime": float(bool(args.realtime)),
+                "k_end": float(sim.k),
+                "k_start": float(m.k0),
+                "missed_commands": float(m.missed),
+            }
+            sum_pub[r].put(
+                MissionSummary(
+                    stamp_ns=time.time_ns(),
+                    robot_id=r,
+                    reached=metrics.reached,
+                    collisions=metrics.collisions,
+                    steps=metrics.steps,
+                    metrics=metrics_dict(metrics, extra),
+                    events=m.events[-4000:],
+                    reason=f"{status}: {reason}" if reason else status,
+                    mission_id=m.goal.mission_id,
+                )
+            )
+            log.info(
+                "%s: mission %s%s after %.1f s simulated (%.2f s wall, %.0fx real time), %d collisions",
+                r,
+                status,
+                f" ({reason})" if reason else "",
+                (sim.k - m.k0) * sp.dt,
+                wall,
+                speed,
+                metrics.collisions,
+            )
             done += 1
 
         def start_mission(r: str, goal: Goal, how: str = "goal") -> _Mission:
             tr = Trace()
-            m = missions[r] = _Mission(goal=goal, k0=sim.k, wall0=time.perf_counter(), trace=tr,
-                                       collisions0=len(sim.collisions))
+            m = missions[r] = _Mission(
+                goal=goal, k0=sim.k, wall0=time.perf_counter(), trace=tr, collisions0=len(sim.collisions)
+            )
             tr.add(sim.t, sim.state(r), sim.clearance(r))
             event(r, f"{how} ({goal.x:.2f}, {goal.y:.2f})")
             return m
@@ -439,26 +564,38 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                     if m is None or (msg.mission_id and msg.mission_id != m.goal.mission_id):
                         # a plan for a mission whose goal we missed (sent before we were up)
                         x, y = msg.waypoints[-1] if msg.waypoints else (float("nan"), float("nan"))
-                        m = start_mission(r, Goal(stamp_ns=msg.stamp_ns, robot_id=r, x=x, y=y,
-                                                  mission_id=msg.mission_id), "goal taken from its plan")
-                    if m is not None and m.end is None and not any(p.seq == msg.seq and p.stamp_ns == msg.stamp_ns
-                                                                   for p in m.paths):
+                        m = start_mission(
+                            r,
+                            Goal(stamp_ns=msg.stamp_ns, robot_id=r, x=x, y=y, mission_id=msg.mission_id),
+                            "goal taken from its plan",
+                        )
+                    if (
+                        m is not None
+                        and m.end is None
+                        and not any(p.seq == msg.seq and p.stamp_ns == msg.stamp_ns for p in m.paths)
+                    ):
                         if not m.paths:
                             m.wall0 = time.perf_counter()  # the speed counts from the first plan
                         m.paths.append(msg)
                     if rec is not None:
                         rec.log_plan(sim.k, sim.t, r, msg.waypoints_array())
                     what = "plan received" if not m or len(m.paths) <= 1 else "replan received"
-                    event(r, f"{what} #{msg.seq}: {len(msg.waypoints)} waypoints, {msg.length:.2f} m, "
-                             f"{msg.turning_points} turning points")
+                    event(
+                        r,
+                        f"{what} #{msg.seq}: {len(msg.waypoints)} waypoints, {msg.length:.2f} m, "
+                        f"{msg.turning_points} turning points",
+                    )
                 elif kind == "status":
                     m = missions.get(r)
                     if msg.source == "dwa" and msg.subtarget_index != last_sub.get(r, -1):
                         if last_sub.get(r, -1) >= 0 or msg.subtarget_index > 0:
                             event(r, f"sub-target switched to {msg.subtarget_index}")
                         last_sub[r] = msg.subtarget_index
-                    if msg.state in ("recovering", "failed") and msg.reason and last_state.get(r) != (
-                            msg.state, msg.reason):
+                    if (
+                        msg.state in ("recovering", "failed")
+                        and msg.reason
+                        and last_state.get(r) != (msg.state, msg.reason)
+                    ):
                         event(r, f"{msg.source}: {msg.state} ({msg.reason})", "WARN")
                     last_state[r] = (msg.state, msg.reason)
                     if m is not None and m.end is None and _ends(m, msg):
@@ -485,8 +622,12 @@ def _serve(args: argparse.Namespace, sp: Any, grid: Any, obstacles: list, robots
                 break  # the summary went out at this step: the recording ends with it
             act = active()
             lock = not args.realtime and bool(act)
-            if lock and any(not missions[r].paths and time.perf_counter() - missions[r].wall0 < args.plan_timeout
-                            and health.is_alive("planner") for r in act):
+            if lock and any(
+                not missions[r].paths
+                and time.perf_counter() - missions[r].wall0 < args.plan_timeout
+                and health.is_alive("planner")
+                for r in act
+            ):
                 # lockstep: simulated time stands still until a new mission's first plan arrives, so
                 # the planner's wall time does not show up as simulated waiting (as in agv-nav run)
                 with inbox.cond:

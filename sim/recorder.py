@@ -68,9 +68,7 @@ def blueprint(robots: Sequence[str]) -> rrb.Blueprint:
         ("clearance", "Clearance [m]"),
     ):
         plots.append(
-            rrb.TimeSeriesView(
-                origin="/plots", contents=[entity(r, leaf) for r in robots], name=name
-            )
+            rrb.TimeSeriesView(origin="/plots", contents=[entity(r, leaf) for r in robots], name=name)
         )
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -107,8 +105,10 @@ class Recorder:
         self.trajectory_every = max(1, int(trajectory_every))
         self._rec = rr.RecordingStream("agv-nav-sim", recording_id=recording_id)
         if not self._rec.is_enabled():
-            raise RuntimeError("Rerun logging is disabled in this environment (RERUN=off?): "
-                               f"cannot record to {path or 'a viewer'}")
+            raise RuntimeError(
+                "Rerun logging is disabled in this environment (RERUN=off?): "
+                f"cannot record to {path or 'a viewer'}"
+            )
         bp = blueprint(self.robots)
         if spawn:
             self._rec.spawn(default_blueprint=bp)
@@ -129,7 +129,9 @@ class Recorder:
         )
         for r in self.robots:
             self._log(entity(r, "v"), rr.SeriesLines(names=f"{r} v [m/s]", colors=[(0, 160, 0)]), static=True)
-            self._log(entity(r, "w"), rr.SeriesLines(names=f"{r} w [rad/s]", colors=[(200, 60, 0)]), static=True)
+            self._log(
+                entity(r, "w"), rr.SeriesLines(names=f"{r} w [rad/s]", colors=[(200, 60, 0)]), static=True
+            )
             self._log(entity(r, "heading"), rr.SeriesLines(names=f"{r} heading [rad]"), static=True)
             self._log(entity(r, "clearance"), rr.SeriesLines(names=f"{r} clearance [m]"), static=True)
 
@@ -205,20 +207,25 @@ class Recorder:
         """One simulation step of one robot: pose, footprint, heading, trajectory, scan, plots."""
         self._time(k, t)
         self._log(entity(robot, "pose"), rr.Points2D([[x, y]], radii=0.08, colors=[_AGV], labels=[robot]))
-        self._log(entity(robot, "footprint"), rr.Points2D([[x, y]], radii=self.robot_radius, colors=[(*_AGV, 70)]))
+        self._log(
+            entity(robot, "footprint"), rr.Points2D([[x, y]], radii=self.robot_radius, colors=[(*_AGV, 70)])
+        )
         arrow = max(self.robot_radius, 0.3) * 1.6
         self._log(
             entity(robot, "direction"),
-            rr.Arrows2D(origins=[[x, y]], vectors=[[arrow * math.cos(theta), arrow * math.sin(theta)]],
-                        colors=[_AGV]),
+            rr.Arrows2D(
+                origins=[[x, y]], vectors=[[arrow * math.cos(theta), arrow * math.sin(theta)]], colors=[_AGV]
+            ),
         )
         traj = self._traj.setdefault(robot, [])
         traj.append((float(x), float(y)))
         if len(traj) % self.trajectory_every == 1 or self.trajectory_every == 1:
             self._log_trajectory(robot)
         if scan_xy is not None:
-            self._log(entity(robot, "scan"), rr.Points2D(np.asarray(scan_xy, float).reshape(-1, 2),
-                                                         radii=0.04, colors=[_SCAN]))
+            self._log(
+                entity(robot, "scan"),
+                rr.Points2D(np.asarray(scan_xy, float).reshape(-1, 2), radii=0.04, colors=[_SCAN]),
+            )
         self._log(entity(robot, "v"), rr.Scalars(float(v)))
         self._log(entity(robot, "w"), rr.Scalars(float(w)))
         self._log(entity(robot, "heading"), rr.Scalars(float(theta)))
@@ -228,7 +235,9 @@ class Recorder:
     def _log_trajectory(self, robot: str) -> None:
         traj = self._traj.get(robot) or []
         if len(traj) >= 2:
-            self._log(entity(robot, "trajectory"), rr.LineStrips2D([np.asarray(traj)], colors=[_AGV], radii=0.03))
+            self._log(
+                entity(robot, "trajectory"), rr.LineStrips2D([np.asarray(traj)], colors=[_AGV], radii=0.03)
+            )
 
     def log_debug(
         self,

@@ -34,20 +34,36 @@ __all__ = ["add_arguments", "main"]
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=3, help="fresh stacks per mode (default 3)")
     parser.add_argument("--map", default="paper25", help="map (default paper25)")
-    parser.add_argument("--random-obstacles", type=int, default=0, metavar="N", help="random obstacles (default 0)")
+    parser.add_argument(
+        "--random-obstacles", type=int, default=0, metavar="N", help="random obstacles (default 0)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
-    parser.add_argument("--realtime-seconds", type=float, default=15.0,
-                        help="simulated (= wall) seconds of each real-time mission (default 15; 0 skips it)")
+    parser.add_argument(
+        "--realtime-seconds",
+        type=float,
+        default=15.0,
+        help="simulated (= wall) seconds of each real-time mission (default 15; 0 skips it)",
+    )
     parser.add_argument("--no-record", action="store_true", help="lockstep runs without a Rerun recording")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def _demo_args(ns: argparse.Namespace, *, realtime: bool, record: str | None) -> argparse.Namespace:
-    return argparse.Namespace(map=ns.map, random_obstacles=ns.random_obstacles, seed=ns.seed, start=(1.5, 1.5),
-                              goal=(23.5, 23.5), planner=ns.planner, record=record, realtime=realtime,
-                              timeout=240.0, max_time=ns.realtime_seconds if realtime else 300.0, logs=None,
-                              json=False)
+    return argparse.Namespace(
+        map=ns.map,
+        random_obstacles=ns.random_obstacles,
+        seed=ns.seed,
+        start=(1.5, 1.5),
+        goal=(23.5, 23.5),
+        planner=ns.planner,
+        record=record,
+        realtime=realtime,
+        timeout=240.0,
+        max_time=ns.realtime_seconds if realtime else 300.0,
+        logs=None,
+        json=False,
+    )
 
 
 def _inprocess(ns: argparse.Namespace) -> Any:
@@ -61,9 +77,18 @@ def _inprocess(ns: argparse.Namespace) -> Any:
     r = SimParams().robot_radius
     obstacles = []
     if ns.random_obstacles > 0:
-        route = GlobalPlanner(grid, algorithm=ns.planner, robot_radius=r).plan((1.5, 1.5), (23.5, 23.5)).waypoints
-        obstacles = random_obstacles(grid, route, ns.random_obstacles, seed=ns.seed, start_xy=(1.5, 1.5),
-                                     goal_xy=(23.5, 23.5), robot_radius=r)
+        route = (
+            GlobalPlanner(grid, algorithm=ns.planner, robot_radius=r).plan((1.5, 1.5), (23.5, 23.5)).waypoints
+        )
+        obstacles = random_obstacles(
+            grid,
+            route,
+            ns.random_obstacles,
+            seed=ns.seed,
+            start_xy=(1.5, 1.5),
+            goal_xy=(23.5, 23.5),
+            robot_radius=r,
+        )
     return run_mission(grid, (1.5, 1.5), (23.5, 23.5), obstacles=obstacles, planner=ns.planner, seed=ns.seed)
 
 
@@ -112,9 +137,14 @@ def main(args: argparse.Namespace) -> int:
         for i in range(args.runs):
             m = _inprocess(args)
             sim_t = m.sim_time
-            res["inprocess"].append({"speed": sim_t / m.wall_time_s if m.wall_time_s > 0 else float("nan"),
-                                     "cycle_median_ms": m.dwa_cycle_median_ms, "cycle_p95_ms": m.dwa_cycle_p95_ms,
-                                     "reached": m.reached})
+            res["inprocess"].append(
+                {
+                    "speed": sim_t / m.wall_time_s if m.wall_time_s > 0 else float("nan"),
+                    "cycle_median_ms": m.dwa_cycle_median_ms,
+                    "cycle_p95_ms": m.dwa_cycle_p95_ms,
+                    "reached": m.reached,
+                }
+            )
             logdir = Path(tmp) / f"lock{i}"
             logdir.mkdir()
             record = None if args.no_record else str(Path(tmp) / f"run{i}.rrd")
@@ -123,16 +153,24 @@ def main(args: argparse.Namespace) -> int:
             if summ is None:
                 out.write(f"lockstep run {i + 1}: no summary (exit {code}): {said.last()}\n")
                 continue
-            res["lockstep"].append({"speed": summ.metrics.get("sim_speed"), "reached": summ.reached,
-                                    "sim_time": summ.metrics.get("sim_time"), "collisions": summ.collisions,
-                                    "latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
-                                    "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms")})
+            res["lockstep"].append(
+                {
+                    "speed": summ.metrics.get("sim_speed"),
+                    "reached": summ.reached,
+                    "sim_time": summ.metrics.get("sim_time"),
+                    "collisions": summ.collisions,
+                    "latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
+                    "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms"),
+                }
+            )
             res["ready_concurrent"] = res.get("ready_concurrent", []) + [ready]
             rdir = Path(tmp) / f"ready{i}"
             rdir.mkdir()
             res["ready"].append(_readiness(rdir, record=not args.no_record))
-            out.write(f"lockstep run {i + 1}/{args.runs}: {summ.metrics.get('sim_speed', float('nan')):.1f}x real "
-                      f"time (in-process {res['inprocess'][-1]['speed']:.1f}x), reached={summ.reached}\n")
+            out.write(
+                f"lockstep run {i + 1}/{args.runs}: {summ.metrics.get('sim_speed', float('nan')):.1f}x real "
+                f"time (in-process {res['inprocess'][-1]['speed']:.1f}x), reached={summ.reached}\n"
+            )
         if args.realtime_seconds > 0:
             for i in range(args.runs):
                 logdir = Path(tmp) / f"rt{i}"
@@ -142,42 +180,63 @@ def main(args: argparse.Namespace) -> int:
                 if summ is None:
                     out.write(f"real-time run {i + 1}: no summary (exit {code}): {said.last()}\n")
                     continue
-                res["realtime"].append({"latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
-                                        "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms"),
-                                        "steps": summ.steps})
-                out.write(f"real-time run {i + 1}/{args.runs}: odom->cmd median "
-                          f"{summ.metrics.get('cmd_latency_median_ms', float('nan')):.2f} ms, p99 "
-                          f"{summ.metrics.get('cmd_latency_p99_ms', float('nan')):.2f} ms\n")
+                res["realtime"].append(
+                    {
+                        "latency_median_ms": summ.metrics.get("cmd_latency_median_ms"),
+                        "latency_p99_ms": summ.metrics.get("cmd_latency_p99_ms"),
+                        "steps": summ.steps,
+                    }
+                )
+                out.write(
+                    f"real-time run {i + 1}/{args.runs}: odom->cmd median "
+                    f"{summ.metrics.get('cmd_latency_median_ms', float('nan')):.2f} ms, p99 "
+                    f"{summ.metrics.get('cmd_latency_p99_ms', float('nan')):.2f} ms\n"
+                )
     if args.json:
         print(msgspec.json.encode(res).decode())
         return 0
     lock, inp, rt = res["lockstep"], res["inprocess"], res["realtime"]
     speed = [r["speed"] for r in lock]
     ref = [r["speed"] for r in inp]
-    print(f"agv-nav bench e2e: {args.map}, {args.random_obstacles} random obstacles, seed {args.seed}, "
-          f"planner {args.planner}, {args.runs} run(s) per mode")
+    print(
+        f"agv-nav bench e2e: {args.map}, {args.random_obstacles} random obstacles, seed {args.seed}, "
+        f"planner {args.planner}, {args.runs} run(s) per mode"
+    )
     print(f"  lockstep speed, multi-process [x real time]      {_stats(speed)}   (target >= 50)")
     print(f"  lockstep speed, in-process runner [x real time]  {_stats(ref)}")
     if speed and ref:
-        print(f"  multi-process / in-process                       {statistics.median(speed) / statistics.median(ref):.2f}")
-    print(f"  lockstep odom->cmd median / p99 [ms]             {_stats([r['latency_median_ms'] for r in lock])} / "
-          f"{_stats([r['latency_p99_ms'] for r in lock])}")
-    print(f"  in-process DWA cycle median / p95 [ms]           {_stats([r['cycle_median_ms'] for r in inp])} / "
-          f"{_stats([r['cycle_p95_ms'] for r in inp])}")
+        ratio = statistics.median(speed) / statistics.median(ref)
+        print(f"  multi-process / in-process                       {ratio:.2f}")
+    lat_med, lat_p99 = (
+        _stats([r["latency_median_ms"] for r in lock]),
+        _stats([r["latency_p99_ms"] for r in lock]),
+    )
+    cyc_med, cyc_p95 = _stats([r["cycle_median_ms"] for r in inp]), _stats([r["cycle_p95_ms"] for r in inp])
+    print(f"  lockstep odom->cmd median / p99 [ms]             {lat_med} / {lat_p99}")
+    print(f"  in-process DWA cycle median / p95 [ms]           {cyc_med} / {cyc_p95}")
     if rt:
-        print(f"  real-time odom->cmd median [ms]                  {_stats([r['latency_median_ms'] for r in rt])}")
-        print(f"  real-time odom->cmd p99 [ms]                     {_stats([r['latency_p99_ms'] for r in rt])}"
-              "   (goal < 5)")
+        rt_med = _stats([r["latency_median_ms"] for r in rt])
+        print(f"  real-time odom->cmd median [ms]                  {rt_med}")
+        print(
+            f"  real-time odom->cmd p99 [ms]                     {_stats([r['latency_p99_ms'] for r in rt])}"
+            "   (goal < 5)"
+        )
     names = sorted({k for r in res["ready"] for k in r})
     for n in names:
         target = "3.0 (with Rerun)" if n == "simulator" else "1.5"
-        print(f"  ready {n:<10} alone [s]                    {_stats([r.get(n) for r in res['ready']])}"
-              f"   (target {target})")
+        print(
+            f"  ready {n:<10} alone [s]                    {_stats([r.get(n) for r in res['ready']])}"
+            f"   (target {target})"
+        )
     for n in names:
-        print(f"  ready {n:<10} all at once [s]              "
-              f"{_stats([r.get(n) for r in res.get('ready_concurrent', [])])}")
-    print(f"  missions reached: lockstep {sum(r['reached'] for r in lock)}/{len(lock)}, "
-          f"collisions {sum(r['collisions'] for r in lock)}")
+        print(
+            f"  ready {n:<10} all at once [s]              "
+            f"{_stats([r.get(n) for r in res.get('ready_concurrent', [])])}"
+        )
+    print(
+        f"  missions reached: lockstep {sum(r['reached'] for r in lock)}/{len(lock)}, "
+        f"collisions {sum(r['collisions'] for r in lock)}"
+    )
     return 0
 
 

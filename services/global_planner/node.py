@@ -8,8 +8,9 @@ on ``agv/<robot>/plan`` (latched, so a restarted DWA gets it) and ``planning`` /
 statuses on ``agv/<robot>/status``.
 
 Replanning: a DWA that finds its way blocked publishes the sensed cells on ``agv/map/updates``
-and asks ``agv/planner/plan`` with ``replan=True`` (carrying the same cells); updates from any other source (the
-simulator, another robot's DWA) replan every robot whose remaining path they cut.
+and asks ``agv/planner/plan`` with ``replan=True`` (carrying the same cells); updates from any
+other source (the simulator, another robot's DWA) replan every robot whose remaining path
+they cut.
 
 All planning runs on one worker thread, in arrival order; Zenoh callbacks only decode and
 enqueue. The node holds no algorithm of its own: ``GlobalPlanner`` plans and updates.
@@ -81,10 +82,17 @@ class PlannerCore:
         from services.global_planner import GlobalPlanner
 
         grid = msg.to_grid()
-        self.planner = GlobalPlanner(grid, algorithm=self.algorithm, heuristic=self.heuristic,
-                                     keypoints=self.keypoints, robot_radius=self.robot_radius)
+        self.planner = GlobalPlanner(
+            grid,
+            algorithm=self.algorithm,
+            heuristic=self.heuristic,
+            keypoints=self.keypoints,
+            robot_radius=self.robot_radius,
+        )
         self.map_stamp = msg.stamp_ns
-        log.info("map %s: %d x %d cells at %g m", msg.name or "(unnamed)", msg.width, msg.height, msg.resolution)
+        log.info(
+            "map %s: %d x %d cells at %g m", msg.name or "(unnamed)", msg.width, msg.height, msg.resolution
+        )
         for robot, m in self.missions.items():
             if m.pending or m.path is not None:
                 self._plan_mission(robot, m, why="new map")
@@ -93,8 +101,10 @@ class PlannerCore:
         """Sensed or changed cells: update the planner, replan missions whose path they cut."""
         if self.planner is None:
             return
-        changed = self.planner.update(blocked=_inside(msg.blocked_array(), self.planner.grid),
-                                      freed=_inside(msg.freed_array(), self.planner.grid))
+        changed = self.planner.update(
+            blocked=_inside(msg.blocked_array(), self.planner.grid),
+            freed=_inside(msg.freed_array(), self.planner.grid),
+        )
         if len(changed) == 0:
             return
         for robot, m in self.missions.items():
@@ -145,12 +155,16 @@ class PlannerCore:
         from services.global_planner import PlanningError
 
         if self.planner is None:
-            return PlanReply(ok=False, code="no_map", reason="the planner has no map yet", stamp_ns=time.time_ns())
+            return PlanReply(
+                ok=False, code="no_map", reason="the planner has no map yet", stamp_ns=time.time_ns()
+            )
         if req.blocked:  # what the requester sensed, applied before planning (no race with map/updates)
             cells = np.asarray(req.blocked, dtype=np.int64).reshape(-1, 2)
             self.planner.update(blocked=_inside(cells, self.planner.grid))
         try:
-            res = self._plan((float(req.start[0]), float(req.start[1])), (float(req.goal[0]), float(req.goal[1])))
+            res = self._plan(
+                (float(req.start[0]), float(req.start[1])), (float(req.goal[0]), float(req.goal[1]))
+            )
         except PlanningError as exc:
             if req.replan:
                 self._status(req.robot_id, "failed", exc.code, str(exc), req.mission_id)
@@ -159,13 +173,26 @@ class PlannerCore:
         if req.replan:
             m = self.missions.get(req.robot_id)
             if m is None or (m.goal.x, m.goal.y) != tuple(req.goal):
-                m = _Mission(goal=Goal(stamp_ns=time.time_ns(), robot_id=req.robot_id, x=req.goal[0],
-                                       y=req.goal[1], mission_id=req.mission_id))
+                m = _Mission(
+                    goal=Goal(
+                        stamp_ns=time.time_ns(),
+                        robot_id=req.robot_id,
+                        x=req.goal[0],
+                        y=req.goal[1],
+                        mission_id=req.mission_id,
+                    )
+                )
                 self.missions[req.robot_id] = m
             m.path, m.pending = path, False
             self.publish_plan(path)
-            log.info("%s: replanned (%s): %d waypoints, %.2f m, %.1f ms", req.robot_id, req.reason or "request",
-                     len(path.waypoints), path.length, path.planning_time_ms)
+            log.info(
+                "%s: replanned (%s): %d waypoints, %.2f m, %.1f ms",
+                req.robot_id,
+                req.reason or "request",
+                len(path.waypoints),
+                path.length,
+                path.planning_time_ms,
+            )
         return PlanReply(ok=True, path=path, stamp_ns=time.time_ns())
 
     # -- internals ----------------------------------------------------------------------------
@@ -190,8 +217,15 @@ class PlannerCore:
             return
         m.path = self._path(robot, res, g.mission_id)
         self.publish_plan(m.path)
-        log.info("%s: plan (%s): %d waypoints, %.2f m, %d turning points, %.1f ms", robot, why,
-                 len(m.path.waypoints), m.path.length, m.path.turning_points, m.path.planning_time_ms)
+        log.info(
+            "%s: plan (%s): %d waypoints, %.2f m, %d turning points, %.1f ms",
+            robot,
+            why,
+            len(m.path.waypoints),
+            m.path.length,
+            m.path.turning_points,
+            m.path.planning_time_ms,
+        )
 
     def _plan(self, start: tuple[float, float], goal: tuple[float, float]) -> Any:
         """Plan; a start inside the C-space margin of a sensed obstacle (a robot that stopped
@@ -205,17 +239,31 @@ class PlannerCore:
         wp = np.vstack([np.asarray(prefix, dtype=float)[None, :], np.asarray(res.waypoints, dtype=float)])
         from services.global_planner.planner import count_turning_points
 
-        return _Result(wp, float(res.length) + float(np.hypot(*(wp[1] - wp[0]))), count_turning_points(wp),
-                       int(res.expanded), float(res.planning_time_ms), str(res.algorithm))
+        return _Result(
+            wp,
+            float(res.length) + float(np.hypot(*(wp[1] - wp[0]))),
+            count_turning_points(wp),
+            int(res.expanded),
+            float(res.planning_time_ms),
+            str(res.algorithm),
+        )
 
     def _path(self, robot: str, res: Any, mission_id: str) -> Path:
         self.seq[robot] = self.seq.get(robot, 0) + 1
         self.plans_made += 1
         wp = [(float(x), float(y)) for x, y in np.asarray(res.waypoints, dtype=float)]
-        return Path(stamp_ns=time.time_ns(), robot_id=robot, algorithm=str(res.algorithm), waypoints=wp,
-                    length=float(res.length), turning_points=int(res.turning_points),
-                    planning_time_ms=float(res.planning_time_ms), seq=self.seq[robot],
-                    expanded=int(res.expanded), mission_id=mission_id)
+        return Path(
+            stamp_ns=time.time_ns(),
+            robot_id=robot,
+            algorithm=str(res.algorithm),
+            waypoints=wp,
+            length=float(res.length),
+            turning_points=int(res.turning_points),
+            planning_time_ms=float(res.planning_time_ms),
+            seq=self.seq[robot],
+            expanded=int(res.expanded),
+            mission_id=mission_id,
+        )
 
     def _path_cut(self, robot: str, path: Path) -> bool:
         """True when the rest of ``path`` (from the robot's nearest waypoint on) crosses a blocked cell."""
@@ -223,22 +271,34 @@ class PlannerCore:
         o = self.odom.get(robot)
         if o is not None and len(wp) > 1:
             k = int(np.argmin(np.hypot(wp[:, 0] - o.x, wp[:, 1] - o.y)))
-            wp = np.vstack([[o.x, o.y], wp[max(k, 1):]])
+            wp = np.vstack([[o.x, o.y], wp[max(k, 1) :]])
         inflated = self.planner.inflated
         step = 0.25 * inflated.resolution
         for a, b in zip(wp[:-1], wp[1:], strict=True):
             n = max(int(np.ceil(np.hypot(*(b - a)) / step)), 1)
             pts = a + (np.arange(n + 1)[:, None] / n) * (b - a)
             ij = inflated.world_to_cells(pts)
-            ok = (ij[:, 0] >= 0) & (ij[:, 0] < inflated.width) & (ij[:, 1] >= 0) & (ij[:, 1] < inflated.height)
+            ok = (
+                (ij[:, 0] >= 0) & (ij[:, 0] < inflated.width) & (ij[:, 1] >= 0) & (ij[:, 1] < inflated.height)
+            )
             if inflated.blocked[ij[ok, 1], ij[ok, 0]].any():
                 return True
         return False
 
     def _status(self, robot: str, state: str, reason: str, detail: str, mission_id: str = "") -> None:
-        self.publish_status(NavStatus(stamp_ns=time.time_ns(), robot_id=robot, state=state, reason=reason[:256],
-                                      source=SERVICE, detail=detail[:256], plan_seq=self.seq.get(robot, 0),
-                                      rejected=self.rejected(), mission_id=mission_id))
+        self.publish_status(
+            NavStatus(
+                stamp_ns=time.time_ns(),
+                robot_id=robot,
+                state=state,
+                reason=reason[:256],
+                source=SERVICE,
+                detail=detail[:256],
+                plan_seq=self.seq.get(robot, 0),
+                rejected=self.rejected(),
+                mission_id=mission_id,
+            )
+        )
 
 
 @dataclass(frozen=True)
@@ -271,23 +331,44 @@ def _code(code: str) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from services.common.config import add_zenoh_arguments
 
-    parser.add_argument("--map", default=None,
-                        help="map to plan on and publish on agv/map (bundled name or file); "
-                             "default: take the map from agv/map")
-    parser.add_argument("--algorithm", default="improved", choices=("improved", "astar", "theta"),
-                        help="global planner (default: improved, the paper's key-point A*)")
-    parser.add_argument("--heuristic", default="manhattan", choices=("manhattan", "euclidean", "octile"),
-                        help="A* heuristic (default: manhattan, the paper's eq. 3)")
-    parser.add_argument("--keypoints", default="cells", choices=("cells", "corners", "paper"),
-                        help="key-point rule of the improved planner (default: cells)")
-    parser.add_argument("--radius", type=float, default=0.3,
-                        help="robot radius [m] to inflate obstacles by (default: 0.3, the simulator's AGV)")
+    parser.add_argument(
+        "--map",
+        default=None,
+        help="map to plan on and publish on agv/map (bundled name or file); "
+        "default: take the map from agv/map",
+    )
+    parser.add_argument(
+        "--algorithm",
+        default="improved",
+        choices=("improved", "astar", "theta"),
+        help="global planner (default: improved, the paper's key-point A*)",
+    )
+    parser.add_argument(
+        "--heuristic",
+        default="manhattan",
+        choices=("manhattan", "euclidean", "octile"),
+        help="A* heuristic (default: manhattan, the paper's eq. 3)",
+    )
+    parser.add_argument(
+        "--keypoints",
+        default="cells",
+        choices=("cells", "corners", "paper"),
+        help="key-point rule of the improved planner (default: cells)",
+    )
+    parser.add_argument(
+        "--radius",
+        type=float,
+        default=0.3,
+        help="robot radius [m] to inflate obstacles by (default: 0.3, the simulator's AGV)",
+    )
     add_zenoh_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
     from concurrent.futures import Future
 
+    import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
+    import sim.runner  # noqa: F401
     from services.common.pubsub import (
         declare_latched_publisher,
         declare_publisher,
@@ -296,9 +377,6 @@ def main(args: argparse.Namespace) -> int:
         subscribe_latched,
     )
     from services.common.session import Service
-
-    import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
-    import sim.runner  # noqa: F401
 
     with Service(SERVICE, args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
@@ -318,23 +396,38 @@ def main(args: argparse.Namespace) -> int:
                 pub = status_pubs[st.robot_id] = declare_publisher(s, keys.status(st.robot_id), NavStatus)
             pub.put(st)
 
-        core = PlannerCore(publish_plan, publish_status, algorithm=args.algorithm, heuristic=args.heuristic,
-                           keypoints=args.keypoints, robot_radius=args.radius, rejected=rej.counts,
-                           reject_error=rej.reject_error)
+        core = PlannerCore(
+            publish_plan,
+            publish_status,
+            algorithm=args.algorithm,
+            heuristic=args.heuristic,
+            keypoints=args.keypoints,
+            robot_radius=args.radius,
+            rejected=rej.counts,
+            reject_error=rej.reject_error,
+        )
 
         def handle(req: PlanRequest) -> PlanReply:
             """Runs on the queryable's thread: hand the request to the worker, wait for its answer."""
             if not _robot_ok(req.robot_id):
                 rej.reject("unknown_robot", f"plan request for invalid robot id {req.robot_id!r}")
-                return PlanReply(ok=False, code="bad_request", reason=f"invalid robot id {req.robot_id!r}",
-                                 stamp_ns=time.time_ns())
+                return PlanReply(
+                    ok=False,
+                    code="bad_request",
+                    reason=f"invalid robot id {req.robot_id!r}",
+                    stamp_ns=time.time_ns(),
+                )
             fut: Future = Future()
             work.put(("query", (req, fut)))
             return fut.result(timeout=10.0)
 
         def on_error(code: str, reason: str) -> PlanReply:
-            return PlanReply(ok=False, code=code if code in ("bad_request", "internal") else "internal",
-                             reason=reason[:256], stamp_ns=time.time_ns())
+            return PlanReply(
+                ok=False,
+                code=code if code in ("bad_request", "internal") else "internal",
+                reason=reason[:256],
+                stamp_ns=time.time_ns(),
+            )
 
         if args.map:
             from services.global_planner import load_map

@@ -6,8 +6,8 @@ picks up the current path), the map (latched; the controller's static distance f
 Outputs: ``cmd_vel`` (one ``Twist`` per odometry sample, echoing its ``step`` and
 ``stamp_ns``: the lockstep clock), ``status``, throttled ``dwa/debug``, and, when the
 controller asks for a replan, the sensed obstacle cells on ``agv/map/updates`` followed by a
-``PlanRequest`` (``replan=True``, with the same cells) to ``agv/planner/plan``. A request that finds no planner
-waits for the planner's liveliness token and is sent again.
+``PlanRequest`` (``replan=True``, with the same cells) to ``agv/planner/plan``. A request that
+finds no planner waits for the planner's liveliness token and is sent again.
 
 Zero velocity whenever there is no valid command (no map, no path, blocked, failed). While
 a plan is awaited (a goal or replan is pending) the answer to the odometry is held back for
@@ -18,9 +18,9 @@ The node holds no algorithm: ``DWAController.step`` decides every command.
 from __future__ import annotations
 
 import argparse
-import sys
 import logging
 import math
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -44,8 +44,15 @@ _SWITCH_INTERVAL = 0.0005
 __all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
 
 # DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
-_STATES = {"idle": "idle", "following": "following", "recovering": "recovering", "reached": "reached",
-           "blocked": "recovering", "failed": "failed", "planning": "planning"}
+_STATES = {
+    "idle": "idle",
+    "following": "following",
+    "recovering": "recovering",
+    "reached": "reached",
+    "blocked": "recovering",
+    "failed": "failed",
+    "planning": "planning",
+}
 
 
 def nav_state(state: str) -> str:
@@ -119,7 +126,9 @@ class DWACore:
             self.replan_inflight = False
             if self.ctrl is not None:
                 self.ctrl.set_path(path.waypoints_array())
-            log.info("%s: plan #%d, %d waypoints, %.2f m", self.robot, path.seq, len(path.waypoints), path.length)
+            log.info(
+                "%s: plan #%d, %d waypoints, %.2f m", self.robot, path.seq, len(path.waypoints), path.length
+            )
             self.plan_arrived.set()
 
     def on_goal(self, goal: Goal) -> None:
@@ -203,10 +212,20 @@ class DWACore:
             key = (state, reason, sub)
             if key != self._last or self.cycles % self.status_every == 0:
                 self._last = key
-                self.publish_status(NavStatus(
-                    stamp_ns=odom.stamp_ns, robot_id=self.robot, state=state, reason=reason[:256], source="dwa",
-                    step=odom.step, plan_seq=self.path.seq if self.path else 0, subtarget_index=sub,
-                    rejected=self.rejected(), mission_id=self._mission()))
+                self.publish_status(
+                    NavStatus(
+                        stamp_ns=odom.stamp_ns,
+                        robot_id=self.robot,
+                        state=state,
+                        reason=reason[:256],
+                        source="dwa",
+                        step=odom.step,
+                        plan_seq=self.path.seq if self.path else 0,
+                        subtarget_index=sub,
+                        rejected=self.rejected(),
+                        mission_id=self._mission(),
+                    )
+                )
             if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
                 self._debug(odom, out, v, w, state)
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
@@ -225,11 +244,20 @@ class DWACore:
             return
         try:
             msg = DWADebug.from_arrays(
-                stamp_ns=odom.stamp_ns, robot_id=self.robot, candidates=cand,
+                stamp_ns=odom.stamp_ns,
+                robot_id=self.robot,
+                candidates=cand,
                 totals=out.candidate_scores if out.candidate_scores is not None else np.zeros(len(cand)),
-                chosen=getattr(out, "chosen", None), v=v, w=w, step=odom.step, state=state,
+                chosen=getattr(out, "chosen", None),
+                v=v,
+                w=w,
+                step=odom.step,
+                state=state,
                 subtarget_index=int(getattr(out, "subtarget_index", -1)),
-                scores={k: float(x) for k, x in (getattr(out, "scores", None) or {}).items() if np.isfinite(x)})
+                scores={
+                    k: float(x) for k, x in (getattr(out, "scores", None) or {}).items() if np.isfinite(x)
+                },
+            )
         except (ValueError, TypeError) as exc:  # a debug message must never stop control
             log.debug("dwa debug not sent: %s", exc)
             return
@@ -238,8 +266,14 @@ class DWACore:
     def _replan(self, odom: Odometry, out: Any) -> None:
         cells = np.asarray(getattr(out, "obstacle_cells", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
         if len(cells):
-            self.publish_update(MapUpdate(stamp_ns=odom.stamp_ns, blocked=[tuple(map(int, c)) for c in cells],
-                                          source=f"dwa:{self.robot}", robot_id=self.robot))
+            self.publish_update(
+                MapUpdate(
+                    stamp_ns=odom.stamp_ns,
+                    blocked=[tuple(map(int, c)) for c in cells],
+                    source=f"dwa:{self.robot}",
+                    robot_id=self.robot,
+                )
+            )
         if self.goal is not None:
             goal = (self.goal.x, self.goal.y)
         elif self.path is not None and self.path.waypoints:
@@ -249,12 +283,22 @@ class DWACore:
         self.replan_inflight = True
         self.awaiting_since = self.clock()
         self.plan_arrived.clear()
-        log.info("%s: replan requested at (%.2f, %.2f), %d sensed cells", self.robot, odom.x, odom.y, len(cells))
-        self.request_plan(PlanRequest(robot_id=self.robot, start=(odom.x, odom.y), goal=goal,
-                                      algorithm=self.path.algorithm if self.path else "",
-                                      blocked=[tuple(map(int, c)) for c in cells], replan=True,
-                                      stamp_ns=odom.stamp_ns, reason="replan: blocked",
-                                      mission_id=self._mission()))
+        log.info(
+            "%s: replan requested at (%.2f, %.2f), %d sensed cells", self.robot, odom.x, odom.y, len(cells)
+        )
+        self.request_plan(
+            PlanRequest(
+                robot_id=self.robot,
+                start=(odom.x, odom.y),
+                goal=goal,
+                algorithm=self.path.algorithm if self.path else "",
+                blocked=[tuple(map(int, c)) for c in cells],
+                replan=True,
+                stamp_ns=odom.stamp_ns,
+                reason="replan: blocked",
+                mission_id=self._mission(),
+            )
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,13 +308,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from services.common.config import add_zenoh_arguments
 
     parser.add_argument("--robot", default="agv1", help="robot id to control (default: agv1)")
-    parser.add_argument("--radius", type=float, default=0.3,
-                        help="robot radius [m] (default: 0.3, the simulator's AGV)")
+    parser.add_argument(
+        "--radius", type=float, default=0.3, help="robot radius [m] (default: 0.3, the simulator's AGV)"
+    )
     parser.add_argument("--params", metavar="FILE", help="DWA parameters (TOML/JSON, see docs/dwa.md)")
-    parser.add_argument("--debug-every", type=int, default=5,
-                        help="publish dwa/debug every N control cycles, 0 = never (default: 5)")
-    parser.add_argument("--plan-wait", type=float, default=0.5,
-                        help="hold commands at most this long [s] while a plan is awaited (default: 0.5)")
+    parser.add_argument(
+        "--debug-every",
+        type=int,
+        default=5,
+        help="publish dwa/debug every N control cycles, 0 = never (default: 5)",
+    )
+    parser.add_argument(
+        "--plan-wait",
+        type=float,
+        default=0.5,
+        help="hold commands at most this long [s] while a plan is awaited (default: 0.5)",
+    )
     add_zenoh_arguments(parser)
 
 
@@ -286,6 +339,7 @@ def _load_params(path: str | None) -> Any:
 
 
 def main(args: argparse.Namespace) -> int:
+    import services.local_dwa  # noqa: F401 - heavy imports before the health token says "ready"
     from messages.keys import valid_robot_id
     from services.common.health import HealthMonitor
     from services.common.pubsub import (
@@ -298,8 +352,6 @@ def main(args: argparse.Namespace) -> int:
         subscribe_latest,
     )
     from services.common.session import Service
-
-    import services.local_dwa  # noqa: F401 - heavy imports before the health token says "ready"
 
     sys.setswitchinterval(_SWITCH_INTERVAL)  # hand the GIL to a waiting Zenoh callback sooner
     robot = args.robot
@@ -321,9 +373,20 @@ def main(args: argparse.Namespace) -> int:
                 requests.append(req)
                 req_cond.notify()
 
-        core = DWACore(robot, cmd_pub.put, status_pub.put, debug_pub.put, update_pub.put, request_plan,
-                       robot_radius=args.radius, params=params, debug_every=max(0, args.debug_every),
-                       plan_wait=args.plan_wait, rejected=rej.counts, reject_error=rej.reject_error)
+        core = DWACore(
+            robot,
+            cmd_pub.put,
+            status_pub.put,
+            debug_pub.put,
+            update_pub.put,
+            request_plan,
+            robot_radius=args.radius,
+            params=params,
+            debug_every=max(0, args.debug_every),
+            plan_wait=args.plan_wait,
+            rejected=rej.counts,
+            reject_error=rej.reject_error,
+        )
 
         def requester() -> None:
             """Send replan requests; while no planner answers, wait for its token and retry."""

@@ -137,7 +137,9 @@ class Launcher:
         return [p.name for p in self.procs if _group_alive(p.pgid)]
 
     def dump(self) -> str:
-        return "\n".join(f"----- {p.name} (rc={p.popen.poll()}) -----\n{p.output()[-4000:]}" for p in self.procs)
+        return "\n".join(
+            f"----- {p.name} (rc={p.popen.poll()}) -----\n{p.output()[-4000:]}" for p in self.procs
+        )
 
 
 @pytest.fixture
@@ -255,8 +257,9 @@ class Stack:
         s, k = self.session, self.keys
         self._subs.append(subscribe(s, k.status(robot), NavStatus, self.statuses.append, self.rej))
         self._subs.append(subscribe(s, k.summary(robot), MissionSummary, self.summaries.append, self.rej))
-        self._subs.append(subscribe(s, k.odom(robot), Odometry,
-                                    lambda m: self.odoms.__setitem__(m.robot_id, m), self.rej))
+        self._subs.append(
+            subscribe(s, k.odom(robot), Odometry, lambda m: self.odoms.__setitem__(m.robot_id, m), self.rej)
+        )
         time.sleep(0.2)
 
     def goal(self, x: float, y: float, robot: str = "agv1") -> str:
@@ -278,8 +281,10 @@ class Stack:
                 if s.mission_id == mission:
                     return s
             time.sleep(0.05)
-        raise AssertionError(f"no mission summary within {timeout} s; statuses: "
-                             f"{[(s.source, s.state, s.reason) for s in self.statuses[-10:]]}\n{self.lau.dump()}")
+        raise AssertionError(
+            f"no mission summary within {timeout} s; statuses: "
+            f"{[(s.source, s.state, s.reason) for s in self.statuses[-10:]]}\n{self.lau.dump()}"
+        )
 
     def wait_status(self, pred, timeout: float = 30.0):
         deadline = time.monotonic() + timeout
@@ -289,8 +294,10 @@ class Stack:
                 if pred(st):
                     return st
             time.sleep(0.02)
-        raise AssertionError(f"no matching status within {timeout} s: "
-                             f"{[(s.source, s.state, s.reason) for s in self.statuses[-10:]]}")
+        raise AssertionError(
+            f"no matching status within {timeout} s: "
+            f"{[(s.source, s.state, s.reason) for s in self.statuses[-10:]]}"
+        )
 
 
 @pytest.fixture

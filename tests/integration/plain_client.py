@@ -36,8 +36,12 @@ def main() -> int:
         with lock:
             if not seen["states"] or seen["states"][-1] != m["state"]:
                 seen["states"].append(m["state"])
-                print(json.dumps({"key": str(sample.key_expr), "state": m["state"], "reason": m.get("reason", "")}),
-                      flush=True)
+                print(
+                    json.dumps(
+                        {"key": str(sample.key_expr), "state": m["state"], "reason": m.get("reason", "")}
+                    ),
+                    flush=True,
+                )
             if m["state"] == "reached":
                 done.set()
 

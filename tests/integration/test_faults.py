@@ -40,8 +40,13 @@ def _write_map(path: Path) -> Path:
 
 def _scenario(tmp: Path, blocks: list[tuple[int, int]]) -> Path:
     m = _write_map(tmp / "corridors.map")
-    sc = {"map": str(m), "start": list(START), "goal": list(GOAL), "seed": 0,
-          "obstacles": [{"kind": "cell", "i": i, "j": j, "size": 2} for i, j in blocks]}
+    sc = {
+        "map": str(m),
+        "start": list(START),
+        "goal": list(GOAL),
+        "seed": 0,
+        "obstacles": [{"kind": "cell", "i": i, "j": j, "size": 2} for i, j in blocks],
+    }
     p = tmp / "scenario.json"
     p.write_text(json.dumps(sc))
     return p
@@ -79,9 +84,11 @@ def test_watchdog_stops_the_agv_when_the_dwa_dies_and_a_new_dwa_finishes(stack, 
     at_kill = stack.odoms["agv1"]
     stopped = _wait(lambda: _stopped(stack), 30, "the AGV to stop")
     dist = math.hypot(stopped.x - at_kill.x, stopped.y - at_kill.y)
-    bound = at_kill.v * 0.5 + at_kill.v ** 2 / (2 * 0.2)  # watchdog timeout at speed, then v^2 / 2a
-    print(f"\nstopping distance after the DWA was killed at v={at_kill.v:.2f} m/s: {dist:.2f} m "
-          f"(braking bound v^2/2a = {at_kill.v ** 2 / 0.4:.2f} m, + 0.5 s watchdog at speed = {bound:.2f} m)")
+    bound = at_kill.v * 0.5 + at_kill.v**2 / (2 * 0.2)  # watchdog timeout at speed, then v^2 / 2a
+    print(
+        f"\nstopping distance after the DWA was killed at v={at_kill.v:.2f} m/s: {dist:.2f} m "
+        f"(braking bound v^2/2a = {at_kill.v**2 / 0.4:.2f} m, + 0.5 s watchdog at speed = {bound:.2f} m)"
+    )
     assert dist <= bound + 0.05
     assert not stopped.collided
     assert moving.v > 0.9

@@ -36,8 +36,13 @@ def test_services_in_any_order_reach_the_goal_without_collision(stack, order) ->
 
 def test_independent_msgpack_client_sees_the_agv_reach_the_goal(stack) -> None:
     """A client importing nothing from agv-nav (raw zenoh + msgpack, its own process)."""
-    client = subprocess.Popen([sys.executable, str(HERE / "plain_client.py"), stack.endpoint, "90"],
-                              stdout=subprocess.PIPE, text=True, cwd="/", start_new_session=True)
+    client = subprocess.Popen(
+        [sys.executable, str(HERE / "plain_client.py"), stack.endpoint, "90"],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd="/",
+        start_new_session=True,
+    )
     try:
         assert json.loads(client.stdout.readline()) == {"ready": True}
         for name, args in (("planner", ("planner",)), ("dwa", ("dwa",)), ("sim", ("sim",))):

@@ -39,10 +39,23 @@ def test_recording_of_a_mission_has_one_pose_row_per_step(stack, tmp_path: Path)
     steps = int(s.metrics["k_end"])
     assert _rows(rrd, "/world/agv1/pose") == steps + 1  # states 0..k_end, one per step
     entities = {c.entity_path for c in RrdReader(rrd).stream()}
-    for e in ("/world/map", "/world/obstacles", "/world/agv1/footprint", "/world/agv1/direction",
-              "/world/agv1/trajectory", "/world/agv1/plan", "/world/agv1/plan/keypoints",
-              "/world/agv1/dwa/candidates", "/world/agv1/dwa/chosen", "/world/agv1/scan", "/plots/agv1/v",
-              "/plots/agv1/w", "/plots/agv1/heading", "/plots/agv1/clearance", "/events"):
+    for e in (
+        "/world/map",
+        "/world/obstacles",
+        "/world/agv1/footprint",
+        "/world/agv1/direction",
+        "/world/agv1/trajectory",
+        "/world/agv1/plan",
+        "/world/agv1/plan/keypoints",
+        "/world/agv1/dwa/candidates",
+        "/world/agv1/dwa/chosen",
+        "/world/agv1/scan",
+        "/plots/agv1/v",
+        "/plots/agv1/w",
+        "/plots/agv1/heading",
+        "/plots/agv1/clearance",
+        "/events",
+    ):
         assert e in entities, e
     texts = [t for c in RrdReader(rrd).stream() if c.entity_path == "/events" for t in _texts(c)]
     joined = "\n".join(texts)

@@ -27,8 +27,17 @@ class Bus:
 def core():
     bus = Bus()
     t = [0.0]
-    c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
-                bus.requests.append, debug_every=2, plan_wait=0.5, clock=lambda: t[0])
+    c = DWACore(
+        "r1",
+        bus.cmds.append,
+        bus.statuses.append,
+        bus.debug.append,
+        bus.updates.append,
+        bus.requests.append,
+        debug_every=2,
+        plan_wait=0.5,
+        clock=lambda: t[0],
+    )
     c.bus, c.t = bus, t  # type: ignore[attr-defined]
     return c
 
@@ -44,13 +53,31 @@ def _odom(k: int, x: float = 1.5, y: float = 1.5, v: float = 0.0) -> Odometry:
 
 
 def _path(seq: int = 1) -> Path:
-    return Path(stamp_ns=seq, robot_id="r1", algorithm="improved", waypoints=[(1.5, 1.5), (8.0, 1.5)], length=6.5,
-                turning_points=0, planning_time_ms=0.1, seq=seq, mission_id="m")
+    return Path(
+        stamp_ns=seq,
+        robot_id="r1",
+        algorithm="improved",
+        waypoints=[(1.5, 1.5), (8.0, 1.5)],
+        length=6.5,
+        turning_points=0,
+        planning_time_ms=0.1,
+        seq=seq,
+        mission_id="m",
+    )
 
 
 def test_scan_points_places_only_hits_in_the_world() -> None:
-    s = Scan(stamp_ns=0, robot_id="r1", angle_min=0.0, angle_increment=math.pi / 2, range_max=5.0,
-             ranges=[1.0, 5.0, 2.0, 5.0], x=1.0, y=2.0, theta=math.pi / 2)
+    s = Scan(
+        stamp_ns=0,
+        robot_id="r1",
+        angle_min=0.0,
+        angle_increment=math.pi / 2,
+        range_max=5.0,
+        ranges=[1.0, 5.0, 2.0, 5.0],
+        x=1.0,
+        y=2.0,
+        theta=math.pi / 2,
+    )
     pts = scan_points(s)
     assert pts == pytest.approx(np.array([[1.0, 3.0], [1.0, 0.0]]))
 
@@ -104,7 +131,9 @@ def test_planner_failure_stops_and_reports_failed(core) -> None:
     core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5))
     core.on_plan(_path())
     core.step(_odom(1), None)
-    core.on_planner_status(NavStatus(stamp_ns=2, robot_id="r1", state="failed", reason="no_path", source="planner"))
+    core.on_planner_status(
+        NavStatus(stamp_ns=2, robot_id="r1", state="failed", reason="no_path", source="planner")
+    )
     tw = core.step(_odom(2), None)
     assert (tw.v, tw.w) == (0.0, 0.0)
     assert (core.bus.statuses[-1].state, core.bus.statuses[-1].reason) == ("failed", "no_path")

@@ -67,7 +67,9 @@ def test_goals_that_make_no_sense_are_rejected_and_leave_the_mission_alone(bus) 
 def test_query_errors_are_replies_with_codes(bus) -> None:
     core, plans, _, _ = bus
     out = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(99.0, 0.75)))
-    assert isinstance(out, PlanReply) and not out.ok and out.code == "out_of_bounds" and "outside" in out.reason
+    assert (
+        isinstance(out, PlanReply) and not out.ok and out.code == "out_of_bounds" and "outside" in out.reason
+    )
     ok = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 2.75)))
     assert ok.ok and ok.path is not None and not plans  # a plain query publishes nothing
 
@@ -78,8 +80,9 @@ def test_replan_request_applies_sensed_cells_and_publishes_the_other_way(bus) ->
     core.on_goal(Goal(stamp_ns=2, robot_id="r1", x=4.25, y=0.75))
     lower = plans[-1]
     assert max(y for _, y in lower.waypoints) < 1.0  # straight along the lower corridor
-    reply = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75),
-                                        blocked=[(5, 1)], replan=True))
+    reply = core.on_request(
+        PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), blocked=[(5, 1)], replan=True)
+    )
     assert reply.ok
     assert plans[-1] is not lower and plans[-1].seq == lower.seq + 1
     assert max(y for _, y in plans[-1].waypoints) > 2.5  # around the island, by the upper corridor
@@ -105,8 +108,11 @@ def test_no_way_left_fails_no_path(bus) -> None:
     core, plans, statuses, _ = bus
     core.on_odom(_odom(0.75, 0.75))
     core.on_goal(Goal(stamp_ns=2, robot_id="r1", x=4.25, y=0.75))
-    reply = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75),
-                                        blocked=[(5, 1), (5, 5)], replan=True))
+    reply = core.on_request(
+        PlanRequest(
+            robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), blocked=[(5, 1), (5, 5)], replan=True
+        )
+    )
     assert not reply.ok and reply.code == "no_path"
     assert (statuses[-1].state, statuses[-1].reason) == ("failed", "no_path")
 

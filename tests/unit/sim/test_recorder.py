@@ -31,10 +31,22 @@ def _record(path: Path, steps: int) -> None:
         rec.log_plan(0, 0.0, "agv1", np.array([[0.25, 0.25], [2.0, 0.25], [2.5, 2.0]]))
         for k in range(steps):
             t = k * 0.1
-            rec.log_state(k, t, "agv1", 0.25 + 0.01 * k, 0.25, 0.1 * k, 0.1, 0.0, clearance=0.4,
-                          scan_xy=np.array([[1.0, 1.0], [1.2, 1.0]]))
+            rec.log_state(
+                k,
+                t,
+                "agv1",
+                0.25 + 0.01 * k,
+                0.25,
+                0.1 * k,
+                0.1,
+                0.0,
+                clearance=0.4,
+                scan_xy=np.array([[1.0, 1.0], [1.2, 1.0]]),
+            )
             if k % 4 == 0:
-                rec.log_debug(k, t, "agv1", [[[0, 0], [0.1, 0.0]], [[0, 0], [0.1, 0.1]]], [[0, 0], [0.1, 0.0]])
+                rec.log_debug(
+                    k, t, "agv1", [[[0, 0], [0.1, 0.0]], [[0, 0], [0.1, 0.1]]], [[0, 0], [0.1, 0.0]]
+                )
         rec.log_event(steps - 1, (steps - 1) * 0.1, "reached")
         rec.log_sensed(steps - 1, 0.0, np.array([[1.25, 1.25]]), 0.5)
 
@@ -45,9 +57,18 @@ def test_recording_has_one_pose_row_per_step_and_expected_entities(tmp_path: Pat
     assert _rows(path, entity("agv1", "pose")) == 17
     assert _rows(path, entity("agv1", "v")) == 17
     ents = _entities(path)
-    for e in (ENTITY_MAP, ENTITY_OBSTACLES, ENTITY_EVENTS, entity("agv1", "trajectory"),
-              entity("agv1", "plan"), entity("agv1", "dwa/candidates"), entity("agv1", "dwa/chosen"),
-              entity("agv1", "scan"), entity("agv1", "footprint"), entity("agv1", "clearance")):
+    for e in (
+        ENTITY_MAP,
+        ENTITY_OBSTACLES,
+        ENTITY_EVENTS,
+        entity("agv1", "trajectory"),
+        entity("agv1", "plan"),
+        entity("agv1", "dwa/candidates"),
+        entity("agv1", "dwa/chosen"),
+        entity("agv1", "scan"),
+        entity("agv1", "footprint"),
+        entity("agv1", "clearance"),
+    ):
         assert e in ents, e
     # the footer is there: the manifest can be read
     assert "/world/agv1/pose" in RrdReader(path).store().summary()
