@@ -45,20 +45,20 @@ def point_blocked(b: np.ndarray, px: float, py: float) -> bool:
     on_y = abs(py - ry) < EPS
     if on_x and on_y:
         k = int(rx)
-        l = int(ry)
-        sw = cell_blocked(b, k - 1, l - 1)
-        se = cell_blocked(b, k, l - 1)
-        nw = cell_blocked(b, k - 1, l)
-        ne = cell_blocked(b, k, l)
+        m = int(ry)
+        sw = cell_blocked(b, k - 1, m - 1)
+        se = cell_blocked(b, k, m - 1)
+        nw = cell_blocked(b, k - 1, m)
+        ne = cell_blocked(b, k, m)
         return (sw and ne) or (nw and se)
     if on_x:
         k = int(rx)
         j = int(math.floor(py))
         return cell_blocked(b, k - 1, j) and cell_blocked(b, k, j)
     if on_y:
-        l = int(ry)
+        m = int(ry)
         i = int(math.floor(px))
-        return cell_blocked(b, i, l - 1) and cell_blocked(b, i, l)
+        return cell_blocked(b, i, m - 1) and cell_blocked(b, i, m)
     return cell_blocked(b, int(math.floor(px)), int(math.floor(py)))
 
 

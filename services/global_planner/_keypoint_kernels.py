@@ -689,7 +689,8 @@ def refine_centres(b, pts):
                     if cell_blocked(b, int(math.floor(qx)), int(math.floor(qy))):
                         continue
                     c = math.hypot(qx - ax, qy - ay) + math.hypot(cx - qx, cy - qy)
-                    if c < best - 1e-12 and segment_free(b, ax, ay, qx, qy) and segment_free(b, qx, qy, cx, cy):
+                    if (c < best - 1e-12 and segment_free(b, ax, ay, qx, qy)
+                            and segment_free(b, qx, qy, cx, cy)):
                         best = c
                         bx, by = qx, qy
             if bx != p[k, 0] or by != p[k, 1]:

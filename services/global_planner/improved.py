@@ -34,11 +34,12 @@ of 4-connected free cells is joined by such a curve through their centres; the s
 goal cells' centres are added when the query points are elsewhere in the cell. So both
 default modes find a path whenever one exists. ``"paper"`` mode is incomplete on purpose.
 
-Map updates (``update``): only key points within one cell of a changed cell change; a node's
-edges can only change if a changed cell lies within the Chebyshev reach its last scan
-needed (beyond it every direction was already shadowed), so exactly those nodes are scanned
-again; the others keep their edges. ``nodes`` whose key point disappeared are skipped by
-the search.
+Map updates (``update``): only key points within one cell of a changed cell change, and
+get a full scan. Any other node's edges can only change if it sees a changed cell (in the old
+or the new map), and then only in the directions that touch that cell: those nodes keep the
+rest of their edges and rescan the angular windows of the changed cells. The edge set is
+canonical (every visible pair tangent at both ends), so an updated graph equals a freshly
+built one; the tests check exactly that.
 """
 
 from __future__ import annotations
@@ -357,7 +358,8 @@ class KeyPointGraph:
             # in the 3 x 3 block around a changed cell: whoever sees it sees its cell
             off = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)])
             probe = (ch[:, None, :] + off[None, :, :]).reshape(-1, 2)
-            probe = np.unique(probe[(probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)], axis=0)
+            inside = (probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)
+            probe = np.unique(probe[inside], axis=0)
         keys = np.flatnonzero(self._roles.ravel())
         hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach,
                                np.ascontiguousarray(probe), float(_REACH_PAD))

@@ -132,7 +132,8 @@ def test_one_and_two_cell_passages_defeat_only_the_paper_reading() -> None:
         assert path_free(b, pts)
     with pytest.raises(NoPath):
         KeyPointGraph(b, "paper").search(s, t)
-    two = grid(["########", "#......#", "#......#", "###..###", "###..###", "#......#", "#......#", "########"])
+    two = grid(["########", "#......#", "#......#", "###..###",
+                "###..###", "#......#", "#......#", "########"])
     for mode in ("cells", "corners"):
         pts, _ = KeyPointGraph(two, mode).search((1.5, 1.5), (1.5, 6.5), "euclidean")
         assert path_free(two, pts) and len(pts) >= 3

@@ -67,12 +67,12 @@ def reference_free(b: np.ndarray, p0: tuple, p1: tuple) -> bool:
                         if 0 <= t <= 1 and i < x0 + t * dx < i + 1:
                             return False
     # squeeze lattice points
-    for l in range(0, h + 1):
+    for m in range(0, h + 1):
         for k in range(0, w + 1):
-            if not ((blk(k - 1, l - 1) and blk(k, l)) or (blk(k - 1, l) and blk(k, l - 1))):
+            if not ((blk(k - 1, m - 1) and blk(k, m)) or (blk(k - 1, m) and blk(k, m - 1))):
                 continue
-            # does the segment pass through (k, l)?
-            cx, cy = k - x0, l - y0
+            # does the segment pass through (k, m)?
+            cx, cy = k - x0, m - y0
             if cx * dy - cy * dx != 0:
                 continue
             t = (cx / dx) if dx != 0 else ((cy / dy) if dy != 0 else F(0))
@@ -131,7 +131,7 @@ def test_lattice_points_and_grid_lines() -> None:
     assert segment_free(b, (0.0, 0.5), (4.0, 2.5))  # through no lattice point
     assert not segment_free(b, (0.0, 0.0), (4.0, 3.0))  # map corners: 3 of 4 cells outside
     assert segment_free(b, (1.0, 0.0), (1.0, 2.5))  # along x = 1 next to (0, 2): one side free
-    assert segment_free(b, (0.5, 2.0), (4.0, 2.0))  # along the bottom of (0, 2); (0, 2) pt is a squeeze with the outside
+    assert segment_free(b, (0.5, 2.0), (4.0, 2.0))  # (0, 2) itself: squeeze with the outside
     assert segment_free(b, (0.5, 0.5), (3.0, 3.0))  # ends on the map top edge at (3, 3): allowed
     assert segment_free(b, (0.5, 0.5), (2.5, 2.5))  # through (1, 1) and (2, 2): all clear
     assert segment_free(b, (1.0, 3.0), (1.0, 0.0)) is False  # (1, 3): top edge, next to (0, 2)
