@@ -221,8 +221,13 @@ class DWAController:
             self.state = "recovering"
             return self._out(float(ev.v[b]), float(ev.w[b]), 0.0, "recovering",
                              reason or "recovery: creeping out", replan, cells, ev, b)
-        v, w, _ = rotate_command(s.theta, s.w, bearing, win, self.p)
         self.state = "recovering"
+        if abs(s.v) > 1e-6:
+            # stop first, on the arc the last (admissible) command was checked on: turning while
+            # still rolling would sweep an unchecked curve
+            v, w = brake_command(s.v, s.w, win)
+            return self._out(v, w, 0.0, "recovering", reason or "recovery: stopping", replan, cells, ev, -1)
+        v, w, _ = rotate_command(s.theta, s.w, bearing, win, self.p)
         return self._out(v, w, 0.0, "recovering", reason or "recovery: turning to the escape bearing",
                          replan, cells, ev, -1)
 

@@ -231,3 +231,13 @@ def test_clearance_term_in_metres_on_a_fine_handmade_world(res):
     ev2 = c2.last_eval
     still = np.flatnonzero((ev2.v == 0.0) & (ev2.w == 0.0))[0]
     assert ev2.min_clear[still] == pytest.approx(2.0 - R, abs=1e-6)
+
+
+def test_recovery_started_while_rolling_stops_on_the_checked_arc_first():
+    c = DWAController(_room(), robot_radius=R)
+    c.set_path(np.array([[2.0, 5.0], [8.0, 5.0]]))
+    c._start_recovery()  # as after "no progress" at speed
+    s = RobotState(3.0, 5.0, 0.0, 0.4, -0.2)
+    out = c.step(s)
+    assert out.state == "recovering" and _in_window(out, s)
+    assert out.v == pytest.approx(0.38) and out.w / out.v == pytest.approx(-0.2 / 0.4)
