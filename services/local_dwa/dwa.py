@@ -304,5 +304,7 @@ class DWAController:
 
 
 def _stop(s: RobotState, win) -> tuple[float, float]:
-    """Brake both velocities toward 0 within the window."""
+    """Brake to a stop within the window: on the current arc while rolling, then the turn."""
+    if abs(s.v) > 1e-6:
+        return brake_command(s.v, s.w, win)
     return min(max(0.0, win.v_lo), win.v_hi), min(max(0.0, win.w_lo), win.w_hi)
