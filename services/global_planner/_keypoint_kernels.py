@@ -659,8 +659,8 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
 @numba.njit(cache=True)
 def refine_centres(b, pts):
     """Shorten a cell-centre path locally: drop a turning point when its neighbours see each
-    other, or slide it to one of the 8 neighbouring cell centres when both its segments stay
-    free and the path gets shorter; repeat until nothing changes. End points stay put."""
+    other, or slide it to a free cell centre at most two cells away when both its segments
+    stay free and the path gets shorter; repeat until nothing changes. End points stay put."""
     p = pts.copy()
     n = p.shape[0]
     for _ in range(16):
@@ -680,8 +680,8 @@ def refine_centres(b, pts):
             cx, cy = p[k + 1, 0], p[k + 1, 1]
             bx, by = p[k, 0], p[k, 1]
             best = math.hypot(bx - ax, by - ay) + math.hypot(cx - bx, cy - by)
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
+            for di in range(-2, 3):
+                for dj in range(-2, 3):
                     if di == 0 and dj == 0:
                         continue
                     qx = p[k, 0] + di
