@@ -500,7 +500,7 @@ def _verdict(summary: dict, bound: float) -> list[str]:
 
     rows.append(
         (
-            "random obstacles: reached wherever a path exists",
+            "reached wherever a path exists (all runs)",
             f"{reached}/{solvable}",
             yes(reached == solvable),
         )
