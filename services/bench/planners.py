@@ -365,19 +365,20 @@ TRADITIONAL = "astar:manhattan"  # the paper's traditional A*
 
 
 def _ratios(res: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """Same-run ratios per any-angle planner: median time / pyastar2d and / traditional A*,
-    turning points relative to traditional A*, and mean length / the exact Euclidean optimum
-    (``improved-corners:euclidean``) on the same queries."""
+    """Same-run ratios per any-angle planner: median time / pyastar2d and / traditional A*
+    (only when it answered every query), turning points relative to traditional A*, and mean
+    length / the exact Euclidean optimum (``improved-corners:euclidean``) on the same queries."""
     out: dict[str, dict[str, float]] = {}
     trad, peer, exact = res.get(TRADITIONAL), res.get("pyastar2d"), res.get(EXACT)
     for k, v in res.items():
         if not k.startswith(("improved", "theta")):
             continue
         row: dict[str, float] = {}
+        complete = v["success"] == 1.0  # a planner that fails fast is not faster
         if peer:
-            row["time / pyastar2d"] = v["median_ms"] / peer["median_ms"]
+            row["time / pyastar2d"] = v["median_ms"] / peer["median_ms"] if complete else math.nan
         if trad:
-            row["time / traditional A*"] = v["median_ms"] / trad["median_ms"]
+            row["time / traditional A*"] = v["median_ms"] / trad["median_ms"] if complete else math.nan
             if trad["turning_points_mean"]:
                 row["turning points vs traditional A*"] = (
                     v["turning_points_mean"] / trad["turning_points_mean"] - 1.0
@@ -426,8 +427,8 @@ def markdown(report: dict[str, Any]) -> str:
     ]
     lines += [
         "",
-        f"Same-run ratios (median query times; traditional A* = {TRADITIONAL}; exact Euclidean = "
-        f"{EXACT}, per query, mean):",
+        f"Same-run ratios (median query times, n/a for a planner that failed some queries; "
+        f"traditional A* = {TRADITIONAL}; exact Euclidean = {EXACT}, per query, mean):",
         "",
     ]
     lines += ["| map | planner | " + " | ".join(cols) + " |", "| --- | --- |" + " ---: |" * len(cols)]
