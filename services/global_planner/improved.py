@@ -223,7 +223,7 @@ class KeyPointGraph:
         m, _ = _kk.scan_visible(self._b, self._roles, self._lattice, x, y, 15, self._out, 0,
                                 self._stamp, self._sv, self._lo, self._hi, _NO_WL, _NO_WL, _NO_NW)
         ids = self._out[:m].copy()
-        xy = self._node_xy(ids)
+        xy = self._nxy[ids]
         return ids, np.hypot(xy[:, 0] - x, xy[:, 1] - y)
 
     def _node_xy(self, ids: np.ndarray) -> np.ndarray:
@@ -312,7 +312,7 @@ class KeyPointGraph:
         if n == 0:
             pts = np.array(direct_pts, dtype=float)
         else:
-            mid = self._node_xy(self._out[:n][::-1].copy())
+            mid = self._nxy[self._out[:n][::-1]]
             parts = [np.array([s])]
             if svia:
                 parts.append(np.array([sc]))
