@@ -63,7 +63,10 @@ READING = """## How the paper is read here
   points (the abstract's -40 %) are those of the global key-point path.
 - **Table 5 variances** are population variances over the run, one sample per 0.1 s step, of
   the unwrapped heading [rad], v [m/s] and w [rad/s]; the paper's units are not stated, but
-  radians match the magnitudes of its numbers.
+  radians match the magnitudes of its numbers. With random obstacles a detour can turn the AGV
+  through more than a full circle (Fig. 12, seed 0: from +90 to -380 degrees), which is why our
+  heading variances there exceed the paper's 0.35-0.40 rad²; the paper's obstacles evidently
+  never forced such detours.
 - **Random obstacles**: the paper shows grey cells (Fig. 1) but not their number or rule. Here
   5 to 20 single cells per seed, placed near the obstacle-free routes of the three planners,
   at least 2 m from start and goal, never enclosing the start; the same cells for the three
