@@ -43,31 +43,48 @@ def _load(module: str):
         raise
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _add(sub, name: str, module: str, help_: str, wanted: str | None) -> None:
+    """Register a sub-command; import its module only when it is the one being run."""
+    p = sub.add_parser(name, help=help_, description=help_)
+    if wanted is not _ALL and name != wanted:
+        return
+    mod = _load(module)
+    if mod is None:
+        p.set_defaults(_missing=module)
+        return
+    mod.add_arguments(p)
+    p.set_defaults(_main=mod.main)
+
+
+_ALL = "*"  # build_parser() without argv: import every command (tests, docs)
+
+
+def _positionals(argv: list[str]) -> list[str]:
+    return [a for a in argv if not a.startswith("-")]
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole command tree; with ``argv``, only the module of the command it names is imported."""
+    pos = [_ALL, _ALL] if argv is None else _positionals(argv)
+    wanted = pos[0] if pos else None
     parser = argparse.ArgumentParser(prog="agv-nav", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_) in COMMANDS.items():
-        mod = _load(module)
-        if mod is None:
-            continue
-        p = sub.add_parser(name, help=help_, description=help_)
-        mod.add_arguments(p)
-        p.set_defaults(_main=mod.main)
+        _add(sub, name, module, help_, wanted)
     bench = sub.add_parser("bench", help="benchmarks (print figures, never assert timings)")
     bsub = bench.add_subparsers(dest="bench", metavar="BENCH")
+    wanted_bench = pos[1] if wanted in ("bench", _ALL) and len(pos) > 1 else None
     for name, (module, help_) in BENCHES.items():
-        mod = _load(module)
-        if mod is None:
-            continue
-        p = bsub.add_parser(name, help=help_, description=help_)
-        mod.add_arguments(p)
-        p.set_defaults(_main=mod.main)
+        _add(bsub, name, module, help_, wanted_bench)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
+    if getattr(args, "_missing", None):
+        parser.error(f"this installation lacks the module {args._missing}")
     fn = getattr(args, "_main", None)
     if fn is None:
         parser.print_help()
