@@ -446,6 +446,64 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+TARGET_PLANNERS = ("improved-cells:euclidean", "improved-corners:euclidean")
+
+
+def _check(ok: bool, value: str) -> str:
+    return f"{value} ok" if ok else f"{value} **no**"
+
+
+def targets(report: dict[str, Any]) -> str:
+    """The issue's targets, checked on this run (speed targets on 512 x 512 maps only)."""
+    lines = [
+        "| map | planner | complete | collision-free | max length / octile | length / exact "
+        "| time / pyastar2d | prep ms | update ms | turning pts vs trad. A* | time / trad. A* |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    octile_rows = []
+    for m in report["maps"]:
+        big = m["size"][0] * m["size"][1] >= 512 * 512
+        oc = m["planners"].get("astar:octile")
+        if oc:
+            exact = abs(oc["length_ratio_max"] - 1) <= 1e-6 and abs(oc["length_ratio_mean"] - 1) <= 1e-6
+            octile_rows.append(f"{m['map']}: {'ok' if exact else '**no**'}")
+        for k in TARGET_PLANNERS:
+            v, r = m["planners"].get(k), m["ratios"].get(k, {})
+            if not v:
+                continue
+            exact_r = r.get("length / exact Euclidean", math.nan)
+            tp = r.get("turning points vs traditional A*", math.nan)
+            cells = [
+                _check(v["success"] == 1.0, _pct(v["success"])),
+                _check(v["collision_free"] == 1.0, _pct(v["collision_free"])),
+                _check(v["length_ratio_max"] <= 1 + 1e-9, _f(v["length_ratio_max"], ".4f")),
+                "exact" if k == EXACT else _check(exact_r <= 1.05, _f(exact_r, ".3f")),
+                _check(
+                    r.get("time / pyastar2d", math.nan) <= 0.5, _f(r.get("time / pyastar2d", math.nan), ".2f")
+                )
+                if big
+                else "-",
+                _check(v["preprocessing_ms"] < 2000, _f(v["preprocessing_ms"], ".0f")) if big else "-",
+                _check(v["update_ms"] < 50, _f(v["update_ms"], ".1f")),
+                _check(tp <= -0.8, _f(tp, "+.0%")),
+                _check(
+                    r.get("time / traditional A*", math.nan) < 1,
+                    _f(r.get("time / traditional A*", math.nan), ".2f"),
+                ),
+            ]
+            lines.append(f"| {m['map']} | {k} | " + " | ".join(cells) + " |")
+    head = [
+        "Targets of issue 2 on this run: improved A* complete, 100 % collision-free, never longer than the "
+        "octile optimum, cells mode within 5 % of the exact Euclidean optimum; on 512 x 512 maps a median "
+        "at most half of pyastar2d's and preprocessing under 2 s; updates of a few cells under 50 ms; at "
+        "least 80 % fewer turning points than traditional A* and faster than it.",
+        "",
+        "Traditional A* (octile) equals the optimum on every query: " + ", ".join(octile_rows) + ".",
+        "",
+    ]
+    return "\n".join(head + lines) + "\n"
+
+
 def _jsonable(v: Any) -> Any:
     """NaN/inf -> None so ``--json`` is strict JSON."""
     if isinstance(v, float):
@@ -470,7 +528,10 @@ def _document(report: dict[str, Any], table: str) -> str:
         "Maps: `paper25` (bundled; the paper's query (1.5, 1.5) -> (23.5, 23.5) plus random free "
         "pairs, optimum from our octile A*) and each Moving AI map with its `.scen` (half "
         "hardest-bucket, half middle-bucket queries). Columns: see "
-        "[planners.md](planners.md#agv-nav-bench-planners).\n\n" + table
+        "[planners.md](planners.md#agv-nav-bench-planners).\n\n"
+        + table
+        + "\n## Targets\n\n"
+        + targets(report)
     )
 
 
@@ -554,5 +615,8 @@ def main(args: argparse.Namespace) -> int:
     text = markdown(report)
     if args.markdown_out:
         Path(args.markdown_out).write_text(_document(report, text), encoding="utf-8")
-    print(json.dumps(_jsonable(report), indent=1, allow_nan=False) if args.json else text)
+    if args.json:
+        print(json.dumps(_jsonable(report), indent=1, allow_nan=False))
+    else:
+        print(text + "\nTargets\n\n" + targets(report))
     return 0

@@ -97,6 +97,7 @@ def test_command_runs_end_to_end_and_writes_markdown(tmp_path, capsys):
     text = out.read_text()
     assert "| paper25 | astar:octile |" in text and report["date"] in text
     assert f"Command: `{report['command']}`" in text
+    assert "## Targets" in text and "equals the optimum on every query: paper25: ok" in text
 
 
 def test_progress_bar_plain_stream_prints_deciles():
@@ -128,3 +129,38 @@ def test_progress_bar_on_a_terminal_redraws_one_line():
     text = buf.getvalue()
     assert text.count("\r") >= 4 and text.endswith("\n") and text.count("\n") == 1
     assert np.isclose(bar.done, 4)
+
+
+def test_targets_flag_what_misses():
+    planners = {
+        "astar:octile": {"length_ratio_max": 1.0, "length_ratio_mean": 1.0},
+        "improved-cells:euclidean": {
+            "success": 0.5,
+            "collision_free": 1.0,
+            "length_ratio_max": 1.2,
+            "preprocessing_ms": 3000.0,
+            "update_ms": 10.0,
+        },
+    }
+    ratios = {
+        "improved-cells:euclidean": {
+            "time / pyastar2d": 0.4,
+            "turning points vs traditional A*": -0.9,
+            "time / traditional A*": 0.5,
+            "length / exact Euclidean": 1.01,
+        }
+    }
+    report = {"maps": [{"map": "big", "size": [512, 512], "planners": planners, "ratios": ratios}]}
+    row = next(line for line in bench.targets(report).splitlines() if line.startswith("| big |"))
+    cells = [c.strip() for c in row.split("|")[3:-1]]
+    assert cells == [
+        "50% **no**",
+        "100% ok",
+        "1.2000 **no**",
+        "1.010 ok",
+        "0.40 ok",
+        "3000 **no**",
+        "10.0 ok",
+        "-90% ok",
+        "0.50 ok",
+    ]
