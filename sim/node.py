@@ -94,6 +94,8 @@ class _Mission:
     latency_ms: list[float] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
     missed: int = 0  # steps without a command for this step (lockstep) / without a fresh one
+    # [s] summed over the mission: step, sense + publish, record + trace, wake-up after a command
+    work: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     end: tuple[str, str] | None = None  # (status, reason) once over
 
 
@@ -519,6 +521,10 @@ def _serve(
                 "k_end": float(sim.k),
                 "k_start": float(m.k0),
                 "missed_commands": float(m.missed),
+                **{
+                    f"sim_{name}_ms": 1e3 * m.work[i] / max(sim.k - m.k0, 1)
+                    for i, name in enumerate(("step", "publish", "record", "wake"))
+                },
             }
             sum_pub[r].put(
                 MissionSummary(
@@ -669,8 +675,20 @@ def _serve(
                     missions[r].missed += 1  # no command for this step: the watchdog counts
             if not svc.running:
                 break
+            t0 = time.perf_counter()
+            if lock and cmds:  # wake-up: from the last command's arrival to the loop going on
+                wake = t0 - max(inbox.twist_wall.get(r, t0) for r in cmds)
+                for r in act:
+                    missions[r].work[3] += max(wake, 0.0)
             sim.step(cmds)
-            bookkeeping(publish(sim.k), act)
+            t1 = time.perf_counter()
+            scans = publish(sim.k)
+            t2 = time.perf_counter()
+            bookkeeping(scans, act)
+            t3 = time.perf_counter()
+            for r in act:  # where the simulator's own share of a step goes [s]
+                w = missions[r].work
+                w[0], w[1], w[2] = w[0] + t1 - t0, w[1] + t2 - t1, w[2] + t3 - t2
         health.undeclare()
     return 0
 

@@ -45,7 +45,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=15.0,
         help="simulated (= wall) seconds of each real-time mission (default 15; 0 skips it)",
     )
-    parser.add_argument("--no-record", action="store_true", help="lockstep runs without a Rerun recording")
+    parser.add_argument(
+        "--record",
+        action="store_true",
+        help="lockstep runs also write a Rerun recording (readiness always uses one)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -147,7 +151,7 @@ def main(args: argparse.Namespace) -> int:
             )
             logdir = Path(tmp) / f"lock{i}"
             logdir.mkdir()
-            record = None if args.no_record else str(Path(tmp) / f"run{i}.rrd")
+            record = str(Path(tmp) / f"run{i}.rrd") if args.record else None
             said = _Null()
             code, summ, ready = run_demo(_demo_args(args, realtime=False, record=record), logdir, out=said)
             if summ is None:
@@ -155,6 +159,10 @@ def main(args: argparse.Namespace) -> int:
                 continue
             res["lockstep"].append(
                 {
+                    "sim_step_ms": summ.metrics.get("sim_step_ms"),
+                    "sim_publish_ms": summ.metrics.get("sim_publish_ms"),
+                    "sim_record_ms": summ.metrics.get("sim_record_ms"),
+                    "sim_wake_ms": summ.metrics.get("sim_wake_ms"),
                     "speed": summ.metrics.get("sim_speed"),
                     "reached": summ.reached,
                     "sim_time": summ.metrics.get("sim_time"),
@@ -166,7 +174,7 @@ def main(args: argparse.Namespace) -> int:
             res["ready_concurrent"] = res.get("ready_concurrent", []) + [ready]
             rdir = Path(tmp) / f"ready{i}"
             rdir.mkdir()
-            res["ready"].append(_readiness(rdir, record=not args.no_record))
+            res["ready"].append(_readiness(rdir, record=True))
             out.write(
                 f"lockstep run {i + 1}/{args.runs}: {summ.metrics.get('sim_speed', float('nan')):.1f}x real "
                 f"time (in-process {res['inprocess'][-1]['speed']:.1f}x), reached={summ.reached}\n"
@@ -214,6 +222,10 @@ def main(args: argparse.Namespace) -> int:
     cyc_med, cyc_p95 = _stats([r["cycle_median_ms"] for r in inp]), _stats([r["cycle_p95_ms"] for r in inp])
     print(f"  lockstep odom->cmd median / p99 [ms]             {lat_med} / {lat_p99}")
     print(f"  in-process DWA cycle median / p95 [ms]           {cyc_med} / {cyc_p95}")
+    share = " / ".join(
+        _stats([r.get(f"sim_{n}_ms") for r in lock]) for n in ("step", "publish", "record", "wake")
+    )
+    print(f"  simulator per step: step / sense+publish / record+trace / wake-up [ms]  {share}")
     if rt:
         rt_med = _stats([r["latency_median_ms"] for r in rt])
         print(f"  real-time odom->cmd median [ms]                  {rt_med}")
