@@ -223,8 +223,12 @@ def format_summary(summary: Any, ready: dict[str, float]) -> str:
         ("planning time [ms]", _f(m.get("planning_time_ms"), ".2f")),
         ("replans", _f(m.get("replans"), ".0f")),
         (
-            "odom->cmd (DWA cycle + transport) median / p95 [ms]",
+            "DWA cycle median / p95 [ms]",
             f"{_f(m.get('dwa_cycle_median_ms'), '.2f')} / {_f(m.get('dwa_cycle_p95_ms'), '.2f')}",
+        ),
+        (
+            "odom->cmd (transport + DWA cycle) median / p99 [ms]",
+            f"{_f(m.get('cmd_latency_median_ms'), '.2f')} / {_f(m.get('cmd_latency_p99_ms'), '.2f')}",
         ),
         (
             "variance heading [rad^2] / v [(m/s)^2] / w [(rad/s)^2]",

@@ -93,6 +93,7 @@ class _Mission:
     paths: list[Path] = field(default_factory=list)
     latency_ms: list[float] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
+    cycle: tuple[float, float] | None = None  # [ms] the DWA's cycle median, p95 (from its status)
     missed: int = 0  # steps without a command for this step (lockstep) / without a fresh one
     # [s] summed over the mission: step, sense + publish, record + trace, wake-up after a command
     work: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
@@ -505,11 +506,9 @@ def _serve(
                 obstacles=len(obstacles),
             )
             lat = np.asarray(m.latency_ms, dtype=float)
-            if len(lat):
+            if m.cycle is not None:  # the DWA's own cycle time, from its last status
                 metrics = msgspec.structs.replace(
-                    metrics,
-                    dwa_cycle_median_ms=float(np.median(lat)),
-                    dwa_cycle_p95_ms=float(np.percentile(lat, 95)),
+                    metrics, dwa_cycle_median_ms=m.cycle[0], dwa_cycle_p95_ms=m.cycle[1]
                 )
             wall = time.perf_counter() - m.wall0
             speed = (sim.k - m.k0) * sp.dt / wall if wall > 0 else float("nan")
@@ -604,6 +603,9 @@ def _serve(
                     ):
                         event(r, f"{msg.source}: {msg.state} ({msg.reason})", "WARN")
                     last_state[r] = (msg.state, msg.reason)
+                    med = getattr(msg, "cycle_ms_median", 0.0)
+                    if m is not None and m.end is None and msg.source == "dwa" and med > 0:
+                        m.cycle = (float(med), float(getattr(msg, "cycle_ms_p95", med)))
                     if m is not None and m.end is None and _ends(m, msg):
                         finish(r, m, msg.state, msg.reason, msg.step if msg.step >= 0 else None)
                 elif kind == "debug" and rec is not None:

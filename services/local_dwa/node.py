@@ -55,6 +55,10 @@ _STATES = {
 }
 
 
+# NavStatus carries the DWA's own cycle time where the message has the fields
+_CYCLE_FIELDS = {"cycle_ms_median", "cycle_ms_p95"} <= set(NavStatus.__struct_fields__)
+
+
 def nav_state(state: str) -> str:
     """The NavStatus state of a controller state."""
     return _STATES.get(state, "recovering")
@@ -145,6 +149,7 @@ class DWACore:
                     self.reject_error(err)
                     return
             self.goal = goal
+            self.cycle_ms.clear()  # cycle times are reported per mission
             self.awaiting_since = self.clock()
             self.plan_arrived.clear()
 
@@ -212,6 +217,13 @@ class DWACore:
             key = (state, reason, sub)
             if key != self._last or self.cycles % self.status_every == 0:
                 self._last = key
+                extra = {}
+                if _CYCLE_FIELDS and self.cycle_ms:  # our own cycle time over this mission [ms]
+                    c = np.asarray(self.cycle_ms[-2000:])
+                    extra = {
+                        "cycle_ms_median": float(np.median(c)),
+                        "cycle_ms_p95": float(np.percentile(c, 95)),
+                    }
                 self.publish_status(
                     NavStatus(
                         stamp_ns=odom.stamp_ns,
@@ -224,6 +236,7 @@ class DWACore:
                         subtarget_index=sub,
                         rejected=self.rejected(),
                         mission_id=self._mission(),
+                        **extra,
                     )
                 )
             if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
