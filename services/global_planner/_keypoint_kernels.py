@@ -427,11 +427,26 @@ def node_pos(node, w, lattice):
 
 
 @numba.njit(cache=True)
-def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, ptr, cnt, reach):
+def _grow(pool_nb, pool_len, pool_d, pool_n, m):
+    """Larger copies of the edge pool arrays with room for ``m`` more edges."""
+    cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
+    nb2 = np.empty(cap, dtype=pool_nb.dtype)
+    ln2 = np.empty(cap, dtype=np.float64)
+    d2 = np.empty((cap, 2), dtype=pool_d.dtype)
+    nb2[:pool_n] = pool_nb[:pool_n]
+    ln2[:pool_n] = pool_len[:pool_n]
+    d2[:pool_n] = pool_d[:pool_n]
+    return nb2, ln2, d2
+
+
+@numba.njit(cache=True)
+def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt, reach):
     """Scan from every node in ``nodes`` (tangent directions only) and append its edge list.
 
     Lists go to the end of the pool (``ptr``/``cnt`` per node); when the pool is full the
-    arrays are grown. Returns (pool_nb, pool_len, pool_n, last stamp value used).
+    arrays are grown. ``pool_d`` (cap, 2) holds each edge's offset (dx, dy) [cells], whole
+    numbers in every mode, so that the search reads an edge's direction from the pool instead
+    of looking up the far node. Returns (pool_nb, pool_len, pool_d, pool_n, last stamp used).
     """
     w = b.shape[1]
     rflat = roles.ravel()
@@ -454,13 +469,7 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, 
         m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi,
                              wl0, wh0, nw0)
         if pool_n + m > pool_nb.shape[0]:
-            cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
-            nb2 = np.empty(cap, dtype=np.int32)
-            ln2 = np.empty(cap, dtype=np.float64)
-            nb2[:pool_n] = pool_nb[:pool_n]
-            ln2[:pool_n] = pool_len[:pool_n]
-            pool_nb = nb2
-            pool_len = ln2
+            pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
         ptr[u] = pool_n
         cnt[u] = m
         reach[u] = rr
@@ -469,8 +478,10 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_n, 
             vx, vy = node_pos(v, w, lattice)
             pool_nb[pool_n] = v
             pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
+            pool_d[pool_n, 0] = round(vx - ox)  # exact: node offsets are whole cells
+            pool_d[pool_n, 1] = round(vy - oy)
             pool_n += 1
-    return pool_nb, pool_len, pool_n, sv
+    return pool_nb, pool_len, pool_d, pool_n, sv
 
 
 @numba.njit(cache=True, inline="always")
@@ -530,7 +541,7 @@ def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
 
 
 @numba.njit(cache=True)
-def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
+def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
            direct, direct_via, gx, gy, hkind, g, parent, via, seen, closed, gstamp, gcost, gvia, sv, hk, hv,
            path, prune, lm, lmg, nxy):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
@@ -605,35 +616,37 @@ def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, s_ids, s_cost, s_via,
                     return -1, expanded, 0, 0, 0
                 size = heap_push(hk, hv, size, c, goal)
         p0 = ptr[u]
-        ux, uy = (nxy[u, 0], nxy[u, 1])
         turn = prune and parent[u] >= 0
         dix = 0.0
         diy = 0.0
-        ru = rflat[u]
+        left = False  # turning left (cross > 0) wraps one of u's obstacles
+        right = False
         if turn:
+            ux, uy = (nxy[u, 0], nxy[u, 1])
             qx, qy = (nxy[parent[u], 0], nxy[parent[u], 1])
             dix = ux - qx
             diy = uy - qy
+            ru = rflat[u]
+            for k in range(4):
+                if ru & (1 << k):
+                    a = dix * QSY[k] - diy * QSX[k]
+                    if a > 0.0:
+                        left = True
+                    elif a < 0.0:
+                        right = True
         for e in range(p0, p0 + cnt[u]):
-            v = pool_nb[e]
-            if rflat[v] == 0 or closed[v] == sv:
-                continue
-            if turn:
-                vx, vy = (nxy[v, 0], nxy[v, 1])
-                dox = vx - ux
-                doy = vy - uy
+            if turn:  # the taut test first: it reads the pool only, not the far node
+                dox = float(pool_d[e, 0])
+                doy = float(pool_d[e, 1])
                 cr = dix * doy - diy * dox
                 if cr == 0.0:
                     if dix * dox + diy * doy <= 0.0:
                         continue
-                else:
-                    ok = False
-                    for k in range(4):
-                        if ru & (1 << k):
-                            if (dix * QSY[k] - diy * QSX[k]) * cr > 0.0:
-                                ok = True
-                    if not ok:
-                        continue
+                elif not (left if cr > 0.0 else right):
+                    continue
+            v = pool_nb[e]
+            if rflat[v] == 0 or closed[v] == sv:
+                continue
             ng = gu + pool_len[e]
             if seen[v] != sv or ng < g[v]:
                 seen[v] = sv
@@ -897,7 +910,8 @@ def _in_windows(dx, dy, wl, wh, nw):
 
 
 @numba.njit(cache=True)
-def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_len, pool_n, ptr, cnt, reach):
+def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt,
+                    reach):
     """Map update for nodes whose key role did not change: keep the edges whose direction
     misses every changed cell, scan again only the directions that touch one."""
     w = b.shape[1]
@@ -933,13 +947,7 @@ def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_l
         m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi,
                              wl, wh, nw)
         if pool_n + m > pool_nb.shape[0]:
-            cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
-            nb2 = np.empty(cap, dtype=np.int32)
-            ln2 = np.empty(cap, dtype=np.float64)
-            nb2[:pool_n] = pool_nb[:pool_n]
-            ln2[:pool_n] = pool_len[:pool_n]
-            pool_nb = nb2
-            pool_len = ln2
+            pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
         ptr[u] = pool_n
         cnt[u] = m
         if rr > reach[u]:
@@ -949,5 +957,7 @@ def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_l
             vx, vy = node_pos(v, w, lattice)
             pool_nb[pool_n] = v
             pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
+            pool_d[pool_n, 0] = round(vx - ox)  # exact: node offsets are whole cells
+            pool_d[pool_n, 1] = round(vy - oy)
             pool_n += 1
-    return pool_nb, pool_len, pool_n, sv
+    return pool_nb, pool_len, pool_d, pool_n, sv

@@ -113,6 +113,9 @@ class KeyPointGraph:
         nodes = np.flatnonzero(self._roles.ravel())
         self._pool_nb = np.empty(max(1024, 16 * len(nodes)), dtype=np.int32)
         self._pool_len = np.empty(self._pool_nb.shape[0], dtype=np.float64)
+        # edge offsets (dx, dy) [whole cells], read by the search's taut test
+        self._ddt = np.int16 if max(self._b.shape) < 32000 else np.int32
+        self._pool_d = np.empty((self._pool_nb.shape[0], 2), dtype=self._ddt)
         self._pool_n = 0
         self._scan(nodes)
         # per-query state, reused (stamps avoid clearing); written once here so that the
@@ -180,9 +183,9 @@ class KeyPointGraph:
     # -- preprocessing -----------------------------------------------------------------------
     def _scan(self, nodes: np.ndarray) -> None:
         nodes = np.ascontiguousarray(nodes, dtype=np.int64)
-        self._pool_nb, self._pool_len, self._pool_n, self._sv = _kk.scan_nodes(
+        self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.scan_nodes(
             self._b, self._roles, self._lattice, nodes, self._stamp, self._sv,
-            self._pool_nb, self._pool_len, self._pool_n, self._ptr, self._cnt, self._reach,
+            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._ptr, self._cnt, self._reach,
         )
 
     def _compact(self) -> None:
@@ -193,11 +196,14 @@ class KeyPointGraph:
         idx = np.repeat(starts - np.concatenate(([0], np.cumsum(cnt)[:-1])), cnt) + np.arange(total)
         nb = self._pool_nb[idx]
         ln = self._pool_len[idx]
+        dd = self._pool_d[idx]
         cap = max(1024, 2 * total)
         self._pool_nb = np.empty(cap, dtype=np.int32)
         self._pool_len = np.empty(cap, dtype=np.float64)
+        self._pool_d = np.empty((cap, 2), dtype=self._ddt)
         self._pool_nb[:total] = nb
         self._pool_len[:total] = ln
+        self._pool_d[:total] = dd
         self._ptr[:] = 0
         self._cnt[:] = 0
         self._ptr[live] = np.concatenate(([0], np.cumsum(cnt)[:-1]))
@@ -289,7 +295,7 @@ class KeyPointGraph:
             self._qsv += 1
             status, expanded, n, gvia, svia = _kk.search(
                 self._roles.ravel(), b.shape[1], self._lattice, self._ptr, self._cnt,
-                self._pool_nb, self._pool_len, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
+                self._pool_nb, self._pool_len, self._pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
                 self._out, prune, lm, lmg, self._nxy,
@@ -368,9 +374,9 @@ class KeyPointGraph:
         self._scan(touched)
         rest = np.setdiff1d(hit, touched)
         if len(rest):
-            self._pool_nb, self._pool_len, self._pool_n, self._sv = _kk.rescan_windowed(
+            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.rescan_windowed(
                 nb, self._roles, self._lattice, rest.astype(np.int64), np.ascontiguousarray(probe),
-                self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_n,
+                self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_d, self._pool_n,
                 self._ptr, self._cnt, self._reach,
             )
         if self._pool_n > 4 * max(self.n_edges, 1) + (1 << 20):
