@@ -93,3 +93,12 @@ def test_cli_rejects_a_start_whose_footprint_touches_a_wall(capsys):
     # (2.75, 3.5) is in a free cell next to the block at x >= 3: the 0.3 m disc overlaps it
     assert main(build_parser().parse_args(["run", "--planner", "astar", "--start", "2.75,3.5"])) == 2
     assert "overlaps an obstacle" in capsys.readouterr().err
+
+
+def test_walled_off_goal_ends_failed_with_no_path(paper25):
+    # an L of unknown cells closes the 4 x 4 corner around the goal (23.5, 23.5)
+    wall = [(21, 21), (21, 22), (21, 23), (21, 24), (22, 21), (23, 21), (24, 21)]
+    m = run_mission(paper25, obstacles=[CellObstacle(i=i, j=j) for i, j in wall], planner="improved")
+    assert m.goal_reachable is False
+    assert (m.status, m.reason, m.reached) == ("failed", "no_path", False)
+    assert m.collisions == 0 and m.replans >= 1
