@@ -742,20 +742,29 @@ def drop_collinear(pts):
 @numba.njit(cache=True)
 def sees_cell(b, ox, oy, ci0, cj0, lo, hi, gl, gh):
     """Conservative: False only when no line from o can reach the interior or boundary of
-    cell (ci0, cj0), the cell itself counted free (what a map update needs to know).
+    cell (ci0, cj0), the cell itself counted free (what a map update needs to know)."""
+    return sees_rect(b, ox, oy, ci0, cj0, ci0, cj0, lo, hi, gl, gh)
 
-    For each quadrant around o the cell meets, the directions outside the cell's angular
-    window start shadowed and the blocked cells of the rings before the cell's ring add their
-    shadows; the window fully shadowed means the cell is hidden.
+
+@numba.njit(cache=True)
+def sees_rect(b, ox, oy, ci0, cj0, ci1, cj1, lo, hi, gl, gh):
+    """Conservative: False only when no line from o can reach the closed block of cells
+    [ci0, ci1] x [cj0, cj1], its cells counted free.
+
+    For each quadrant around o the block meets, the directions outside the block's angular
+    window start shadowed and the blocked cells of the rings before the block's nearest ring
+    add their shadows; the window fully shadowed means the block is hidden. One test per
+    block instead of one per cell (the 3 x 3 probes of a cells-mode update) only lets more
+    lines through, so it stays conservative.
     """
     for q in range(4):
         sx = QSX[q]
         sy = QSY[q]
         # the cell in this quadrant's coordinates x' = sx (x - ox), y' = sy (y - oy)
         xa = sx * (ci0 - ox)
-        xb = sx * (ci0 + 1.0 - ox)
+        xb = sx * (ci1 + 1.0 - ox)
         ya = sy * (cj0 - oy)
-        yb = sy * (cj0 + 1.0 - oy)
+        yb = sy * (cj1 + 1.0 - oy)
         x0 = min(xa, xb)
         x1 = max(xa, xb)
         y0 = min(ya, yb)
@@ -763,7 +772,7 @@ def sees_cell(b, ox, oy, ci0, cj0, lo, hi, gl, gh):
         if x1 < 0.0 or y1 < 0.0:
             continue
         if x0 <= 0.0 and y0 <= 0.0:
-            return True  # o touches the cell
+            return True  # o touches the block
         wlo = _pa(x1, max(y0, 0.0)) - 1e-9
         whi = _pa(max(x0, 0.0), y1) + 1e-9
         if sx > 0:
@@ -782,9 +791,10 @@ def sees_cell(b, ox, oy, ci0, cj0, lo, hi, gl, gh):
             ex = 0.0
         if ey < EPS:
             ey = 0.0
-        # ring of the cell: its column/row index in this quadrant
-        a_c = int(math.floor(x1 - ex + 0.5))
-        b_c = int(math.floor(y1 - ey + 0.5))
+        # nearest ring of the block: column/row index of its nearest cells in this quadrant
+        # (a cell's far side lies at ex + a; clamped at 0 when the block straddles the axis)
+        a_c = max(int(math.floor(x0 + 1.0 - ex + 0.5)), 0)
+        b_c = max(int(math.floor(y0 + 1.0 - ey + 0.5)), 0)
         rc_cell = max(a_c, b_c)
         lo[0] = -3.0
         hi[0] = wlo
@@ -809,7 +819,7 @@ def sees_cell(b, ox, oy, ci0, cj0, lo, hi, gl, gh):
                         continue
                     i = ci + a - 1 if sx > 0 else ci - a
                     j = cj + bb - 1 if sy > 0 else cj - bb
-                    if (i == ci0 and j == cj0) or not cell_blocked(b, i, j):
+                    if (ci0 <= i <= ci1 and cj0 <= j <= cj1) or not cell_blocked(b, i, j):
                         continue
                     cx0 = cx1 - 1.0
                     cy0 = cy1 - 1.0
@@ -825,10 +835,10 @@ def sees_cell(b, ox, oy, ci0, cj0, lo, hi, gl, gh):
 
 
 @numba.njit(cache=True)
-def nodes_seeing(b, nxy, keys, reach, cells, pad):
-    """Key nodes that may see one of the changed cells (old or new grid: pass the one with
-    the changed cells free): a Chebyshev pre-filter on the node's last scan reach, then
-    ``sees_cell``."""
+def nodes_seeing(b, nxy, keys, reach, rects, pad):
+    """Key nodes that may see one of the blocks of changed cells (old or new grid: pass the
+    one with the changed cells free); ``rects`` (K, 4) int ``i0, j0, i1, j1`` inclusive. A
+    Chebyshev pre-filter on the node's last scan reach, then ``sees_rect``."""
     out = np.empty(keys.shape[0], dtype=np.int64)
     lo = np.empty(256, dtype=np.float64)
     hi = np.empty(256, dtype=np.float64)
@@ -843,14 +853,16 @@ def nodes_seeing(b, nxy, keys, reach, cells, pad):
             out[m] = u
             m += 1
             continue
-        for c in range(cells.shape[0]):
-            i = cells[c, 0]
-            j = cells[c, 1]
-            dx = max(i - ux, ux - (i + 1.0), 0.0)
-            dy = max(j - uy, uy - (j + 1.0), 0.0)
+        for c in range(rects.shape[0]):
+            i0 = rects[c, 0]
+            j0 = rects[c, 1]
+            i1 = rects[c, 2]
+            j1 = rects[c, 3]
+            dx = max(i0 - ux, ux - (i1 + 1.0), 0.0)
+            dy = max(j0 - uy, uy - (j1 + 1.0), 0.0)
             if max(dx, dy) > reach[u] + pad:
                 continue
-            if max(dx, dy) <= 2.0 or sees_cell(b, ux, uy, i, j, lo, hi, gl, gh):
+            if max(dx, dy) <= 2.0 or sees_rect(b, ux, uy, i0, j0, i1, j1, lo, hi, gl, gh):
                 out[m] = u
                 m += 1
                 break

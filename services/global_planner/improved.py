@@ -80,6 +80,33 @@ def warm_up() -> None:
         g.update(np.array([[2, 3]]), b)
 
 
+def _probe_blocks(ch: np.ndarray, grow: int, w: int, h: int) -> np.ndarray:
+    """(K, 4) int blocks ``i0, j0, i1, j1`` (inclusive) covering every changed cell grown by
+    ``grow`` cells, clipped to the grid; blocks that overlap or touch are merged while the
+    merged block is at most twice their cells, so a cluster of changes is tested once."""
+    r = np.stack([ch[:, 0] - grow, ch[:, 1] - grow, ch[:, 0] + grow, ch[:, 1] + grow], axis=1)
+    r = np.clip(r, 0, [w - 1, h - 1, w - 1, h - 1])
+    blocks = [list(map(int, x)) for x in np.unique(r, axis=0)]
+    merged = True
+    while merged and len(blocks) > 1:
+        merged = False
+        for a in range(len(blocks)):
+            for c in range(a + 1, len(blocks)):
+                p, q = blocks[a], blocks[c]
+                if p[0] > q[2] + 1 or q[0] > p[2] + 1 or p[1] > q[3] + 1 or q[1] > p[3] + 1:
+                    continue
+                u = [min(p[0], q[0]), min(p[1], q[1]), max(p[2], q[2]), max(p[3], q[3])]
+                area = lambda z: (z[2] - z[0] + 1) * (z[3] - z[1] + 1)  # noqa: E731
+                if area(u) <= 2 * (area(p) + area(q)):
+                    blocks[a] = u
+                    del blocks[c]
+                    merged = True
+                    break
+            if merged:
+                break
+    return np.ascontiguousarray(np.array(blocks, dtype=np.int64).reshape(-1, 4))
+
+
 def _as_grid(blocked: np.ndarray) -> np.ndarray:
     b = np.asarray(blocked)
     if b.ndim != 2 or b.shape[0] < 1 or b.shape[1] < 1:
@@ -367,8 +394,9 @@ class KeyPointGraph:
             inside = (probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)
             probe = np.unique(probe[inside], axis=0)
         keys = np.flatnonzero(self._roles.ravel())
-        hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach,
-                               np.ascontiguousarray(probe), float(_REACH_PAD))
+        rects = _probe_blocks(ch, 0 if self._lattice else 1, w, h)
+        hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach, rects,
+                               float(_REACH_PAD))
         # key points that appeared or changed role get a full scan; nodes that merely see a
         # changed cell keep their edges in the other directions and rescan only toward it
         self._scan(touched)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from services.global_planner.errors import NoPath
-from services.global_planner.improved import KeyPointGraph
+from services.global_planner.improved import KeyPointGraph, _probe_blocks
 from services.global_planner.los import path_free
 
 
@@ -97,3 +97,35 @@ def test_update_validates_input() -> None:
     with pytest.raises(ValueError, match="must lie in the 11 x 4 grid"):
         g.update(np.array([[11, 0]]), MAP)
     g.update(np.empty((0, 2), dtype=int), MAP)  # nothing changed
+
+
+@pytest.mark.parametrize("mode", ["cells", "corners"])
+def test_clustered_updates_equal_a_fresh_build(mode: str) -> None:
+    """Clusters of changed cells (a moving obstacle) are probed as merged blocks."""
+    rng = np.random.default_rng(11)
+    b = rng.random((32, 36)) < 0.12
+    g = KeyPointGraph(b, mode)
+    for step in range(10):
+        i0, j0 = int(rng.integers(0, 33)), int(rng.integers(0, 29))
+        blob = [(i0 + di, j0 + dj) for di in range(int(rng.integers(1, 4))) for dj in range(int(rng.integers(1, 4)))]
+        far = [(int(rng.integers(0, 36)), int(rng.integers(0, 32)))]
+        ch = np.unique(np.array(blob + far), axis=0)
+        b = b.copy()
+        b[ch[:, 1], ch[:, 0]] ^= True
+        g.update(ch, b)
+        assert edges(g) == edges(KeyPointGraph(b, mode)), step
+
+
+def test_probe_blocks_cover_every_grown_cell() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        ch = np.stack([rng.integers(0, 20, 6), rng.integers(0, 15, 6)], axis=1)
+        blocks = _probe_blocks(ch, 1, 20, 15)
+        assert blocks.shape[1] == 4 and len(blocks) <= len(ch)
+        assert blocks.min() >= 0 and blocks[:, [0, 2]].max() <= 19 and blocks[:, [1, 3]].max() <= 14
+        for i, j in ch:
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    x, y = min(max(i + di, 0), 19), min(max(j + dj, 0), 14)
+                    inside = (blocks[:, 0] <= x) & (x <= blocks[:, 2]) & (blocks[:, 1] <= y) & (y <= blocks[:, 3])
+                    assert inside.any()
