@@ -870,18 +870,19 @@ def nodes_seeing(b, nxy, keys, reach, rects, pad):
 
 
 @numba.njit(cache=True)
-def _cell_windows(ox, oy, cells, wl, wh, nw):
+def _cell_windows(ox, oy, rects, wl, wh, nw):
     """Per quadrant, the sorted pseudo-angle windows of the directions from o that touch
-    each cell's closed square (padded by 1e-9)."""
+    each block's closed rectangle (``rects`` (K, 4) ``i0, j0, i1, j1`` inclusive; padded by
+    1e-9). A block's window is the union of its cells' windows."""
     for q in range(4):
         nw[q] = 0
         sx = QSX[q]
         sy = QSY[q]
-        for c in range(cells.shape[0]):
-            xa = sx * (cells[c, 0] - ox)
-            xb = sx * (cells[c, 0] + 1.0 - ox)
-            ya = sy * (cells[c, 1] - oy)
-            yb = sy * (cells[c, 1] + 1.0 - oy)
+        for c in range(rects.shape[0]):
+            xa = sx * (rects[c, 0] - ox)
+            xb = sx * (rects[c, 2] + 1.0 - ox)
+            ya = sy * (rects[c, 1] - oy)
+            yb = sy * (rects[c, 3] + 1.0 - oy)
             x0 = min(xa, xb)
             x1 = max(xa, xb)
             y0 = min(ya, yb)
@@ -922,16 +923,17 @@ def _in_windows(dx, dy, wl, wh, nw):
 
 
 @numba.njit(cache=True)
-def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt,
+def rescan_windowed(b, roles, lattice, nodes, rects, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt,
                     reach):
     """Map update for nodes whose key role did not change: keep the edges whose direction
-    misses every changed cell, scan again only the directions that touch one."""
+    misses every block of changed cells (``rects`` as in ``nodes_seeing``), scan again only
+    the directions that touch one."""
     w = b.shape[1]
     rflat = roles.ravel()
     out = np.empty(rflat.shape[0], dtype=np.int64)
     lo = np.empty(IV_CAP, dtype=np.float64)
     hi = np.empty(IV_CAP, dtype=np.float64)
-    nc = cells.shape[0]
+    nc = rects.shape[0]
     wl = np.empty((4, nc + 1), dtype=np.float64)
     wh = np.empty((4, nc + 1), dtype=np.float64)
     nw = np.zeros(4, dtype=np.int64)
@@ -945,7 +947,7 @@ def rescan_windowed(b, roles, lattice, nodes, cells, stamp, sv0, pool_nb, pool_l
         sv += 1
         ox, oy = node_pos(u, w, lattice)
         stamp[u] = sv
-        _cell_windows(ox, oy, cells, wl, wh, nw)
+        _cell_windows(ox, oy, rects, wl, wh, nw)
         m = 0
         for e in range(ptr[u], ptr[u] + cnt[u]):
             v = pool_nb[e]

@@ -386,15 +386,10 @@ class KeyPointGraph:
         # map: test against the union of both with the changed cells themselves free
         either = old & nb
         either[ch[:, 1], ch[:, 0]] = False
-        probe = ch
-        if not self._lattice:  # a cell-centre key point that appeared or changed role lies
-            # in the 3 x 3 block around a changed cell: whoever sees it sees its cell
-            off = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)])
-            probe = (ch[:, None, :] + off[None, :, :]).reshape(-1, 2)
-            inside = (probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)
-            probe = np.unique(probe[inside], axis=0)
-        keys = np.flatnonzero(self._roles.ravel())
+        # probed as blocks: in cells mode a cell-centre key point that appeared or changed
+        # role lies in the 3 x 3 block around a changed cell (whoever sees it sees its cell)
         rects = _probe_blocks(ch, 0 if self._lattice else 1, w, h)
+        keys = np.flatnonzero(self._roles.ravel())
         hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach, rects,
                                float(_REACH_PAD))
         # key points that appeared or changed role get a full scan; nodes that merely see a
@@ -403,7 +398,7 @@ class KeyPointGraph:
         rest = np.setdiff1d(hit, touched)
         if len(rest):
             self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.rescan_windowed(
-                nb, self._roles, self._lattice, rest.astype(np.int64), np.ascontiguousarray(probe),
+                nb, self._roles, self._lattice, rest.astype(np.int64), rects,
                 self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_d, self._pool_n,
                 self._ptr, self._cnt, self._reach,
             )
