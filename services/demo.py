@@ -261,7 +261,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
     from messages.keys import Keys
     from messages.navigation import Goal, MissionSummary, NavStatus
     from services.common.health import HealthMonitor
-    from services.common.pubsub import RELIABLE, declare_publisher, subscribe
+    from services.common.pubsub import RELIABLE, declare_publisher, subscribe, subscribe_latched
     from services.common.rejections import Rejections
     from services.common.slots import LatestSlot
 
@@ -337,7 +337,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
                     summary.put(s)
 
             subscribe(session, keys.status(robot), NavStatus, on_status, rej)
-            subscribe(session, keys.summary(robot), MissionSummary, on_summary, rej)
+            subscribe_latched(session, keys.summary(robot), MissionSummary, on_summary, rej)
             time.sleep(0.1)  # let the subscriptions reach the router before the goal goes out
             goal = Goal(
                 stamp_ns=time.time_ns(),

@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import sys
 import threading
 import time
@@ -269,7 +270,7 @@ def _log_obstacles(rec: Any, grid: Any, obstacles: list) -> None:
         rec.log_obstacle_discs(np.array([[o.x, o.y] for o in discs]), np.array([o.r for o in discs]))
 
 
-def main(args: argparse.Namespace) -> int:
+def _main(args: argparse.Namespace) -> int:
     from sim.params import SimParams
 
     sys.setswitchinterval(_SWITCH_INTERVAL)  # hand the GIL to a waiting Zenoh callback sooner
@@ -338,7 +339,8 @@ def _serve(
         declare_latched_publisher(s, keys.map(), OccupancyGrid).put(map_msg)
         odom_pub = {r: declare_publisher(s, keys.odom(r), Odometry, LATEST) for r in ids}
         scan_pub = {r: declare_publisher(s, keys.scan(r), Scan, LATEST) for r in ids}
-        sum_pub = {r: declare_publisher(s, keys.summary(r), MissionSummary) for r in ids}
+        # latched: a client that (re)connects after the mission ended still gets its summary
+        sum_pub = {r: declare_latched_publisher(s, keys.summary(r), MissionSummary) for r in ids}
         health = HealthMonitor(s, keys)
         known = set(ids)
 
@@ -720,3 +722,24 @@ def metrics_dict(metrics: Any, extra: dict[str, float] | None = None) -> dict[st
         elif isinstance(v, (int, float)) and math.isfinite(float(v)):
             out[k] = float(v)
     return out
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the service; once it has shut down cleanly, leave at once.
+
+    SIGTERM and Ctrl-C raise ``SystemExit(0)`` (services.common.session); by the time it gets
+    here the session is closed (and the recording finalized). The interpreter's own teardown of
+    the native libraries then takes about a second on a loaded machine, which would break
+    "SIGTERM exits within a second": it is skipped. Failed start-ups (``SystemExit("...")``)
+    still end the normal way, with their message.
+    """
+    try:
+        code = _main(args)
+    except SystemExit as exc:
+        if exc.code not in (None, 0):
+            raise
+        code = 0
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(code or 0))

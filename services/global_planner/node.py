@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import queue
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -364,7 +366,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-def main(args: argparse.Namespace) -> int:
+def _main(args: argparse.Namespace) -> int:
     from concurrent.futures import Future
 
     import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
@@ -480,3 +482,24 @@ def _robot_ok(robot: str) -> bool:
     from messages.keys import valid_robot_id
 
     return valid_robot_id(robot)
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the service; once it has shut down cleanly, leave at once.
+
+    SIGTERM and Ctrl-C raise ``SystemExit(0)`` (services.common.session); by the time it gets
+    here the session is closed (and the recording finalized). The interpreter's own teardown of
+    the native libraries then takes about a second on a loaded machine, which would break
+    "SIGTERM exits within a second": it is skipped. Failed start-ups (``SystemExit("...")``)
+    still end the normal way, with their message.
+    """
+    try:
+        code = _main(args)
+    except SystemExit as exc:
+        if exc.code not in (None, 0):
+            raise
+        code = 0
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(code or 0))

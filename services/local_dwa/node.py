@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import sys
 import threading
 import time
@@ -351,7 +352,7 @@ def _load_params(path: str | None) -> Any:
     return loader(path)
 
 
-def main(args: argparse.Namespace) -> int:
+def _main(args: argparse.Namespace) -> int:
     import services.local_dwa  # noqa: F401 - heavy imports before the health token says "ready"
     from messages.keys import valid_robot_id
     from services.common.health import HealthMonitor
@@ -452,3 +453,24 @@ def main(args: argparse.Namespace) -> int:
         svc.wait()
         health.undeclare()
     return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the service; once it has shut down cleanly, leave at once.
+
+    SIGTERM and Ctrl-C raise ``SystemExit(0)`` (services.common.session); by the time it gets
+    here the session is closed (and the recording finalized). The interpreter's own teardown of
+    the native libraries then takes about a second on a loaded machine, which would break
+    "SIGTERM exits within a second": it is skipped. Failed start-ups (``SystemExit("...")``)
+    still end the normal way, with their message.
+    """
+    try:
+        code = _main(args)
+    except SystemExit as exc:
+        if exc.code not in (None, 0):
+            raise
+        code = 0
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(code or 0))

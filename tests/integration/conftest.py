@@ -249,14 +249,16 @@ class Stack:
         """Record status, summary and latest odometry of ``robot``."""
         from messages.motion import Odometry
         from messages.navigation import MissionSummary, NavStatus
-        from services.common.pubsub import subscribe
+        from services.common.pubsub import subscribe, subscribe_latched
 
         if robot in self._watched:
             return
         self._watched.add(robot)
         s, k = self.session, self.keys
         self._subs.append(subscribe(s, k.status(robot), NavStatus, self.statuses.append, self.rej))
-        self._subs.append(subscribe(s, k.summary(robot), MissionSummary, self.summaries.append, self.rej))
+        self._subs.append(
+            subscribe_latched(s, k.summary(robot), MissionSummary, self.summaries.append, self.rej)
+        )
         self._subs.append(
             subscribe(s, k.odom(robot), Odometry, lambda m: self.odoms.__setitem__(m.robot_id, m), self.rej)
         )
