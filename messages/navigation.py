@@ -113,6 +113,8 @@ class NavStatus(msgspec.Struct, frozen=True, kw_only=True):
     detail: Text = ""  # a readable sentence
     plan_seq: Count = 0
     mission_id: Text = ""
+    cycle_ms_median: NonNegative = 0.0  # [ms] DWA control-cycle time so far (0 = not measured)
+    cycle_ms_p95: NonNegative = 0.0  # [ms]
 
 
 class PlanRequest(msgspec.Struct, frozen=True, kw_only=True):
