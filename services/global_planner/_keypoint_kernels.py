@@ -975,3 +975,113 @@ def rescan_windowed(b, roles, lattice, nodes, rects, stamp, sv0, pool_nb, pool_l
             pool_d[pool_n, 1] = round(vy - oy)
             pool_n += 1
     return pool_nb, pool_len, pool_d, pool_n, sv
+
+
+@numba.njit(cache=True)
+def _accepts(role_u, role_v, lattice, dx, dy):
+    """The scan from a node of role ``role_u`` would accept a visible key point of role
+    ``role_v`` at offset (dx, dy): the quadrant test at u (lattice lines along the axes are
+    walked whatever the quadrants) and tangency at v, as in ``scan_visible``."""
+    if lattice and (dx == 0.0 or dy == 0.0):
+        return True
+    qm = taut_quadrants(role_u)
+    ok = False
+    for q in range(4):
+        if (qm >> q) & 1 and QSX[q] * dx >= 0.0 and QSY[q] * dy >= 0.0:
+            ok = True
+    return ok and _taut_at(role_v, dx, dy)
+
+
+@numba.njit(cache=True)
+def _seg_free_in_rects(b, ax, ay, bx, by, rects):
+    """Exact line check of a-b restricted to the closed blocks ``rects`` (padded by 0.01 cell;
+    a slab clip per block): enough when a-b was free and only cells in the blocks changed,
+    since whether a point is blocked depends only on the cells whose closed square holds it."""
+    for c in range(rects.shape[0]):
+        t0 = 0.0
+        t1 = 1.0
+        ok = True
+        for axis in range(2):
+            p0 = ax if axis == 0 else ay
+            d = (bx - ax) if axis == 0 else (by - ay)
+            lo = rects[c, axis] - 0.01
+            hi = rects[c, axis + 2] + 1.0 + 0.01
+            if d == 0.0:
+                if p0 < lo or p0 > hi:
+                    ok = False
+                    break
+            else:
+                u0 = (lo - p0) / d
+                u1 = (hi - p0) / d
+                if u0 > u1:
+                    u0, u1 = u1, u0
+                t0 = max(t0, u0)
+                t1 = min(t1, u1)
+                if t0 > t1:
+                    ok = False
+                    break
+        if ok and not segment_free(b, ax + t0 * (bx - ax), ay + t0 * (by - ay),
+                                   ax + t1 * (bx - ax), ay + t1 * (by - ay)):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def prune_blocked(b, roles, lattice, nodes, rects, fresh, stamp, sv0, pool_nb, pool_len, pool_d, pool_n,
+                  ptr, cnt):
+    """Map update that only blocked cells, for nodes whose key role did not change.
+
+    Blocking removes free space, so such a node keeps no edge it did not have, except to the
+    key points ``fresh`` that appeared or changed role: the pieces of its edges inside the
+    blocks of changed cells are checked again with the exact line check (a segment that
+    became blocked touches a newly blocked cell's closed square: inside it, on its edges or at
+    its corners; elsewhere nothing changed), and each fresh key point is tested as the scan
+    would (visible, quadrant at the node, tangent at the key point). Equal to a rescan, at the
+    cost of one clip per edge instead of the visible area behind the changed cells. The scan reach is left as
+    it was (it can only shrink: still a valid pre-filter).
+    """
+    w = b.shape[1]
+    rflat = roles.ravel()
+    out = np.empty(rflat.shape[0], dtype=np.int64)
+    sv = sv0
+    for u in nodes:
+        role = rflat[u]
+        if role == 0:
+            continue
+        sv += 1
+        ox, oy = node_pos(u, w, lattice)
+        stamp[u] = sv
+        for k in range(fresh.shape[0]):
+            stamp[fresh[k]] = sv  # handled below
+        m = 0
+        for e in range(ptr[u], ptr[u] + cnt[u]):
+            v = pool_nb[e]
+            if rflat[v] == 0 or stamp[v] == sv:
+                continue
+            stamp[v] = sv
+            vx, vy = node_pos(v, w, lattice)
+            if not _seg_free_in_rects(b, ox, oy, vx, vy, rects):
+                continue
+            out[m] = v
+            m += 1
+        for k in range(fresh.shape[0]):
+            v = fresh[k]
+            if v == u or rflat[v] == 0:
+                continue
+            vx, vy = node_pos(v, w, lattice)
+            if _accepts(role, rflat[v], lattice, vx - ox, vy - oy) and segment_free(b, ox, oy, vx, vy):
+                out[m] = v
+                m += 1
+        if pool_n + m > pool_nb.shape[0]:
+            pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
+        ptr[u] = pool_n
+        cnt[u] = m
+        for k in range(m):
+            v = out[k]
+            vx, vy = node_pos(v, w, lattice)
+            pool_nb[pool_n] = v
+            pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
+            pool_d[pool_n, 0] = round(vx - ox)
+            pool_d[pool_n, 1] = round(vy - oy)
+            pool_n += 1
+    return pool_nb, pool_len, pool_d, pool_n, sv

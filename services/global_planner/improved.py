@@ -396,7 +396,15 @@ class KeyPointGraph:
         # changed cell keep their edges in the other directions and rescan only toward it
         self._scan(touched)
         rest = np.setdiff1d(hit, touched)
-        if len(rest):
+        freed = bool(np.any(old[ch[:, 1], ch[:, 0]] & ~nb[ch[:, 1], ch[:, 0]]))
+        if len(rest) and not freed:  # only blocking: re-check the edges toward the changes
+            fresh = touched[self._roles.ravel()[touched] != 0].astype(np.int64)
+            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.prune_blocked(
+                nb, self._roles, self._lattice, rest.astype(np.int64), rects, fresh,
+                self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_d, self._pool_n,
+                self._ptr, self._cnt,
+            )
+        elif len(rest):
             self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.rescan_windowed(
                 nb, self._roles, self._lattice, rest.astype(np.int64), rects,
                 self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_d, self._pool_n,

@@ -129,3 +129,18 @@ def test_probe_blocks_cover_every_grown_cell() -> None:
                     x, y = min(max(i + di, 0), 19), min(max(j + dj, 0), 14)
                     inside = (blocks[:, 0] <= x) & (x <= blocks[:, 2]) & (blocks[:, 1] <= y) & (y <= blocks[:, 3])
                     assert inside.any()
+
+
+@pytest.mark.parametrize("mode", ["cells", "corners", "paper"])
+def test_blocking_only_updates_equal_a_fresh_build(mode: str) -> None:
+    """Updates that only block cells take the edge re-check path instead of a rescan."""
+    rng = np.random.default_rng(5)
+    b = rng.random((28, 33)) < 0.08
+    g = KeyPointGraph(b, mode)
+    for step in range(10):
+        free = np.argwhere(~b)
+        pick = free[rng.choice(len(free), int(rng.integers(1, 5)), replace=False)][:, ::-1]
+        b = b.copy()
+        b[pick[:, 1], pick[:, 0]] = True
+        g.update(pick, b)
+        assert edges(g) == edges(KeyPointGraph(b, mode)), step
