@@ -39,7 +39,7 @@ ALGORITHMS = ("improved", "astar", "theta")
 KEYPOINT_MODES = ("cells", "corners", "paper")
 # heuristic=None picks these: the paper's Manhattan (eq. 3) for the traditional A* it compares
 # against; Euclidean for the any-angle searches, where it is admissible and consistent, so their
-# paths never exceed the octile optimum (Manhattan would: up to 7 % on random512-10-0)
+# paths never exceed the octile optimum (Manhattan does: up to 10 % over it on random512-10-0)
 DEFAULT_HEURISTIC = {"improved": "euclidean", "astar": "manhattan", "theta": "euclidean"}
 
 
