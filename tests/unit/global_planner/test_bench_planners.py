@@ -6,6 +6,7 @@ import pytest
 
 from services import cli as top
 from services.bench import planners as bench
+from services.bench import planners_report
 from services.bench.progress import Progress
 from services.global_planner.maps import Scenario
 
@@ -151,7 +152,7 @@ def test_targets_flag_what_misses():
         }
     }
     report = {"maps": [{"map": "big", "size": [512, 512], "planners": planners, "ratios": ratios}]}
-    row = next(line for line in bench.targets(report).splitlines() if line.startswith("| big |"))
+    row = next(line for line in planners_report.targets(report).splitlines() if line.startswith("| big |"))
     cells = [c.strip() for c in row.split("|")[3:-1]]
     assert cells == [
         "50% **no**",
