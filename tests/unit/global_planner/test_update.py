@@ -107,7 +107,8 @@ def test_clustered_updates_equal_a_fresh_build(mode: str) -> None:
     g = KeyPointGraph(b, mode)
     for step in range(10):
         i0, j0 = int(rng.integers(0, 33)), int(rng.integers(0, 29))
-        blob = [(i0 + di, j0 + dj) for di in range(int(rng.integers(1, 4))) for dj in range(int(rng.integers(1, 4)))]
+        wi, wj = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        blob = [(i0 + di, j0 + dj) for di in range(wi) for dj in range(wj)]
         far = [(int(rng.integers(0, 36)), int(rng.integers(0, 32)))]
         ch = np.unique(np.array(blob + far), axis=0)
         b = b.copy()
@@ -127,8 +128,8 @@ def test_probe_blocks_cover_every_grown_cell() -> None:
             for di in (-1, 0, 1):
                 for dj in (-1, 0, 1):
                     x, y = min(max(i + di, 0), 19), min(max(j + dj, 0), 14)
-                    inside = (blocks[:, 0] <= x) & (x <= blocks[:, 2]) & (blocks[:, 1] <= y) & (y <= blocks[:, 3])
-                    assert inside.any()
+                    in_x = (blocks[:, 0] <= x) & (x <= blocks[:, 2])
+                    assert (in_x & (blocks[:, 1] <= y) & (y <= blocks[:, 3])).any()
 
 
 @pytest.mark.parametrize("mode", ["cells", "corners", "paper"])
