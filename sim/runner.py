@@ -33,31 +33,6 @@ DEFAULT_GOAL = (23.5, 23.5)  # [m] paper25, upper-right
 ROBOT = "agv1"
 
 
-def _plan_from(planner, xy: tuple[float, float], goal: tuple[float, float]):
-    """Plan from ``xy``; if that cell is occupied in the planner's C-space (the robot stands
-    close to a sensed obstacle), plan from the nearest free neighbouring cell instead and
-    prepend the true position, so the DWA still starts from where the robot is."""
-    from services.global_planner import StartOccupied
-
-    try:
-        return planner.plan(xy, goal), None
-    except StartOccupied:
-        g = planner.inflated
-        i, j = g.world_to_cell(*xy)
-        best = None
-        for dj in (-1, 0, 1):
-            for di in (-1, 0, 1):
-                a, b = i + di, j + dj
-                if g.in_bounds(a, b) and not g.blocked[b, a]:
-                    c = g.cell_center(a, b)
-                    d = math.hypot(c[0] - xy[0], c[1] - xy[1])
-                    if best is None or d < best[0]:
-                        best = (d, (float(c[0]), float(c[1])))
-        if best is None:
-            raise
-        return planner.plan(best[1], goal), xy
-
-
 def run_mission(
     grid,
     start: tuple[float, float] = DEFAULT_START,
@@ -65,7 +40,7 @@ def run_mission(
     *,
     obstacles: Sequence[Obstacle] = (),
     planner: str = "improved",
-    heuristic: str = "manhattan",
+    heuristic: str | None = None,
     radius: float | None = None,
     max_time: float = 200.0,
     sim_params: SimParams | None = None,
@@ -140,11 +115,9 @@ def run_mission(
                 if pending:
                     gp.update(blocked=np.unique(np.concatenate(pending), axis=0))
                     pending.clear()
-                res, prefix = _plan_from(gp, (odom.x, odom.y), goal)
+                res = gp.plan_from((odom.x, odom.y), goal)
                 replan_ms += res.planning_time_ms
-                wp = np.asarray(res.waypoints, dtype=float)
-                if prefix is not None:
-                    wp = np.vstack([np.asarray(prefix, dtype=float)[None, :], wp])
+                wp = np.array(res.waypoints, dtype=float)
                 ctrl.set_path(wp)
                 tr.paths.append(wp.copy())
             except NoPath:
@@ -199,7 +172,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
     parser.add_argument(
-        "--heuristic", default="manhattan", help="planner heuristic (default: the paper's eq. 3)"
+        "--heuristic",
+        default=None,
+        choices=("manhattan", "euclidean", "octile"),
+        help="planner heuristic (default: the planner's own: manhattan for astar as the paper's eq. 3, "
+        "euclidean for improved and theta)",
     )
     parser.add_argument(
         "--random-obstacles",

@@ -50,6 +50,8 @@ PAPER_TABLE5 = {
     },
 }
 START, GOAL = (1.5, 1.5), (23.5, 23.5)
+# the paper's H for every hybrid (eq. 3); the library's own default for improved/theta is euclidean
+HEURISTIC = "manhattan"
 READING = """## How the paper is read here
 
 - **Reference [18]** is not named in the paper; Theta* (any-angle A*) stands in for it, as a
@@ -113,7 +115,15 @@ def _warm_up(map_name: str = "paper25") -> None:
 
     for p in PLANNERS:
         try:
-            run_mission(_grid(map_name), START, GOAL, planner=p, max_time=0.3, check_reachable=False)
+            run_mission(
+                _grid(map_name),
+                START,
+                GOAL,
+                planner=p,
+                heuristic=HEURISTIC,
+                max_time=0.3,
+                check_reachable=False,
+            )
         except Exception:  # noqa: BLE001 - a broken planner is reported by its missions, not here
             continue
 
@@ -134,6 +144,7 @@ def _run_task(task: tuple) -> tuple:
             GOAL,
             obstacles=obstacles,
             planner=planner,
+            heuristic=HEURISTIC,
             seed=seed,
             max_time=max_time,
             trace=tr,

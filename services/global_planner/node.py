@@ -60,7 +60,7 @@ class PlannerCore:
     publish_plan: Callable[[Path], None]
     publish_status: Callable[[NavStatus], None]
     algorithm: str = "improved"
-    heuristic: str = "manhattan"
+    heuristic: str | None = None  # None: the planner's per-algorithm default
     keypoints: str = "cells"
     robot_radius: float = 0.3  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
     rejected: Callable[[], dict[str, int]] = dict
@@ -165,7 +165,9 @@ class PlannerCore:
             self.planner.update(blocked=_inside(cells, self.planner.grid))
         try:
             res = self._plan(
-                (float(req.start[0]), float(req.start[1])), (float(req.goal[0]), float(req.goal[1]))
+                (float(req.start[0]), float(req.start[1])),
+                (float(req.goal[0]), float(req.goal[1])),
+                robot_at_start=req.replan,
             )
         except PlanningError as exc:
             if req.replan:
@@ -229,26 +231,16 @@ class PlannerCore:
             m.path.planning_time_ms,
         )
 
-    def _plan(self, start: tuple[float, float], goal: tuple[float, float]) -> Any:
-        """Plan; a start inside the C-space margin of a sensed obstacle (a robot that stopped
-        close to it) plans from the nearest free neighbouring cell, with the true start first.
+    def _plan(
+        self, start: tuple[float, float], goal: tuple[float, float], robot_at_start: bool = True
+    ) -> Any:
+        """Plan. For a robot standing at ``start`` (goals, replans) a start inside the
+        robot-radius margin of a sensed obstacle plans from the nearest free cell with the true
+        start first (``GlobalPlanner.plan_from``); a client's plain query is planned strictly.
         """
-        from sim.runner import _plan_from  # the same rule as the in-process runner
-
-        res, prefix = _plan_from(self.planner, start, goal)
-        if prefix is None:
-            return res
-        wp = np.vstack([np.asarray(prefix, dtype=float)[None, :], np.asarray(res.waypoints, dtype=float)])
-        from services.global_planner.planner import count_turning_points
-
-        return _Result(
-            wp,
-            float(res.length) + float(np.hypot(*(wp[1] - wp[0]))),
-            count_turning_points(wp),
-            int(res.expanded),
-            float(res.planning_time_ms),
-            str(res.algorithm),
-        )
+        if robot_at_start:
+            return self.planner.plan_from(start, goal)
+        return self.planner.plan(start, goal)
 
     def _path(self, robot: str, res: Any, mission_id: str) -> Path:
         self.seq[robot] = self.seq.get(robot, 0) + 1
@@ -303,18 +295,6 @@ class PlannerCore:
         )
 
 
-@dataclass(frozen=True)
-class _Result:
-    """A PlanResult with the robot's true start prepended (see ``PlannerCore._plan``)."""
-
-    waypoints: np.ndarray
-    length: float
-    turning_points: int
-    expanded: int
-    planning_time_ms: float
-    algorithm: str
-
-
 def _inside(cells: np.ndarray, grid: Any) -> np.ndarray:
     """Cells of ``cells`` that lie on the grid (receivers ignore the others, see MapUpdate)."""
     ok = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
@@ -347,9 +327,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--heuristic",
-        default="manhattan",
+        default=None,
         choices=("manhattan", "euclidean", "octile"),
-        help="A* heuristic (default: manhattan, the paper's eq. 3)",
+        help="search heuristic (default: the planner's own: manhattan for astar as the paper's eq. 3, "
+        "euclidean for improved and theta, which keeps their paths within the octile optimum)",
     )
     parser.add_argument(
         "--keypoints",

@@ -254,6 +254,44 @@ class GlobalPlanner:
             algorithm=self.algorithm,
         )
 
+    def plan_from(self, start_xy: Any, goal_xy: Any) -> PlanResult:
+        """Plan for a robot standing at ``start_xy``: like ``plan``, except that a start inside
+        the robot-radius margin of an obstacle (a robot that stopped close to a sensed obstacle)
+        plans from the nearest free neighbouring cell and puts the true start first, so the
+        controller starts from where the robot is. A start inside an obstacle itself still
+        raises ``StartOccupied``.
+        """
+        try:
+            return self.plan(start_xy, goal_xy)
+        except StartOccupied:
+            sm, s = self._to_cell_units("start", start_xy)
+            i, j = int(s[0]), int(s[1])
+            if self._raw[j, i]:
+                raise
+            best: tuple[float, tuple[float, float]] | None = None
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    a, b = i + di, j + dj
+                    if 0 <= a < self._grid.width and 0 <= b < self._grid.height and not self._infl[b, a]:
+                        cx, cy = self._grid.cell_center(a, b)
+                        d = math.hypot(float(cx) - sm[0], float(cy) - sm[1])
+                        if best is None or d < best[0]:
+                            best = (d, (float(cx), float(cy)))
+            if best is None:
+                raise
+            res = self.plan(best[1], goal_xy)
+        wp = np.vstack([np.asarray(sm, dtype=float)[None, :], res.waypoints])
+        wp = compress_path(wp)
+        wp.flags.writeable = False
+        return PlanResult(
+            waypoints=wp,
+            length=path_length(wp),
+            turning_points=count_turning_points(wp),
+            expanded=res.expanded,
+            planning_time_ms=res.planning_time_ms,
+            algorithm=res.algorithm,
+        )
+
     def _why_blocked(self, ij: tuple[int, int]) -> str:
         if self._raw[ij[1], ij[0]]:
             return f"is in an obstacle (cell {ij})"

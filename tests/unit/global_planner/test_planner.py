@@ -246,3 +246,23 @@ def test_any_angle_planners_agree_with_astar_on_random_grids(algorithm, keypoint
             res = p.plan(start, goal)
             assert res.length <= best.length + 1e-9
             assert path_free(g.blocked, (res.waypoints - (1.0, -2.0)) / 0.5)
+
+
+@pytest.mark.parametrize("algorithm", ["astar", "improved", "theta"])
+def test_plan_from_escapes_the_radius_margin_but_not_an_obstacle(algorithm):
+    b = np.zeros((7, 9), bool)
+    b[3, 4] = True
+    g = Grid(b)
+    p = GlobalPlanner(g, algorithm=algorithm, robot_radius=0.6)
+    start = (3.7, 3.5)  # free cell (3, 3), but 0.3 m from the obstacle cell (4, 3): inside the margin
+    with pytest.raises(StartOccupied):
+        p.plan(start, (8.5, 6.5))
+    res = p.plan_from(start, (8.5, 6.5))
+    np.testing.assert_allclose(res.waypoints[0], start)
+    np.testing.assert_allclose(res.waypoints[-1], (8.5, 6.5))
+    i, j = g.world_to_cell(*res.waypoints[1])
+    assert not p.inflated.blocked[j, i]  # the first leg leads out of the margin
+    assert math.isclose(res.length, float(np.sum(np.hypot(*np.diff(res.waypoints, axis=0).T))))
+    assert res.turning_points == count_turning_points(res.waypoints)
+    with pytest.raises(StartOccupied, match="in an obstacle"):
+        p.plan_from((4.5, 3.5), (8.5, 6.5))
