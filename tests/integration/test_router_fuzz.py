@@ -78,9 +78,8 @@ def test_fuzz_the_running_services(launcher):
     queries = report["plan_queries"]
     assert queries.get("error:bad_request", 0) > 0
     assert not BAD_OUTCOMES & set(queries), queries
-    # a start inside a wall is currently planned from the nearest free cell by the planner node (reported
-    # to its owner); every other invalid query must come back with an error code
-    assert not [q for q in report["bad_plan_queries"] if q["kind"] != "start_occupied"], report
+    # every invalid query, a start inside a wall included, comes back with an error code
+    assert not report["bad_plan_queries"], report
 
 
 def test_a_mission_reaches_its_goal_while_being_fuzzed(launcher):
