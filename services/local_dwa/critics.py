@@ -145,7 +145,7 @@ def velocity_term(c: Context, p: DWAParams) -> np.ndarray:
 def progress_term(c: Context, p: DWAParams) -> np.ndarray:
     """Ours: how much of the path the rollout eats [m], ``rem(now) - rem(end) + v_max horizon`` (>= 0).
 
-    Breaks the stall of DWA_NOTES, where the clearance of shorter (slower) rollouts outvotes
+    Breaks the classic DWA stall, where the clearance of shorter (slower) rollouts outvotes
     the heading term near obstacles; measured along the path, so it also rewards rounding
     a corner rather than cutting toward it.
     """

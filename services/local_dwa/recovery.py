@@ -1,4 +1,4 @@
-"""No-progress detection and recovery (beyond the paper: plain DWA gets trapped, DWA_NOTES).
+"""No-progress detection and recovery (beyond the paper: plain DWA gets trapped in front of obstacles).
 
 * ``ProgressMonitor``: the remaining path length must shrink by ``progress_distance`` within
   ``progress_time`` (Nav2's progress checker, measured along the path rather than as raw

@@ -3,7 +3,7 @@
 Grid planners on 1 m cells return key-point paths whose segments may graze obstacle corners
 (an inflation radius below half a cell inflates nothing, and any-angle segments pass corner
 points exactly). Heading straight at a sub-target behind such a corner, the DWA creeps:
-every fast rollout collides and every slow one scores well (the stall of DWA_NOTES). So,
+every fast rollout collides and every slow one scores well (the classic DWA stall). So,
 where the path comes closer than ``need`` to an obstacle, its points are pushed out along
 the clearance gradient and the result is reduced to key points again by line of sight.
 A path that already keeps ``need`` everywhere is returned unchanged: the planner's turning

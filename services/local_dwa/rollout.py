@@ -80,7 +80,8 @@ class StaticField:
     neighbours, and the minimum of those: exact wherever a neighbour's nearest cell is the
     point's nearest one, and within a small fraction of a cell otherwise (the tests bound the
     error against brute force). Everything is computed in cell units and converted to metres
-    once, at the end (the 10x units trap of DWA_NOTES).
+    once, at the end (a distance field in metres multiplied by the resolution again
+    under-reads clearance 10x at 0.1 m cells: a known trap of public DWA code).
     """
 
     def __init__(self, grid: Grid) -> None:

@@ -3,7 +3,7 @@
 The paper switches to the next sub-target once the AGV is within the distance threshold.
 With Table 2's limits the minimum turning radius at v_max is 1.0 / 0.349 = 2.86 m, so an AGV
 that keeps its speed cannot enter a 0.5 m circle around a sharp corner and orbits it
-(DWA_NOTES). Two additions, both documented in docs/dwa.md:
+(measured on a public Python DWA). Two additions, both documented in docs/dwa.md:
 
 * **passed rule**: the sub-target also counts as reached once the AGV has crossed the line
   through it perpendicular to the incoming segment (it is 'behind' along the path);
