@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from types import FrameType, TracebackType
 from typing import Any
 
@@ -34,7 +35,14 @@ from .rejections import Rejections
 
 log = logging.getLogger("agv_nav.session")
 
-__all__ = ["Service", "open_session", "install_signal_handlers", "setup_logging", "SessionTimeout"]
+__all__ = [
+    "Service",
+    "open_session",
+    "install_signal_handlers",
+    "setup_logging",
+    "SessionTimeout",
+    "run_service",
+]
 
 
 class SessionTimeout(SystemExit):
@@ -213,3 +221,24 @@ class Service:
             finally:
                 self.session.close()
                 self.session = None
+
+
+def run_service(body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """Run a service's ``body(args)``; once it has shut down cleanly, leave at once.
+
+    SIGTERM and Ctrl-C raise ``SystemExit(0)`` (see ``install_signal_handlers``); by the time it
+    gets here the session is closed (and a recording finalized). The interpreter's own teardown of
+    the native libraries then takes about a second on a loaded machine, which would break
+    "SIGTERM exits within a second": it is skipped. Failed start-ups (``SystemExit("...")``)
+    still end the normal way, with their message.
+    """
+    try:
+        code = body(args)
+    except SystemExit as exc:
+        if exc.code not in (None, 0):
+            raise
+        code = 0
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(code or 0))

@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import queue
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -466,21 +464,7 @@ def _robot_ok(robot: str) -> bool:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the service; once it has shut down cleanly, leave at once.
+    """Run the service (``services.common.session.run_service``: a clean, prompt exit)."""
+    from services.common.session import run_service
 
-    SIGTERM and Ctrl-C raise ``SystemExit(0)`` (services.common.session); by the time it gets
-    here the session is closed (and the recording finalized). The interpreter's own teardown of
-    the native libraries then takes about a second on a loaded machine, which would break
-    "SIGTERM exits within a second": it is skipped. Failed start-ups (``SystemExit("...")``)
-    still end the normal way, with their message.
-    """
-    try:
-        code = _main(args)
-    except SystemExit as exc:
-        if exc.code not in (None, 0):
-            raise
-        code = 0
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(int(code or 0))
+    return run_service(_main, args)
