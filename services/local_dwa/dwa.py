@@ -144,7 +144,9 @@ class DWAController:
             self._pending = True  # deferred, not dropped, while the replan period runs
         if self._pending and self.t - self._last_replan >= self.p.replan_period - 1e-9:
             replan, reason = True, "sensed obstacle on the path"
-        if self.monitor.update(self.t, sub.remaining(s.x, s.y)):
+        if self.t < self._recover_until:
+            self.monitor.reset(self.t)  # the manoeuvre is judged by its own end, not by progress
+        elif self.monitor.update(self.t, sub.remaining(s.x, s.y)):
             replan, reason = True, "no progress"
             self._start_recovery()
 
@@ -216,7 +218,8 @@ class DWAController:
                 return self._out(v, w, 0.0, "recovering", reason or "recovery: escape blocked",
                                  replan, cells, ev, -1)
             # slow, straight: the admissible forward command nearest to (creep speed, no turn)
-            cost = np.abs(ev.v[fwd] - self.p.escape_speed) + 0.5 * np.abs(ev.w[fwd] + err / self.p.dt * 0.1)
+            # steer back onto the bearing at 1 rad/s per rad of error
+            cost = np.abs(ev.v[fwd] - self.p.escape_speed) + 0.5 * np.abs(ev.w[fwd] - err)
             b = int(fwd[int(np.argmin(cost))])
             self.state = "recovering"
             return self._out(float(ev.v[b]), float(ev.w[b]), 0.0, "recovering",

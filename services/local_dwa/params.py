@@ -80,7 +80,7 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
 
     # -- no-progress detection and recovery (ours) ----------------------------------------------
     progress_distance: Pos = 0.5  # [m] the remaining path must shrink by this ...
-    progress_time: Pos = 8.0  # [s] ... within this time, or the robot is stuck (Nav2: 10 s)
+    progress_time: Pos = 12.0  # [s] ... within this time, or the robot is stuck (> 9.4 s of a U-turn)
     blocked_cycles: Annotated[int, msgspec.Meta(ge=1)] = 5  # stopped with no admissible command this long
     recovery_heading: Pos = math.radians(15.0)  # [rad] rotate in place until facing the escape within this
     escape_distance: Pos = 0.6  # [m] straight escape driven by the recovery manoeuvre
