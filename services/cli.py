@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 
 # command -> (module, one-line help)
@@ -32,6 +33,17 @@ BENCHES: dict[str, tuple[str, str]] = {
     "dwa": ("services.bench.dwa", "DWA control-cycle time against a plain-loop baseline"),
     "e2e": ("services.bench.e2e", "multi-process lockstep speed and real-time latency"),
 }
+
+
+def xy_arg(text: str) -> tuple[float, float]:
+    """argparse type for a point ``X,Y`` in metres (finite numbers)."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y in metres (e.g. 1.5,1.5), got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"expected finite X,Y, got {text!r}")
+    return x, y
 
 
 def _load(module: str):

@@ -25,20 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from services.cli import xy_arg
+
 __all__ = ["Stack", "add_arguments", "main", "format_summary"]
 
 SERVICES = ("planner", "dwa", "sim")
 READY_TIMEOUT = 60.0  # [s] from launch to the liveliness tokens (a loaded machine is slow to import)
-
-
-def _xy(text: str) -> tuple[float, float]:
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"expected finite X,Y, got {text!r}")
-    return x, y
 
 
 @dataclass
@@ -179,11 +171,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random obstacles (default 0)")
     parser.add_argument(
-        "--start", type=_xy, default=(1.5, 1.5), metavar="X,Y", help="start [m] (default 1.5,1.5)"
+        "--start", type=xy_arg, default=(1.5, 1.5), metavar="X,Y", help="start [m] (default 1.5,1.5)"
     )
     parser.add_argument(
         "--goal",
-        type=_xy,
+        type=xy_arg,
         default=(23.5, 23.5),
         metavar="X,Y",
         help="goal [m] (default 23.5,23.5, the far corner of paper25)",

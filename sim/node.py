@@ -37,6 +37,7 @@ import numpy as np
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
+from services.cli import xy_arg
 
 log = logging.getLogger("agv_nav.sim")
 
@@ -69,16 +70,6 @@ def parse_robot(text: str) -> RobotSpec:
     if not valid_robot_id(rid) or len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
         raise argparse.ArgumentTypeError(f"expected ID:X,Y[,THETA] (metres, radians), got {text!r}")
     return RobotSpec(rid, vals[0], vals[1], vals[2] if len(vals) == 3 else None)
-
-
-def _xy(text: str) -> tuple[float, float]:
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"expected finite X,Y, got {text!r}")
-    return x, y
 
 
 @dataclass
@@ -153,7 +144,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--goal",
-        type=_xy,
+        type=xy_arg,
         default=None,
         metavar="X,Y",
         help="route end used to place random obstacles and to orient robots "

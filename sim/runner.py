@@ -20,6 +20,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
+from services.cli import xy_arg
 from sim.metrics import Metrics, Trace, compute_metrics
 from sim.obstacles import Obstacle, Scenario, goal_reachable, load_scenario, random_obstacles, save_scenario
 from sim.params import SimParams
@@ -152,21 +153,11 @@ def run_mission(
 
 
 # -- command line ------------------------------------------------------------------------------
-def _xy(text: str) -> tuple[float, float]:
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"expected finite X,Y, got {text!r}")
-    return x, y
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--map", default="paper25", help="bundled map name or a map file (default paper25)")
     parser.add_argument("--resolution", type=float, default=None, help="[m/cell] for image maps")
-    parser.add_argument("--start", type=_xy, default=None, help=f"X,Y [m] (default {DEFAULT_START})")
-    parser.add_argument("--goal", type=_xy, default=None, help=f"X,Y [m] (default {DEFAULT_GOAL})")
+    parser.add_argument("--start", type=xy_arg, default=None, help=f"X,Y [m] (default {DEFAULT_START})")
+    parser.add_argument("--goal", type=xy_arg, default=None, help=f"X,Y [m] (default {DEFAULT_GOAL})")
     parser.add_argument(
         "--theta", type=float, default=None, help="initial heading [rad] (default: along the path)"
     )

@@ -11,19 +11,11 @@ import json
 import sys
 from typing import Any
 
+from services.cli import xy_arg
+
 ALGORITHMS = ("improved", "astar", "theta")
 HEURISTICS = ("manhattan", "euclidean", "octile")
 KEYPOINTS = ("cells", "corners", "paper")
-
-
-def _point(text: str) -> tuple[float, float]:
-    parts = text.split(",")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        return float(parts[0]), float(parts[1])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres (e.g. 1.5,1.5), got {text!r}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,8 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="a .map, ROS .yaml, .png/.pgm (with --resolution) or a bundled name (paper25, warehouse)",
     )
-    parser.add_argument("--start", type=_point, metavar="X,Y", help="start in metres")
-    parser.add_argument("--goal", type=_point, metavar="X,Y", help="goal in metres")
+    parser.add_argument("--start", type=xy_arg, metavar="X,Y", help="start in metres")
+    parser.add_argument("--goal", type=xy_arg, metavar="X,Y", help="goal in metres")
     parser.add_argument(
         "--scen",
         metavar="FILE",
