@@ -41,7 +41,7 @@ def run_mission(
     *,
     obstacles: Sequence[Obstacle] = (),
     planner: str = "improved",
-    heuristic: str | None = None,
+    heuristic: str | None = "manhattan",
     radius: float | None = None,
     max_time: float = 200.0,
     sim_params: SimParams | None = None,
@@ -164,10 +164,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
     parser.add_argument(
         "--heuristic",
-        default=None,
+        default="manhattan",
         choices=("manhattan", "euclidean", "octile"),
-        help="planner heuristic (default: the planner's own: manhattan for astar as the paper's eq. 3, "
-        "euclidean for improved and theta)",
+        help="planner heuristic (default: manhattan, the paper's eq. 3, for every planner of the hybrid; "
+        "euclidean gives the improved A* its shortest paths, but sharper turns for the DWA)",
     )
     parser.add_argument(
         "--random-obstacles",

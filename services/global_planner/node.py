@@ -58,7 +58,7 @@ class PlannerCore:
     publish_plan: Callable[[Path], None]
     publish_status: Callable[[NavStatus], None]
     algorithm: str = "improved"
-    heuristic: str | None = None  # None: the planner's per-algorithm default
+    heuristic: str | None = "manhattan"  # the paper's eq. 3, as agv-nav run; None: per algorithm
     keypoints: str = "cells"
     robot_radius: float = 0.3  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
     rejected: Callable[[], dict[str, int]] = dict
@@ -325,10 +325,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--heuristic",
-        default=None,
+        default="manhattan",
         choices=("manhattan", "euclidean", "octile"),
-        help="search heuristic (default: the planner's own: manhattan for astar as the paper's eq. 3, "
-        "euclidean for improved and theta, which keeps their paths within the octile optimum)",
+        help="search heuristic (default: manhattan, the paper's eq. 3, as agv-nav run; euclidean keeps the "
+        "improved A* and Theta* paths within the octile optimum, at the price of sharper turns)",
     )
     parser.add_argument(
         "--keypoints",
