@@ -20,8 +20,7 @@ DATA = Path(__file__).resolve().parents[2] / "data"
 )
 def test_recorded_scenario_reaches_the_goal(name, planner):
     sc = load_scenario(DATA / name)
-    m = run_mission(
-        load_map(sc.map), tuple(sc.start), tuple(sc.goal), obstacles=sc.obstacles, planner=planner, seed=sc.seed
-    )
+    grid = load_map(sc.map)
+    m = run_mission(grid, sc.start, sc.goal, obstacles=sc.obstacles, planner=planner, seed=sc.seed)
     assert m.reached, (m.status, m.reason)
     assert m.collisions == 0 and m.min_clearance >= 0.0
