@@ -56,6 +56,26 @@ class Proc:
     def output(self) -> str:
         return self.log.read_text(errors="replace") if self.log.exists() else ""
 
+    def locator(self, timeout: float = 20.0) -> str:
+        """A router's real endpoint, from the JSON line it prints on stdout when ready (zenoh's
+        own logs may share stdout); the process must have been started with ``stdout_pipe``."""
+        assert self.popen.stdout is not None
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            line = self.popen.stdout.readline()
+            if not line:
+                if not self.alive():
+                    raise RuntimeError(f"router exited early:\n{self.output()}")
+                continue
+            try:
+                info = json.loads(line)
+            except ValueError:
+                continue
+            locs = info.get("locators") if isinstance(info, dict) else None
+            if locs:
+                return str(locs[0])
+        raise RuntimeError("router printed no locator line")
+
     def alive(self) -> bool:
         return self.popen.poll() is None
 
@@ -167,22 +187,7 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):  # noqa
 def start_router(lau: Launcher, listen: str = "tcp/127.0.0.1:0", name: str = "router") -> tuple[Proc, str]:
     """Start ``agv-nav router`` and return it with its real endpoint (read from its JSON line)."""
     p = lau.start(name, "router", "--listen", listen, stdout_pipe=True)
-    assert p.popen.stdout is not None
-    deadline = time.monotonic() + 20.0
-    while time.monotonic() < deadline:
-        line = p.popen.stdout.readline()
-        if not line:
-            if not p.alive():
-                raise RuntimeError(f"router exited early:\n{p.output()}")
-            continue
-        try:
-            info = json.loads(line)
-        except ValueError:
-            continue
-        locs = info.get("locators") if isinstance(info, dict) else None
-        if locs:
-            return p, str(locs[0])
-    raise RuntimeError("router printed no locator line")
+    return p, p.locator()
 
 
 @pytest.fixture

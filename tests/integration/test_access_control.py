@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
-import json
 import math
 import time
 from pathlib import Path
@@ -102,26 +101,12 @@ def make_certs(d: Path) -> dict[str, Path]:
             "client_cert": paths["dwa.pem"], "client_key": paths["dwa.key"]}  # fmt: skip
 
 
-def read_locator(proc) -> str:
-    """The router's JSON line (zenoh's own logs may share its stdout)."""
-    deadline = time.monotonic() + 20.0
-    while time.monotonic() < deadline:
-        line = proc.popen.stdout.readline()
-        if not line and not proc.alive():
-            raise RuntimeError(f"router exited early:\n{proc.output()}")
-        try:
-            return json.loads(line)["locators"][0]
-        except (ValueError, KeyError, IndexError, TypeError):
-            continue
-    raise RuntimeError("router printed no locator line")
-
-
 @pytest.fixture
 def secure_router(launcher, tmp_path):
     certs = make_certs(tmp_path)
     args = ["--config", str(ACL_CONFIG), "--listen", "tls/127.0.0.1:0", "--tls-cert", str(certs["cert"]),
             "--tls-key", str(certs["key"])]  # fmt: skip
-    endpoint = read_locator(launcher.start("router", "router", *args, stdout_pipe=True))
+    endpoint = launcher.start("router", "router", *args, stdout_pipe=True).locator()
     assert endpoint.startswith("tls/127.0.0.1:")
     return endpoint, certs["ca"]
 
@@ -280,7 +265,7 @@ def test_mutual_tls_admits_only_clients_with_a_certificate(launcher, tmp_path):
     certs = make_certs(tmp_path)
     args = ["--listen", "tls/127.0.0.1:0", "--tls-cert", str(certs["cert"]), "--tls-key", str(certs["key"]),
             "--tls-root-ca", str(certs["ca"]), "--mtls"]  # fmt: skip
-    endpoint = read_locator(launcher.start("router", "router", *args, stdout_pipe=True))
+    endpoint = launcher.start("router", "router", *args, stdout_pipe=True).locator()
     ok = ZenohSettings(connect=(endpoint,), tls_root_ca=str(certs["ca"]), tls_cert=str(certs["client_cert"]),
                        tls_key=str(certs["client_key"]), connect_timeout=10.0)  # fmt: skip
     with Service("dwa", settings=ok, signals=False) as s:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import signal
 import socket
 import time
@@ -27,22 +26,6 @@ from services.common.slots import LatestSlot
 pytestmark = pytest.mark.integration
 
 
-def read_locator(proc) -> str:
-    """First JSON line of the router's stdout (zenoh logs may share stdout)."""
-    deadline = time.monotonic() + 20.0
-    while time.monotonic() < deadline:
-        line = proc.popen.stdout.readline()
-        if not line:
-            if not proc.alive():
-                raise RuntimeError(f"router exited early:\n{proc.output()}")
-            continue
-        try:
-            return json.loads(line)["locators"][0]
-        except (ValueError, KeyError, IndexError, TypeError):
-            continue
-    raise RuntimeError("router printed no locator line")
-
-
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -55,7 +38,7 @@ def service(name: str, endpoint: str, **kw) -> Service:
 
 def test_router_prints_its_real_locator_and_carries_pub_sub(launcher):
     proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
-    endpoint = read_locator(proc)
+    endpoint = proc.locator()
     assert endpoint.startswith("tcp/127.0.0.1:") and not endpoint.endswith(":0")
     with service("sim", endpoint) as a, service("dwa", endpoint) as b:
         _, slot = subscribe_latest(b.session, b.keys.odom("agv1"), Odometry, b.rejections, keys=b.keys)
@@ -76,7 +59,7 @@ def test_router_prints_its_real_locator_and_carries_pub_sub(launcher):
 
 def test_sigterm_stops_the_router_cleanly(launcher):
     proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
-    read_locator(proc)
+    proc.locator()
     proc.signal(signal.SIGTERM)
     assert proc.wait(timeout=1.0) == 0
 
@@ -85,7 +68,7 @@ def test_a_late_subscriber_gets_the_latched_map_and_health_is_tracked(launcher):
     from messages import OccupancyGrid
 
     proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
-    endpoint = read_locator(proc)
+    endpoint = proc.locator()
     grid = OccupancyGrid(
         stamp_ns=1, resolution=1.0, origin_x=0, origin_y=0, width=2, height=1, data=b"\x00\x64"
     )
@@ -110,7 +93,7 @@ def test_a_node_waits_for_the_router_and_survives_its_restart(launcher):
         time.sleep(0.05)
     assert goal.alive()  # and retrying to connect
     router = launcher.start("router", "router", "--listen", endpoint, stdout_pipe=True)
-    read_locator(router)
+    router.locator()
     with service("dwa", endpoint) as d:
         goals: LatestSlot[Goal] = LatestSlot()
         subscribe(d.session, d.keys.goal("agv1"), Goal, goals.put, d.rejections, keys=d.keys)
@@ -120,7 +103,7 @@ def test_a_node_waits_for_the_router_and_survives_its_restart(launcher):
         mission = g.mission_id
         router.stop()
         router2 = launcher.start("router2", "router", "--listen", endpoint, stdout_pipe=True)
-        read_locator(router2)
+        router2.locator()
         deadline = time.monotonic() + 20.0
         while goal.alive() and time.monotonic() < deadline:
             # after the restart both sessions reconnect by themselves; "reached" ends the command
@@ -145,7 +128,7 @@ def test_every_service_answers_its_stats_with_rejection_counters(launcher):
     from messages import ServiceStats, decode_sample
 
     proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
-    endpoint = read_locator(proc)
+    endpoint = proc.locator()
     with service("planner", endpoint) as p, service("watcher", endpoint) as w:
         p.rejections.reject("malformed", "test")
         stats = {}

@@ -19,22 +19,9 @@ ACCEPTED_KINDS = {"malformed", "truncated", "wrong_type", "missing_field", "not_
 BAD_OUTCOMES = {"timeout", "no_queryable", "error_reply_without_code", "undecodable_reply"}
 
 
-def read_locator(proc) -> str:
-    deadline = time.monotonic() + 20.0
-    while time.monotonic() < deadline:
-        line = proc.popen.stdout.readline()
-        if not line and not proc.alive():
-            raise RuntimeError(f"router exited early:\n{proc.output()}")
-        try:
-            return json.loads(line)["locators"][0]
-        except (ValueError, KeyError, IndexError, TypeError):
-            continue
-    raise RuntimeError("router printed no locator line")
-
-
 def start_services(launcher) -> tuple[str, list[str]]:
     router = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
-    endpoint = read_locator(router)
+    endpoint = router.locator()
     for name in ("planner", "dwa", "sim"):
         launcher.start(name, name, "--connect", endpoint)
     with Service("watch", settings=ZenohSettings(connect=(endpoint,)), signals=False, health=False) as w:

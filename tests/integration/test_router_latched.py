@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import socket
 import time
 
@@ -14,19 +13,6 @@ from services.common.config import ZenohSettings
 from services.common.slots import LatestSlot
 
 pytestmark = pytest.mark.integration
-
-
-def read_locator(proc) -> str:
-    deadline = time.monotonic() + 20.0
-    while time.monotonic() < deadline:
-        line = proc.popen.stdout.readline()
-        if not line and not proc.alive():
-            raise RuntimeError(f"router exited early:\n{proc.output()}")
-        try:
-            return json.loads(line)["locators"][0]
-        except (ValueError, KeyError, IndexError, TypeError):
-            continue
-    raise RuntimeError("router printed no locator line")
 
 
 def free_endpoint() -> str:
@@ -43,7 +29,7 @@ def plan(seq: int) -> Path:
 
 def test_latched_plan_survives_start_order_and_a_router_restart(launcher):
     endpoint = free_endpoint()
-    read_locator(launcher.start("router", "router", "--listen", endpoint, stdout_pipe=True))
+    launcher.start("router", "router", "--listen", endpoint, stdout_pipe=True).locator()
     st = ZenohSettings(connect=(endpoint,))
     with Service("dwa", settings=st, signals=False) as dwa:
         got: LatestSlot[Path] = LatestSlot()
@@ -53,7 +39,7 @@ def test_latched_plan_survives_start_order_and_a_router_restart(launcher):
             pub.put(plan(1))
             assert got.wait_for(lambda p: p.seq == 1, timeout=10.0) is not None
             launcher.procs[0].stop()  # the router goes away ...
-            read_locator(launcher.start("router2", "router", "--listen", endpoint, stdout_pipe=True))
+            launcher.start("router2", "router", "--listen", endpoint, stdout_pipe=True).locator()
             deadline = time.monotonic() + 20.0
             while got.get().seq != 2 and time.monotonic() < deadline:  # ... and comes back: both reconnect
                 pub.put(plan(2))
