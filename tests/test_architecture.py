@@ -45,7 +45,9 @@ def test_messages_stay_below_the_services():
     allowed = {"services.global_planner.grid"}
     upper = ("rerun", "services", "sim")
     bad = {
-        str(p.relative_to(ROOT)): sorted(m for m in _imports(p) if m.split(".")[0] in upper and m not in allowed)
+        str(p.relative_to(ROOT)): sorted(
+            m for m in _imports(p) if m.split(".")[0] in upper and m not in allowed
+        )
         for p in sorted(ROOT.joinpath("messages").rglob("*.py"))
     }
     assert not {k: v for k, v in bad.items() if v}, bad
