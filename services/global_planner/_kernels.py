@@ -168,6 +168,18 @@ def heap_push(hk: np.ndarray, hv: np.ndarray, size: int, key: float, val: int) -
     return size + 1
 
 
+@numba.njit(cache=True)
+def heap_reserve(hk: np.ndarray, hv: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The heap arrays with room for one more entry: the same ones, or copies of double size."""
+    if size < hk.shape[0]:
+        return hk, hv
+    hk2 = np.empty(2 * hk.shape[0], dtype=hk.dtype)
+    hv2 = np.empty(2 * hv.shape[0], dtype=hv.dtype)
+    hk2[:size] = hk[:size]
+    hv2[:size] = hv[:size]
+    return hk2, hv2
+
+
 @numba.njit(cache=True, inline="always")
 def heap_pop(hk: np.ndarray, hv: np.ndarray, size: int) -> int:
     """Remove the root (read ``hk[0], hv[0]`` first); returns the new size."""

@@ -21,7 +21,32 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import EPS, cell_blocked, heap_pop, heap_push, heuristic, point_blocked, segment_free
+from ._kernels import (
+    EPS,
+    cell_blocked,
+    heap_pop,
+    heap_push,
+    heap_reserve,
+    heuristic,
+    point_blocked,
+    segment_free,
+)
+
+
+@numba.njit(cache=True, inline="always")
+def _first_crossing(o: float, s: int) -> tuple[int, float]:
+    """The first lattice line at or beyond ``o`` in direction ``s`` (> 0: up) and its distance
+    (0 when ``o`` lies within EPS of it)."""
+    if s > 0:
+        c = math.ceil(o)
+        e = c - o
+    else:
+        c = math.floor(o)
+        e = o - c
+    if e < EPS:
+        e = 0.0
+    return c, e
+
 
 IV_CAP = 4096  # shadow intervals per quadrant; beyond it a shadow is dropped (pruning only)
 QSX = np.array([1, -1, -1, 1], dtype=np.int64)
@@ -279,22 +304,8 @@ def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi,
             continue
         sx = QSX[q]
         sy = QSY[q]
-        if sx > 0:
-            ci = math.ceil(ox)
-            ex = ci - ox
-        else:
-            ci = math.floor(ox)
-            ex = ox - ci
-        if sy > 0:
-            cj = math.ceil(oy)
-            ey = cj - oy
-        else:
-            cj = math.floor(oy)
-            ey = oy - cj
-        if ex < EPS:
-            ex = 0.0
-        if ey < EPS:
-            ey = 0.0
+        ci, ex = _first_crossing(ox, sx)
+        cj, ey = _first_crossing(oy, sy)
         if lattice:
             lag = 0 if (ex == 0.0 and ey == 0.0) else 1
         else:
@@ -466,8 +477,9 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
         sv += 1
         ox, oy = node_pos(u, w, lattice)
         stamp[u] = sv
-        m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi,
-                             wl0, wh0, nw0)
+        m, rr = scan_visible(
+            b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi, wl0, wh0, nw0
+        )
         if pool_n + m > pool_nb.shape[0]:
             pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
         ptr[u] = pool_n
@@ -528,22 +540,49 @@ def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
                 nd = du + pool_len[e]
                 if nd < d[v]:
                     d[v] = nd
-                    if size >= cap:
-                        cap *= 2
-                        hk2 = np.empty(cap, dtype=np.float64)
-                        hv2 = np.empty(cap, dtype=np.int64)
-                        hk2[:size] = hk[:size]
-                        hv2[:size] = hv[:size]
-                        hk = hk2
-                        hv = hv2
+                    hk, hv = heap_reserve(hk, hv, size)
                     size = heap_push(hk, hv, size, nd, v)
     return out
 
 
 @numba.njit(cache=True)
-def search(rflat, w, lattice, ptr, cnt, pool_nb, pool_len, pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
-           direct, direct_via, gx, gy, hkind, g, parent, via, seen, closed, gstamp, gcost, gvia, sv, hk, hv,
-           path, prune, lm, lmg, nxy):
+def search(
+    rflat,
+    w,
+    lattice,
+    ptr,
+    cnt,
+    pool_nb,
+    pool_len,
+    pool_d,
+    s_ids,
+    s_cost,
+    s_via,
+    g_ids,
+    g_cost,
+    g_via,
+    direct,
+    direct_via,
+    gx,
+    gy,
+    hkind,
+    g,
+    parent,
+    via,
+    seen,
+    closed,
+    gstamp,
+    gcost,
+    gvia,
+    sv,
+    hk,
+    hv,
+    path,
+    prune,
+    lm,
+    lmg,
+    nxy,
+):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
     Virtual start: its successors are ``s_ids`` at ``s_cost``; ``g_ids`` reach the goal at
@@ -702,8 +741,11 @@ def refine_centres(b, pts):
                     if cell_blocked(b, int(math.floor(qx)), int(math.floor(qy))):
                         continue
                     c = math.hypot(qx - ax, qy - ay) + math.hypot(cx - qx, cy - qy)
-                    if (c < best - 1e-12 and segment_free(b, ax, ay, qx, qy)
-                            and segment_free(b, qx, qy, cx, cy)):
+                    if (
+                        c < best - 1e-12
+                        and segment_free(b, ax, ay, qx, qy)
+                        and segment_free(b, qx, qy, cx, cy)
+                    ):
                         best = c
                         bx, by = qx, qy
             if bx != p[k, 0] or by != p[k, 1]:
@@ -713,7 +755,6 @@ def refine_centres(b, pts):
         if not changed:
             break
     return p[:n].copy()
-
 
 
 @numba.njit(cache=True)
@@ -775,22 +816,8 @@ def sees_rect(b, ox, oy, ci0, cj0, ci1, cj1, lo, hi, gl, gh):
             return True  # o touches the block
         wlo = _pa(x1, max(y0, 0.0)) - 1e-9
         whi = _pa(max(x0, 0.0), y1) + 1e-9
-        if sx > 0:
-            ci = math.ceil(ox)
-            ex = ci - ox
-        else:
-            ci = math.floor(ox)
-            ex = ox - ci
-        if sy > 0:
-            cj = math.ceil(oy)
-            ey = cj - oy
-        else:
-            cj = math.floor(oy)
-            ey = oy - cj
-        if ex < EPS:
-            ex = 0.0
-        if ey < EPS:
-            ey = 0.0
+        ci, ex = _first_crossing(ox, sx)
+        cj, ey = _first_crossing(oy, sy)
         # nearest ring of the block: column/row index of its nearest cells in this quadrant
         # (a cell's far side lies at ex + a; clamped at 0 when the block straddles the axis)
         a_c = max(int(math.floor(x0 + 1.0 - ex + 0.5)), 0)
@@ -923,8 +950,9 @@ def _in_windows(dx, dy, wl, wh, nw):
 
 
 @numba.njit(cache=True)
-def rescan_windowed(b, roles, lattice, nodes, rects, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt,
-                    reach):
+def rescan_windowed(
+    b, roles, lattice, nodes, rects, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt, reach
+):
     """Map update for nodes whose key role did not change: keep the edges whose direction
     misses every block of changed cells (``rects`` as in ``nodes_seeing``), scan again only
     the directions that touch one."""
@@ -958,8 +986,9 @@ def rescan_windowed(b, roles, lattice, nodes, rects, stamp, sv0, pool_nb, pool_l
                 stamp[v] = sv
                 out[m] = v
                 m += 1
-        m, rr = scan_visible(b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi,
-                             wl, wh, nw)
+        m, rr = scan_visible(
+            b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi, wl, wh, nw
+        )
         if pool_n + m > pool_nb.shape[0]:
             pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
         ptr[u] = pool_n
@@ -1020,15 +1049,17 @@ def _seg_free_in_rects(b, ax, ay, bx, by, rects):
                 if t0 > t1:
                     ok = False
                     break
-        if ok and not segment_free(b, ax + t0 * (bx - ax), ay + t0 * (by - ay),
-                                   ax + t1 * (bx - ax), ay + t1 * (by - ay)):
+        if ok and not segment_free(
+            b, ax + t0 * (bx - ax), ay + t0 * (by - ay), ax + t1 * (bx - ax), ay + t1 * (by - ay)
+        ):
             return False
     return True
 
 
 @numba.njit(cache=True)
-def prune_blocked(b, roles, lattice, nodes, rects, fresh, stamp, sv0, pool_nb, pool_len, pool_d, pool_n,
-                  ptr, cnt):
+def prune_blocked(
+    b, roles, lattice, nodes, rects, fresh, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt
+):
     """Map update that only blocked cells, for nodes whose key role did not change.
 
     Blocking removes free space, so such a node keeps no edge it did not have, except to the

@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import HEURISTICS, heap_pop, heap_push, heuristic, segment_free
+from ._kernels import HEURISTICS, heap_pop, heap_push, heap_reserve, heuristic, segment_free
 from .errors import NoPath
 
 __all__ = ["theta_star"]
@@ -76,14 +76,7 @@ def _theta_kernel(b, si, sj, gi, gj, hkind):
             if cand < g[v]:
                 g[v] = cand
                 parent[v] = par
-                if size >= cap:
-                    cap *= 2
-                    hk2 = np.empty(cap, dtype=np.float64)
-                    hv2 = np.empty(cap, dtype=np.int64)
-                    hk2[:size] = hk[:size]
-                    hv2[:size] = hv[:size]
-                    hk = hk2
-                    hv = hv2
+                hk, hv = heap_reserve(hk, hv, size)
                 size = heap_push(hk, hv, size, cand + heuristic(hkind, gi - vi, gj - vj), v)
     if not found:
         return np.empty(0, dtype=np.int64), expanded
