@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
-def _scan(blocked: np.ndarray, x: float, y: float, beams: int = 180, rmax: float = 5.0) -> np.ndarray:
+def sampled_scan(blocked: np.ndarray, x: float, y: float, beams: int = 180, rmax: float = 5.0) -> np.ndarray:
     """Hits of a sampled 2D range sensor on a 1 m grid (first sample inside a blocked cell)."""
     ang = np.linspace(-math.pi, math.pi, beams, endpoint=False)
     r = np.arange(0.02, rmax, 0.02)
@@ -104,7 +104,7 @@ def record_states(n: int, seed: int = 0, every: int = 3) -> tuple[list[Recorded]
         x, y, th, v, w = START[0], START[1], math.atan2(PATH[1, 1] - 1.5, PATH[1, 0] - 1.5), 0.0, 0.0
         for k in range(1500):
             t0 = time.perf_counter()
-            out = ctrl.step(RobotState(x, y, th, v, w), _scan(world, x, y))
+            out = ctrl.step(RobotState(x, y, th, v, w), sampled_scan(world, x, y))
             steps_ms.append((time.perf_counter() - t0) * 1e3)
             ev = ctrl.last_eval
             if ev is not None and k % every == 0 and ctrl.sub is not None and len(states) < n:

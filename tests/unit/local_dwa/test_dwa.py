@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from services.bench.dwa import sampled_scan
 from services.global_planner.grid import Grid
 from services.global_planner.maps import load_map
 from services.local_dwa import DWAController, DWAParams, RobotState
@@ -139,21 +140,6 @@ def test_stuck_in_a_pocket_asks_for_a_replan_and_recovers_within_limits():
     assert c.state in ("recovering", "following")
 
 
-def _scan(blocked: np.ndarray, x: float, y: float, beams: int = 180, rmax: float = 5.0) -> np.ndarray:
-    """A sampled range sensor on a 1 m grid: first sample of each beam inside a blocked cell."""
-    ang = np.linspace(-math.pi, math.pi, beams, endpoint=False)
-    r = np.arange(0.02, rmax, 0.02)
-    px = x + np.cos(ang)[:, None] * r
-    py = y + np.sin(ang)[:, None] * r
-    i, j = np.floor(px).astype(int), np.floor(py).astype(int)
-    off = (i < 0) | (j < 0) | (i >= blocked.shape[1]) | (j >= blocked.shape[0])
-    hit = off.copy()
-    hit[~off] = blocked[j[~off], i[~off]]
-    k = hit.argmax(axis=1)
-    got = hit.any(axis=1) & ~off[np.arange(beams), k]
-    return np.stack([px[got, k[got]], py[got, k[got]]], axis=1)
-
-
 def _replan(known: np.ndarray, x: float, y: float) -> np.ndarray:
     """Key points of an 8-connected A* path on the known cells, from the robot's cell to the goal."""
     from services.global_planner.astar import astar, compress_path
@@ -172,7 +158,7 @@ def _drive(grid: Grid, world: np.ndarray, path: np.ndarray, t_max: float = 120.0
     t, min_clear, out = 0.0, np.inf, None
     while t < t_max:
         s = RobotState(x, y, th, v, w)
-        out = c.step(s, _scan(world, x, y))
+        out = c.step(s, sampled_scan(world, x, y))
         assert _in_window(out, s)
         if out.state == "reached":
             break
