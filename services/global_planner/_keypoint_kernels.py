@@ -450,7 +450,7 @@ def _grow(pool_nb, pool_len, pool_d, pool_n, m):
     return nb2, ln2, d2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt, reach):
     """Scan from every node in ``nodes`` (tangent directions only) and append its edge list.
 
@@ -458,6 +458,8 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
     arrays are grown. ``pool_d`` (cap, 2) holds each edge's offset (dx, dy) [cells], whole
     numbers in every mode, so that the search reads an edge's direction from the pool instead
     of looking up the far node. Returns (pool_nb, pool_len, pool_d, pool_n, last stamp used).
+    Releases the GIL: a build scans slices of the nodes on several threads, each with its own
+    arrays (one node's scan depends on no other's), and joins them in node order.
     """
     w = b.shape[1]
     rflat = roles.ravel()
@@ -513,7 +515,7 @@ def _h(hkind, dx, dy, lm, lmg, v):
     return h
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
     """Dijkstra over the key-point graph from each source node: (L, N) distances."""
     n = ptr.shape[0]
@@ -1116,3 +1118,38 @@ def prune_blocked(
             pool_d[pool_n, 1] = round(vy - oy)
             pool_n += 1
     return pool_nb, pool_len, pool_d, pool_n, sv
+
+
+@numba.njit(cache=True)
+def grid_detour(b, si, sj):
+    """Mean detour of the free space seen from cell (si, sj): the sum of 4-connected
+    breadth-first distances to every reachable free cell over the sum of their Manhattan
+    distances (1.0: obstacles force no detour at all). A cheap test of whether graph
+    distances can sharpen the straight-line heuristic (landmarks)."""
+    h = b.shape[0]
+    w = b.shape[1]
+    d = np.full(h * w, -1, dtype=np.int64)
+    q = np.empty(h * w, dtype=np.int64)
+    d[sj * w + si] = 0
+    q[0] = sj * w + si
+    a = 0
+    z = 1
+    walked = 0
+    straight = 0
+    while a < z:
+        c = q[a]
+        a += 1
+        j = c // w
+        i = c % w
+        walked += d[c]
+        straight += abs(i - si) + abs(j - sj)
+        for k in range(4):
+            ii = i + (1 if k == 0 else -1 if k == 1 else 0)
+            jj = j + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= ii < w and 0 <= jj < h and not b[jj, ii] and d[jj * w + ii] < 0:
+                d[jj * w + ii] = d[c] + 1
+                q[z] = jj * w + ii
+                z += 1
+    if straight == 0:
+        return 1.0
+    return walked / straight

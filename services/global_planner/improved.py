@@ -45,6 +45,8 @@ built one; the tests check exactly that.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -56,6 +58,8 @@ from .keypoints import MODES, keypoint_coords, keypoint_roles, update_roles
 __all__ = ["KeyPointGraph", "warm_up"]
 
 _REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
+_PAR_MIN = 4096  # key points: smaller graphs are built on one thread
+_DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks are not built
 _WARM = False
 _NO_WL = np.empty((4, 1), dtype=np.float64)  # "no angular windows": scan whole quadrants
 _NO_NW = np.full(4, -1, dtype=np.int64)
@@ -107,6 +111,14 @@ def _probe_blocks(ch: np.ndarray, grow: int, w: int, h: int) -> np.ndarray:
     return np.ascontiguousarray(np.array(blocks, dtype=np.int64).reshape(-1, 4))
 
 
+def default_workers() -> int:
+    """Threads for a graph build: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _as_grid(blocked: np.ndarray) -> np.ndarray:
     b = np.asarray(blocked)
     if b.ndim != 2 or b.shape[0] < 1 or b.shape[1] < 1:
@@ -120,11 +132,16 @@ class KeyPointGraph:
     ``blocked[j, i]`` is the inflated (configuration-space) grid; coordinates are continuous
     cell units (cell ``(i, j)`` spans ``[i, i+1) x [j, j+1)``). ``mode`` in ``MODES``.
     ``landmarks``: graph distances from that many far-apart key points are kept to sharpen
-    the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update;
-    default 16, or 4 on graphs of more than a million edges).
+    the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
+    Default: none when the free space forces almost no detour (``_kk.grid_detour`` below
+    ``_DETOUR_MIN``: graph distances are then straight-line distances and cannot sharpen H),
+    else 16, or 4 on graphs of more than a million edges.
+    ``workers``: threads of the build (default ``default_workers()``); the graph is the same
+    for any number.
     """
 
-    def __init__(self, blocked: np.ndarray, mode: str = "cells", landmarks: int | None = None) -> None:
+    def __init__(self, blocked: np.ndarray, mode: str = "cells", landmarks: int | None = None,
+                 workers: int | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown key-point mode {mode!r}; expected one of {', '.join(MODES)}")
         self.mode = mode
@@ -138,13 +155,10 @@ class KeyPointGraph:
         self._stamp = np.full(n, 0, dtype=np.int32)
         self._sv = 0
         nodes = np.flatnonzero(self._roles.ravel())
-        self._pool_nb = np.empty(max(1024, 16 * len(nodes)), dtype=np.int32)
-        self._pool_len = np.empty(self._pool_nb.shape[0], dtype=np.float64)
+        self._workers = default_workers() if workers is None else max(1, int(workers))
         # edge offsets (dx, dy) [whole cells], read by the search's taut test
         self._ddt = np.int16 if max(self._b.shape) < 32000 else np.int32
-        self._pool_d = np.empty((self._pool_nb.shape[0], 2), dtype=self._ddt)
-        self._pool_n = 0
-        self._scan(nodes)
+        self._build(nodes)
         # per-query state, reused (stamps avoid clearing); written once here so that the
         # first queries do not pay the page faults of freshly mapped memory
         self._g = np.full(n, 0.0)
@@ -166,6 +180,8 @@ class KeyPointGraph:
         self._lm_ids = np.empty(0, dtype=np.int64)
         if landmarks is None:  # each costs one Dijkstra over the graph at construction
             landmarks = 16 if self._pool_n <= 1_000_000 else 4
+            if len(nodes) and self._detour(nodes) < _DETOUR_MIN:
+                landmarks = 0
         if landmarks > 0:
             self._build_landmarks(nodes, landmarks)
         warm_up()
@@ -189,6 +205,18 @@ class KeyPointGraph:
         live = self._roles.ravel() != 0
         return int(self._cnt[live].sum())
 
+    def _detour(self, nodes: np.ndarray) -> float:
+        """Mean detour of the free space seen from the free cell next to the key point
+        farthest from the key points' centroid (where the first landmark goes)."""
+        xy = self._node_xy(nodes)
+        x, y = xy[int(np.argmax(np.hypot(*(xy - xy.mean(axis=0)).T)))]
+        h, w = self._b.shape
+        for i in (int(x), int(x) - 1):
+            for j in (int(y), int(y) - 1):
+                if 0 <= i < w and 0 <= j < h and not self._b[j, i]:
+                    return float(_kk.grid_detour(self._b, i, j))
+        return 1.0
+
     def _build_landmarks(self, nodes: np.ndarray, count: int) -> None:
         """Pick far-apart key points (farthest-point order) and store graph distances from them."""
         if len(nodes) == 0:
@@ -204,10 +232,63 @@ class KeyPointGraph:
             picks.append(k)
             dmin = np.minimum(dmin, np.hypot(*(xy - xy[k]).T))
         self._lm_ids = nodes[picks]
-        self._lm = _kk.landmark_distances(self._ptr, self._cnt, self._pool_nb, self._pool_len,
-                                          self._roles.ravel(), self._lm_ids)
+        rflat = self._roles.ravel()
+
+        def one(k: int) -> np.ndarray:  # one Dijkstra; the kernel releases the GIL
+            return _kk.landmark_distances(self._ptr, self._cnt, self._pool_nb, self._pool_len,
+                                          rflat, self._lm_ids[k : k + 1])[0]
+
+        with ThreadPoolExecutor(min(self._workers, len(picks))) as ex:
+            self._lm = np.stack(list(ex.map(one, range(len(picks)))))
 
     # -- preprocessing -----------------------------------------------------------------------
+    def _build(self, nodes: np.ndarray) -> None:
+        """Scan every key point into a fresh edge pool: on one thread for small graphs, else
+        on ``workers`` threads, each scanning consecutive slices of ``nodes`` into its own
+        arrays, joined in node order (the same pool as one thread would write)."""
+        nodes = np.ascontiguousarray(nodes, dtype=np.int64)
+        n = self._roles.size
+        if self._workers <= 1 or len(nodes) < _PAR_MIN:
+            cap = max(1024, 16 * len(nodes))
+            self._pool_nb = np.empty(cap, dtype=np.int32)
+            self._pool_len = np.empty(cap, dtype=np.float64)
+            self._pool_d = np.empty((cap, 2), dtype=self._ddt)
+            self._pool_n = 0
+            self._scan(nodes)
+            return
+        parts = np.array_split(nodes, 8 * self._workers)  # small slices balance the threads
+
+        def part(chunk: np.ndarray) -> tuple[np.ndarray, ...]:
+            ptr = np.zeros(n, dtype=np.int64)
+            cnt = np.zeros(n, dtype=np.int64)
+            reach = np.full(n, -1, dtype=np.int64)
+            cap = max(1024, 16 * len(chunk))
+            nb, ln, d, m, _ = _kk.scan_nodes(
+                self._b, self._roles, self._lattice, chunk, np.zeros(n, dtype=np.int32), 0,
+                np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.float64),
+                np.empty((cap, 2), dtype=self._ddt), 0, ptr, cnt, reach,
+            )
+            return ptr[chunk], cnt[chunk], reach[chunk], nb[:m], ln[:m], d[:m]
+
+        with ThreadPoolExecutor(self._workers) as ex:
+            done = list(ex.map(part, parts))
+        total = sum(len(r[3]) for r in done)
+        cap = max(1024, total + total // 8)
+        self._pool_nb = np.empty(cap, dtype=np.int32)
+        self._pool_len = np.empty(cap, dtype=np.float64)
+        self._pool_d = np.empty((cap, 2), dtype=self._ddt)
+        off = 0
+        for chunk, (ptr, cnt, reach, nb, ln, d) in zip(parts, done, strict=True):
+            m = len(nb)
+            self._ptr[chunk] = ptr + off
+            self._cnt[chunk] = cnt
+            self._reach[chunk] = reach
+            self._pool_nb[off : off + m] = nb
+            self._pool_len[off : off + m] = ln
+            self._pool_d[off : off + m] = d
+            off += m
+        self._pool_n = total
+
     def _scan(self, nodes: np.ndarray) -> None:
         nodes = np.ascontiguousarray(nodes, dtype=np.int64)
         self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.scan_nodes(

@@ -185,3 +185,44 @@ def test_landmark_heuristic_keeps_the_optimum_and_saves_expansions() -> None:
         assert length(p1) == pytest.approx(length(p0), rel=1e-9)
         saved += e0 - e1
     assert saved > 0
+
+
+@pytest.mark.parametrize("mode", ["cells", "corners"])
+def test_threaded_build_equals_one_thread(mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import services.global_planner.improved as improved
+
+    monkeypatch.setattr(improved, "_PAR_MIN", 0)  # thread even this small graph
+    b = np.random.default_rng(11).random((48, 40)) < 0.2
+    one = KeyPointGraph(b, mode, landmarks=0, workers=1)
+    two = KeyPointGraph(b, mode, landmarks=0, workers=3)
+    for u in np.flatnonzero(one._roles.ravel()):
+        a = slice(one._ptr[u], one._ptr[u] + one._cnt[u])
+        c = slice(two._ptr[u], two._ptr[u] + two._cnt[u])
+        assert list(one._pool_nb[a]) == list(two._pool_nb[c]), u
+        assert np.array_equal(one._pool_len[a], two._pool_len[c])
+        assert np.array_equal(one._pool_d[a], two._pool_d[c])
+    assert np.array_equal(one._reach, two._reach) and one.n_edges == two.n_edges > 0
+    s, t = (0.5, 0.5), (39.5, 47.5)
+    if not b[0, 0] and not b[47, 39]:
+        try:
+            p1, e1 = one.search(s, t, "euclidean")
+        except NoPath:
+            return
+        p2, e2 = two.search(s, t, "euclidean")
+        assert np.array_equal(p1, p2) and e1 == e2
+
+
+def test_landmarks_skipped_where_the_free_space_forces_no_detour() -> None:
+    open_map = np.zeros((30, 30), dtype=bool)
+    open_map[10:12, 10:12] = True
+    assert len(KeyPointGraph(open_map, "corners")._lm) == 0
+    maze = grid([
+        "..........",
+        "########..",
+        "..........",
+        "..########",
+        "..........",
+        "########..",
+        "..........",
+    ])
+    assert len(KeyPointGraph(maze, "corners")._lm) > 0
