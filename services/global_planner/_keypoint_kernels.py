@@ -437,6 +437,57 @@ def node_pos(node, w, lattice):
     return node % w + 0.5, node // w + 0.5
 
 
+@numba.njit(cache=True, inline="always")
+def pangle(dx: float, dy: float) -> float:
+    """Pseudo-angle of the direction (dx, dy) in [0, 4): increases counter-clockwise from +x
+    like the angle / 90 degrees, quadrant q (``floor``) = 0: dx > 0, dy >= 0; 1: dx <= 0, dy > 0;
+    2: dx < 0, dy <= 0; 3: dx >= 0, dy < 0. Two whole-cell offsets have equal pseudo-angles
+    exactly when they point the same way (a correctly rounded division of equal ratios)."""
+    if dy >= 0.0 and dx > 0.0:
+        return dy / (dx + dy)
+    if dx <= 0.0 and dy > 0.0:
+        return 1.0 + (-dx) / (dy - dx)
+    if dy <= 0.0 and dx < 0.0:
+        return 2.0 + (-dy) / (-dx - dy)
+    return 3.0 + dx / (dx - dy)
+
+
+@numba.njit(cache=True)
+def _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n):
+    """Append the edges from (ox, oy) to the nodes ``out[:m]`` at ``pool_n``, sorted by the
+    pseudo-angle of their direction (then by length): the search finds the edges of a turn's
+    angular range by binary search. Returns the new pool size (the pool must have room)."""
+    key = np.empty(m, dtype=np.float64)
+    ln = np.empty(m, dtype=np.float64)
+    for k in range(m):
+        vx, vy = node_pos(out[k], w, lattice)
+        key[k] = pangle(vx - ox, vy - oy)
+        ln[k] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
+    order = np.argsort(key, kind="mergesort")
+    k = 0
+    while k < m:  # equal directions (nodes on one ray): nearest first
+        z = k + 1
+        while z < m and key[order[z]] == key[order[k]]:
+            z += 1
+        for a in range(k + 1, z):
+            x = order[a]
+            c = a
+            while c > k and ln[order[c - 1]] > ln[x]:
+                order[c] = order[c - 1]
+                c -= 1
+            order[c] = x
+        k = z
+    for k in range(m):
+        v = out[order[k]]
+        vx, vy = node_pos(v, w, lattice)
+        pool_nb[pool_n] = v
+        pool_len[pool_n] = ln[order[k]]
+        pool_d[pool_n, 0] = round(vx - ox)  # exact: node offsets are whole cells
+        pool_d[pool_n, 1] = round(vy - oy)
+        pool_n += 1
+    return pool_n
+
+
 @numba.njit(cache=True)
 def _grow(pool_nb, pool_len, pool_d, pool_n, m):
     """Larger copies of the edge pool arrays with room for ``m`` more edges."""
@@ -487,23 +538,16 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
         ptr[u] = pool_n
         cnt[u] = m
         reach[u] = rr
-        for k in range(m):
-            v = out[k]
-            vx, vy = node_pos(v, w, lattice)
-            pool_nb[pool_n] = v
-            pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
-            pool_d[pool_n, 0] = round(vx - ox)  # exact: node offsets are whole cells
-            pool_d[pool_n, 1] = round(vy - oy)
-            pool_n += 1
+        pool_n = _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
     return pool_nb, pool_len, pool_d, pool_n, sv
 
 
 @numba.njit(cache=True, inline="always")
 def _h(hkind, dx, dy, lm, lmg, v):
     h = heuristic(hkind, dx, dy)
-    for k in range(lm.shape[0]):
+    for k in range(lm.shape[1]):
         a = lmg[k]
-        c = lm[k, v]
+        c = lm[v, k]
         if a == np.inf or c == np.inf:
             if a != c:
                 return np.inf  # v and the goal lie in different components
@@ -545,6 +589,18 @@ def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
                     hk, hv = heap_reserve(hk, hv, size)
                     size = heap_push(hk, hv, size, nd, v)
     return out
+
+
+@numba.njit(cache=True, inline="always")
+def _first_angle_at(pool_d, a, b, t):
+    """First edge in [a, b) (sorted by pseudo-angle) whose direction's pseudo-angle is >= t."""
+    while a < b:
+        m = (a + b) >> 1
+        if pangle(float(pool_d[m, 0]), float(pool_d[m, 1])) < t:
+            a = m + 1
+        else:
+            b = m
+    return a
 
 
 @numba.njit(cache=True)
@@ -597,8 +653,8 @@ def search(
     heuristic in corners mode; the caller re-runs without it if it finds nothing.
 
     ``nxy`` (N, 2): node positions [cells] (a lookup is cheaper than the id division).
-    ``lm`` (L, N) graph distances from L landmarks and ``lmg`` (L,) their distances to the
-    goal: H is raised to max_L (lmg - lm[:, v]) (the triangle inequality, still admissible
+    ``lm`` (N, L) graph distances from L landmarks and ``lmg`` (L,) their distances to the
+    goal: H is raised to max_L (lmg - lm[v, :]) (the triangle inequality, still admissible
     and consistent), used with the Euclidean heuristic only; L = 0 disables it.
     """
     size = 0
@@ -657,25 +713,52 @@ def search(
                     return -1, expanded, 0, 0, 0
                 size = heap_push(hk, hv, size, c, goal)
         p0 = ptr[u]
+        p1 = p0 + cnt[u]
         turn = prune and parent[u] >= 0
         dix = 0.0
         diy = 0.0
         left = False  # turning left (cross > 0) wraps one of u's obstacles
         right = False
+        a0 = p0  # edges looked at: [a0, a1) and [p0, b1)
+        a1 = p1
+        b1 = p0
         if turn:
             ux, uy = (nxy[u, 0], nxy[u, 1])
             qx, qy = (nxy[parent[u], 0], nxy[parent[u], 1])
             dix = ux - qx
             diy = uy - qy
             ru = rflat[u]
+            nbits = 0
+            kk = 0
             for k in range(4):
                 if ru & (1 << k):
+                    nbits += 1
+                    kk = k
                     a = dix * QSY[k] - diy * QSX[k]
                     if a > 0.0:
                         left = True
                     elif a < 0.0:
                         right = True
-        for e in range(p0, p0 + cnt[u]):
+            if nbits == 1 and ru < 16 and left != right:
+                # one obstacle quadrant kk, spanning pseudo-angles (kk, kk + 1): a taut turn
+                # stays in the incoming direction's quadrant, up to the obstacle's near side
+                pin = pangle(dix, diy)
+                if left:
+                    lo = pin
+                    hi = float(kk)
+                else:
+                    lo = float((kk + 1) & 3)
+                    hi = pin
+                if hi < lo:
+                    hi += 4.0
+                a0 = _first_angle_at(pool_d, p0, p1, lo - 1e-9)
+                if hi + 1e-9 < 4.0:
+                    a1 = _first_angle_at(pool_d, a0, p1, hi + 1e-9)
+                else:  # the window wraps past +x
+                    b1 = _first_angle_at(pool_d, p0, a0, hi - 4.0 + 1e-9)
+        for e in range(a0, a1 + (b1 - p0)):
+            if e >= a1:
+                e = p0 + (e - a1)
             if turn:  # the taut test first: it reads the pool only, not the far node
                 dox = float(pool_d[e, 0])
                 doy = float(pool_d[e, 1])
@@ -997,14 +1080,7 @@ def rescan_windowed(
         cnt[u] = m
         if rr > reach[u]:
             reach[u] = rr
-        for k in range(m):
-            v = out[k]
-            vx, vy = node_pos(v, w, lattice)
-            pool_nb[pool_n] = v
-            pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
-            pool_d[pool_n, 0] = round(vx - ox)  # exact: node offsets are whole cells
-            pool_d[pool_n, 1] = round(vy - oy)
-            pool_n += 1
+        pool_n = _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
     return pool_nb, pool_len, pool_d, pool_n, sv
 
 
@@ -1109,14 +1185,7 @@ def prune_blocked(
             pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
         ptr[u] = pool_n
         cnt[u] = m
-        for k in range(m):
-            v = out[k]
-            vx, vy = node_pos(v, w, lattice)
-            pool_nb[pool_n] = v
-            pool_len[pool_n] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
-            pool_d[pool_n, 0] = round(vx - ox)
-            pool_d[pool_n, 1] = round(vy - oy)
-            pool_n += 1
+        pool_n = _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
     return pool_nb, pool_len, pool_d, pool_n, sv
 
 

@@ -176,7 +176,7 @@ class KeyPointGraph:
         self._out = np.full(n, 0, dtype=np.int64)
         self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
-        self._lm = np.empty((0, n), dtype=np.float64)
+        self._lm = np.empty((n, 0), dtype=np.float64)  # (N, L): one node's distances together
         self._lm_ids = np.empty(0, dtype=np.int64)
         if landmarks is None:  # each costs one Dijkstra over the graph at construction
             landmarks = 16 if self._pool_n <= 1_000_000 else 4
@@ -239,7 +239,7 @@ class KeyPointGraph:
                                           rflat, self._lm_ids[k : k + 1])[0]
 
         with ThreadPoolExecutor(min(self._workers, len(picks))) as ex:
-            self._lm = np.stack(list(ex.map(one, range(len(picks)))))
+            self._lm = np.ascontiguousarray(np.stack(list(ex.map(one, range(len(picks)))), axis=1))
 
     # -- preprocessing -----------------------------------------------------------------------
     def _build(self, nodes: np.ndarray) -> None:
@@ -393,10 +393,10 @@ class KeyPointGraph:
                     if d < direct:
                         direct, direct_pts = d, pts
         hkind = HEURISTICS[heuristic]
-        lm, lmg = self._lm[:0], np.empty(0)
-        if hkind == HEURISTICS["euclidean"] and len(self._lm) and len(g_ids):
+        lm, lmg = self._lm[:, :0], np.empty(0)
+        if hkind == HEURISTICS["euclidean"] and self._lm.shape[1] and len(g_ids):
             lm = self._lm
-            lmg = np.min(lm[:, g_ids] + g_cost[None, :], axis=1)  # landmark -> goal, via its key points
+            lmg = np.min(lm[g_ids] + g_cost[:, None], axis=0)  # landmark -> goal, via its key points
         prune = True
         total = 0
         while True:
@@ -461,7 +461,7 @@ class KeyPointGraph:
         self._b = nb
         if ch.size == 0:
             return
-        self._lm = self._lm[:0]  # landmark distances describe the old map: stop using them
+        self._lm = self._lm[:, :0]  # landmark distances describe the old map: stop using them
         touched = update_roles(self._roles, nb, self.mode, ch)
         # a node's edges can only change if it sees a changed cell, in the old or the new
         # map: test against the union of both with the changed cells themselves free

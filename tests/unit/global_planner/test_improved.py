@@ -215,7 +215,7 @@ def test_threaded_build_equals_one_thread(mode: str, monkeypatch: pytest.MonkeyP
 def test_landmarks_skipped_where_the_free_space_forces_no_detour() -> None:
     open_map = np.zeros((30, 30), dtype=bool)
     open_map[10:12, 10:12] = True
-    assert len(KeyPointGraph(open_map, "corners")._lm) == 0
+    assert KeyPointGraph(open_map, "corners")._lm.shape[1] == 0
     maze = grid([
         "..........",
         "########..",
@@ -225,4 +225,4 @@ def test_landmarks_skipped_where_the_free_space_forces_no_detour() -> None:
         "########..",
         "..........",
     ])
-    assert len(KeyPointGraph(maze, "corners")._lm) > 0
+    assert KeyPointGraph(maze, "corners")._lm.shape[1] > 0
