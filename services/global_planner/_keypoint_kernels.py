@@ -284,21 +284,20 @@ def _axis_walks(b, roles, ox, oy, out, nout, stamp, sv):
 
 
 @numba.njit(cache=True)
-def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi, wl, wh, nw):
+def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi, gl, gh, wl, wh, nw):
     """Append to ``out`` the key points visible from ``o`` and tangent there; see the module doc.
 
     ``lattice``: key points are lattice points (corners) or cell centres. ``qmask``: bit k
     scans quadrant ``(QSX[k], QSY[k])``. ``nw[q] >= 0`` restricts quadrant q to the
     pseudo-angle windows ``[wl[q, k], wh[q, k]]`` (everything else starts shadowed; 0 windows
     skips the quadrant); ``nw[q] < 0`` scans it whole. Nodes already stamped ``sv`` are
-    skipped. Returns (new count, Chebyshev reach in cells).
+    skipped. ``lo, hi`` (IV_CAP) and ``gl, gh`` (IV_CAP + 1) are scratch arrays. Returns (new
+    count, Chebyshev reach in cells).
     """
     h = b.shape[0]
     w = b.shape[1]
     reach = 0
     rmax = max(w, h) + 3
-    gl = np.empty(lo.shape[0] + 1, dtype=np.float64)
-    gh = np.empty(lo.shape[0] + 1, dtype=np.float64)
     for q in range(4):
         if not (qmask >> q) & 1:
             continue
@@ -517,6 +516,8 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
     out = np.empty(rflat.shape[0], dtype=np.int64)
     lo = np.empty(IV_CAP, dtype=np.float64)
     hi = np.empty(IV_CAP, dtype=np.float64)
+    gl = np.empty(IV_CAP + 1, dtype=np.float64)
+    gh = np.empty(IV_CAP + 1, dtype=np.float64)
     wl0 = np.empty((4, 1), dtype=np.float64)
     wh0 = np.empty((4, 1), dtype=np.float64)
     nw0 = np.full(4, -1, dtype=np.int64)
@@ -531,7 +532,7 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
         ox, oy = node_pos(u, w, lattice)
         stamp[u] = sv
         m, rr = scan_visible(
-            b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi, wl0, wh0, nw0
+            b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0
         )
         if pool_n + m > pool_nb.shape[0]:
             pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
@@ -1046,6 +1047,8 @@ def rescan_windowed(
     out = np.empty(rflat.shape[0], dtype=np.int64)
     lo = np.empty(IV_CAP, dtype=np.float64)
     hi = np.empty(IV_CAP, dtype=np.float64)
+    gl = np.empty(IV_CAP + 1, dtype=np.float64)
+    gh = np.empty(IV_CAP + 1, dtype=np.float64)
     nc = rects.shape[0]
     wl = np.empty((4, nc + 1), dtype=np.float64)
     wh = np.empty((4, nc + 1), dtype=np.float64)
@@ -1072,7 +1075,7 @@ def rescan_windowed(
                 out[m] = v
                 m += 1
         m, rr = scan_visible(
-            b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi, wl, wh, nw
+            b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi, gl, gh, wl, wh, nw
         )
         if pool_n + m > pool_nb.shape[0]:
             pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)

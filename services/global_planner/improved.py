@@ -176,6 +176,8 @@ class KeyPointGraph:
         self._out = np.full(n, 0, dtype=np.int64)
         self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
         self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
+        self._gl = np.empty(_kk.IV_CAP + 1, dtype=np.float64)
+        self._gh = np.empty(_kk.IV_CAP + 1, dtype=np.float64)
         self._lm = np.empty((n, 0), dtype=np.float64)  # (N, L): one node's distances together
         self._lm_ids = np.empty(0, dtype=np.int64)
         if landmarks is None:  # each costs one Dijkstra over the graph at construction
@@ -335,7 +337,8 @@ class KeyPointGraph:
         """Key points visible from (x, y) in every direction, and their distances."""
         self._sv += 1
         m, _ = _kk.scan_visible(self._b, self._roles, self._lattice, x, y, 15, self._out, 0,
-                                self._stamp, self._sv, self._lo, self._hi, _NO_WL, _NO_WL, _NO_NW)
+                                self._stamp, self._sv, self._lo, self._hi, self._gl, self._gh,
+                                _NO_WL, _NO_WL, _NO_NW)
         ids = self._out[:m].copy()
         xy = self._nxy[ids]
         return ids, np.hypot(xy[:, 0] - x, xy[:, 1] - y)
