@@ -641,6 +641,11 @@ def search(
     lm,
     lmg,
     nxy,
+    b,
+    lazy,
+    gcx,
+    gcy,
+    gcd,
 ):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
@@ -657,6 +662,14 @@ def search(
     ``lm`` (N, L) graph distances from L landmarks and ``lmg`` (L,) their distances to the
     goal: H is raised to max_L (lmg - lm[v, :]) (the triangle inequality, still admissible
     and consistent), used with the Euclidean heuristic only; L = 0 disables it.
+
+    ``lazy``: ``g_ids`` is not given; instead each expanded node tests its own line to the goal
+    (tangent at the node, as the goal's scan would accept it, then the exact line check on
+    ``b``) and, when ``gcd >= 0``, to the goal cell's centre ``(gcx, gcy)``, which lies ``gcd``
+    from the goal. Only expanded nodes are ever connected, so this gives the same goal costs
+    as a scan from the goal, at the price of a line check per expansion that could still
+    improve the best cost (most stop within a few cells) instead of a scan of the goal's whole
+    visible area.
     """
     size = 0
     expanded = 0
@@ -704,7 +717,27 @@ def search(
         closed[u] = sv
         expanded += 1
         gu = g[u]
-        if gstamp[u] == sv:
+        if lazy:
+            ux, uy = (nxy[u, 0], nxy[u, 1])
+            ru = rflat[u]
+            c = gu + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2)
+            if c < best and _taut_at(ru, gx - ux, gy - uy) and segment_free(b, ux, uy, gx, gy):
+                best = c
+                best_par = u
+                best_via = 0
+                if size >= hk.shape[0]:
+                    return -1, expanded, 0, 0, 0
+                size = heap_push(hk, hv, size, c, goal)
+            if gcd >= 0.0:
+                c = gu + math.sqrt((gcx - ux) ** 2 + (gcy - uy) ** 2) + gcd
+                if c < best and _taut_at(ru, gcx - ux, gcy - uy) and segment_free(b, ux, uy, gcx, gcy):
+                    best = c
+                    best_par = u
+                    best_via = 1
+                    if size >= hk.shape[0]:
+                        return -1, expanded, 0, 0, 0
+                    size = heap_push(hk, hv, size, c, goal)
+        elif gstamp[u] == sv:
             c = gu + gcost[u]
             if c < best:
                 best = c

@@ -63,6 +63,9 @@ _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks ar
 _WARM = False
 _NO_WL = np.empty((4, 1), dtype=np.float64)  # "no angular windows": scan whole quadrants
 _NO_NW = np.full(4, -1, dtype=np.int64)
+_NO_IDS = np.empty(0, dtype=np.int64)
+_NO_COST = np.empty(0, dtype=np.float64)
+_NO_VIA = np.empty(0, dtype=np.int8)
 
 
 def warm_up() -> None:
@@ -385,7 +388,16 @@ class KeyPointGraph:
         if segment_free(b, s[0], s[1], g[0], g[1]):  # includes start == goal
             return np.array([s, g], dtype=float), 0
         s_ids, s_cost, s_via, sc = self._side(s)
-        g_ids, g_cost, g_via, gc = self._side(g)
+        hkind = HEURISTICS[heuristic]
+        use_lm = hkind == HEURISTICS["euclidean"] and self._lm.shape[1] > 0
+        if use_lm:  # the landmarks' goal distances need the goal's visible key points
+            g_ids, g_cost, g_via, gc = self._side(g)
+        else:  # expanded nodes test their line to the goal themselves (``_kk.search``)
+            g_ids, g_cost, g_via = _NO_IDS, _NO_COST, _NO_VIA
+            gc = None
+            if not self._lattice:
+                c = (math.floor(g[0]) + 0.5, math.floor(g[1]) + 0.5)
+                gc = c if c != g else None
         # direct connections through the start / goal cell centres (cells and paper modes)
         direct, direct_pts = np.inf, None
         for a in ([s] + ([sc] if sc else [])):
@@ -395,9 +407,8 @@ class KeyPointGraph:
                     d = float(np.sum(np.hypot(*np.diff(np.array(pts), axis=0).T)))
                     if d < direct:
                         direct, direct_pts = d, pts
-        hkind = HEURISTICS[heuristic]
-        lm, lmg = self._lm[:, :0], np.empty(0)
-        if hkind == HEURISTICS["euclidean"] and self._lm.shape[1] and len(g_ids):
+        lm, lmg = self._lm[:, :0], _NO_COST
+        if use_lm and len(g_ids):
             lm = self._lm
             lmg = np.min(lm[g_ids] + g_cost[:, None], axis=0)  # landmark -> goal, via its key points
         prune = True
@@ -409,7 +420,9 @@ class KeyPointGraph:
                 self._pool_nb, self._pool_len, self._pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
-                self._out, prune, lm, lmg, self._nxy,
+                self._out, prune, lm, lmg, self._nxy, b, not use_lm,
+                gc[0] if gc else 0.0, gc[1] if gc else 0.0,
+                math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0,
             )
             if status == -1:
                 self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
