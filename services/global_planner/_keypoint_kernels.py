@@ -1258,3 +1258,57 @@ def grid_detour(b, si, sj):
     if straight == 0:
         return 1.0
     return walked / straight
+
+
+@numba.njit(cache=True)
+def visible_from(b, roles, lattice, x, y, out, stamp, sv, lo, hi, gl, gh, nxy):
+    """Key points visible from (x, y) in every direction (``scan_visible`` with stamp ``sv``)
+    and their distances: (ids, costs)."""
+    wl = np.empty((4, 1), dtype=np.float64)
+    nw = np.full(4, -1, dtype=np.int64)
+    m, _ = scan_visible(b, roles, lattice, x, y, 15, out, 0, stamp, sv, lo, hi, gl, gh, wl, wl, nw)
+    ids = out[:m].copy()
+    cost = np.empty(m, dtype=np.float64)
+    for k in range(m):
+        cost[k] = math.sqrt((nxy[ids[k], 0] - x) ** 2 + (nxy[ids[k], 1] - y) ** 2)
+    return ids, cost
+
+
+@numba.njit(cache=True)
+def assemble_path(b, path, n, nxy, sx, sy, svia, scx, scy, gvia, gcx, gcy, gx, gy, refine):
+    """The search's result as points: start, [start cell centre], the ``n`` key points of
+    ``path`` (stored goal first), [goal cell centre], goal; then ``refine_centres`` (cells
+    mode) and ``drop_collinear``, with the exact end points kept (two points at least)."""
+    pts = np.empty((n + 4, 2), dtype=np.float64)
+    pts[0, 0] = sx
+    pts[0, 1] = sy
+    m = 1
+    if svia:
+        pts[m, 0] = scx
+        pts[m, 1] = scy
+        m += 1
+    for k in range(n - 1, -1, -1):
+        pts[m, 0] = nxy[path[k], 0]
+        pts[m, 1] = nxy[path[k], 1]
+        m += 1
+    if gvia:
+        pts[m, 0] = gcx
+        pts[m, 1] = gcy
+        m += 1
+    pts[m, 0] = gx
+    pts[m, 1] = gy
+    m += 1
+    p = pts[:m]
+    if refine:
+        p = refine_centres(b, p.copy())
+    p = drop_collinear(p.copy())
+    if p.shape[0] == 1:
+        q = np.empty((2, 2), dtype=np.float64)
+        q[0] = p[0]
+        q[1] = p[0]
+        p = q
+    p[0, 0] = sx
+    p[0, 1] = sy
+    p[p.shape[0] - 1, 0] = gx
+    p[p.shape[0] - 1, 1] = gy
+    return p

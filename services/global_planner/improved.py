@@ -339,12 +339,8 @@ class KeyPointGraph:
     def _visible(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
         """Key points visible from (x, y) in every direction, and their distances."""
         self._sv += 1
-        m, _ = _kk.scan_visible(self._b, self._roles, self._lattice, x, y, 15, self._out, 0,
-                                self._stamp, self._sv, self._lo, self._hi, self._gl, self._gh,
-                                _NO_WL, _NO_WL, _NO_NW)
-        ids = self._out[:m].copy()
-        xy = self._nxy[ids]
-        return ids, np.hypot(xy[:, 0] - x, xy[:, 1] - y)
+        return _kk.visible_from(self._b, self._roles, self._lattice, x, y, self._out, self._stamp,
+                                self._sv, self._lo, self._hi, self._gl, self._gh, self._nxy)
 
     def _node_xy(self, ids: np.ndarray) -> np.ndarray:
         w = self._b.shape[1]
@@ -441,22 +437,16 @@ class KeyPointGraph:
             )
         if n == 0:
             pts = np.array(direct_pts, dtype=float)
-        else:
-            mid = self._nxy[self._out[:n][::-1]]
-            parts = [np.array([s])]
-            if svia:
-                parts.append(np.array([sc]))
-            parts.append(mid)
-            if gvia:
-                parts.append(np.array([gc]))
-            parts.append(np.array([g]))
-            pts = np.vstack(parts)
-        if self.mode == "cells":  # local shortening, turning points stay on cell centres
-            pts = _kk.refine_centres(b, np.ascontiguousarray(pts, dtype=float))
-        pts = _kk.drop_collinear(np.ascontiguousarray(pts, dtype=float))
-        if len(pts) == 1:  # start and goal closer than the tolerance
-            pts = np.vstack([pts, pts])
-        pts[0], pts[-1] = s, g
+            if self.mode == "cells":
+                pts = _kk.refine_centres(b, pts)
+            pts = _kk.drop_collinear(pts)
+            if len(pts) == 1:  # start and goal closer than the tolerance
+                pts = np.vstack([pts, pts])
+            pts[0], pts[-1] = s, g
+        else:  # start, [its centre], key points, [goal centre], goal; refined (cells), compressed
+            sc_, gc_ = sc or s, gc or g
+            pts = _kk.assemble_path(b, self._out, n, self._nxy, s[0], s[1], bool(svia), sc_[0], sc_[1],
+                                    bool(gvia), gc_[0], gc_[1], g[0], g[1], self.mode == "cells")
         return pts, int(expanded)
 
     # -- map updates -------------------------------------------------------------------------
