@@ -22,6 +22,7 @@ from .params import DWAParams
 from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
 from .repair import repair_path
 from .rollout import ObstacleModel
+from .sensing import classify_hits
 from .subtargets import SubTargets
 from .window import dynamic_window
 
@@ -251,36 +252,22 @@ class DWAController:
         return out
 
     def _sense(self, s: RobotState, obstacles_xy: np.ndarray | None) -> np.ndarray:
-        """Remember this cycle's sensed points; return the raw cells newly believed blocked."""
+        """Remember this cycle's sensed points; return the raw cells newly believed blocked.
+
+        Points within ``sensed_range`` that are not on the static map are new obstacles
+        (``sensing.classify_hits``: the tolerance and the nudge along the beam are there).
+        """
         if obstacles_xy is None:
             return _NO_CELLS
         xy = np.asarray(obstacles_xy, dtype=float).reshape(-1, 2)
-        xy = xy[np.isfinite(xy).all(axis=1)]
         if xy.size == 0:
             return _NO_CELLS
-        rel = xy - (s.x, s.y)
-        r = np.hypot(rel[:, 0], rel[:, 1])
-        keep = (r <= self.p.sensed_range) & (r > 1e-9)
-        xy, rel, r = xy[keep], rel[keep], r[keep]
         g = self.grid
-        # a hit lies on (or just inside) an obstacle's surface. Within a hundredth of a cell of
-        # a static cell it is the static map (nothing new); otherwise it is nudged by 1e-7 of a
-        # cell along the beam, so that a hit exactly on a cell face lands in the blocked cell
-        # and not in the free one before it, while a hit already inside a cell (even next to
-        # its corner) stays there
-        eps = 1e-2 * g.resolution
-        static = np.zeros(len(xy), dtype=bool)
-        for ex, ey in ((0.0, 0.0), (eps, eps), (eps, -eps), (-eps, eps), (-eps, -eps)):
-            cij = g.world_to_cells(xy + (ex, ey))
-            inside = (cij[:, 0] >= 0) & (cij[:, 0] < g.width) & (cij[:, 1] >= 0) & (cij[:, 1] < g.height)
-            static[inside] |= g.blocked[cij[inside, 1], cij[inside, 0]]
-        ij = g.world_to_cells(xy + rel / r[:, None] * (1e-7 * g.resolution))
-        on = (ij[:, 0] >= 0) & (ij[:, 0] < g.width) & (ij[:, 1] >= 0) & (ij[:, 1] < g.height)
-        # hits on the known map add nothing; the rest are remembered as points
-        self.obstacles.add_points(xy[~static & on])
-        ij = ij[on & ~static]
+        keep, ij = classify_hits(xy, s.x, s.y, self.p.sensed_range, g.blocked, g.origin_x, g.origin_y,
+                                 g.resolution)
         if len(ij) == 0:
             return _NO_CELLS
+        self.obstacles.add_points(xy[keep])  # hits on the known map add nothing
         ij = np.unique(ij, axis=0)
         own = g.world_to_cell(s.x, s.y)
         new = [tuple(c) for c in ij.tolist() if tuple(c) not in self._reported and tuple(c) != own]
@@ -311,3 +298,24 @@ def _stop(s: RobotState, win) -> tuple[float, float]:
     if abs(s.v) > 1e-6:
         return brake_command(s.v, s.w, win)
     return min(max(0.0, win.v_lo), win.v_hi), min(max(0.0, win.w_lo), win.w_hi)
+
+
+def warm_up(params: DWAParams | None = None, robot_radius: float = 0.3) -> None:
+    """Run the whole controller once on a small map, so that every compiled kernel (numba's
+    cache is loaded lazily, on a kernel's first call) and numpy path is loaded before the
+    first real cycle: a service calls this before it announces itself ready.
+
+    Measured in a lockstep run: without it the first plan's ``set_path`` and the first cycle
+    took about 0.2 s of kernel loading inside the mission, where the AGV waits.
+    """
+    blocked = np.zeros((12, 12), dtype=bool)
+    blocked[4:8, 6] = True
+    grid = Grid(blocked, resolution=1.0)
+    ctrl = DWAController(grid, params or DWAParams(), robot_radius=robot_radius)
+    ctrl.set_path(np.array([[1.5, 5.5], [5.5, 9.5], [10.5, 5.5]]))
+    pts = np.array([[3.0, 6.0], [3.2, 6.2], [2.5, 7.5]])
+    state = RobotState(1.5, 5.5, 0.8, 0.0, 0.0)
+    for debug in (False, True):
+        ctrl.debug = debug
+        ctrl.step(state, pts)
+    ctrl.step(state, None)
