@@ -371,6 +371,7 @@ def _main(args: argparse.Namespace) -> int:
     if not valid_robot_id(robot):
         raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
     params = _load_params(args.params)
+    services.local_dwa.warm_up(params, args.radius)  # no kernel loading inside the first mission
     with Service(f"dwa.{robot}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
@@ -426,7 +427,7 @@ def _main(args: argparse.Namespace) -> int:
                     break
 
         threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
-        _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys)
+        _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys, direct=True)
 
         def on_odom(odom: Odometry) -> None:
             """One control cycle, run on the odometry subscriber's own thread.
