@@ -18,6 +18,7 @@ interpreter at exit, STACK_NOTES 1.8).
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import os
 import signal
@@ -42,6 +43,7 @@ __all__ = [
     "setup_logging",
     "SessionTimeout",
     "run_service",
+    "settle_heap",
 ]
 
 
@@ -129,6 +131,27 @@ def open_session(
                 raise SystemExit(0) from None
 
 
+_HEAP_SETTLED = False
+
+
+def settle_heap() -> None:
+    """Collect once and move every object alive now (the imported libraries, compiled kernels,
+    warm-up results: a few hundred thousand objects) out of the garbage collector's reach.
+
+    Without it a full collection walks all of them: in a DWA process that was a pause of up
+    to 190 ms (generation 2) and 6 ms (generation 1) in the middle of a control cycle, the
+    tail of the odometry-to-command latency. With ``gc.freeze()`` the collections of the
+    running service only see what it allocated since (at most about 2 ms measured). Once per
+    process: later calls do nothing.
+    """
+    global _HEAP_SETTLED
+    if _HEAP_SETTLED:
+        return
+    _HEAP_SETTLED = True
+    gc.collect()
+    gc.freeze()
+
+
 class Service:
     """Context manager owning a node's session, health token, stop event and rejection counters."""
 
@@ -167,6 +190,7 @@ class Service:
 
     def __enter__(self) -> Service:
         setup_logging(self.name, self._log_level)
+        settle_heap()
         if self._signals:
             install_signal_handlers(self.stop, raise_exit=self._raise_exit)
         try:
