@@ -349,7 +349,7 @@ def _serve(
 
         from messages.debug import DWADebug
 
-        subscribe(s, keys.cmd_vel("*"), Twist, on_twist, rej, keys=keys)
+        subscribe(s, keys.cmd_vel("*"), Twist, on_twist, rej, keys=keys, direct=True)  # the lockstep path
 
         def on_goal(goal: Goal) -> None:
             from messages.codec import MessageError

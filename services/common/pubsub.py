@@ -144,13 +144,20 @@ def subscribe(
     rejections: Rejections,
     *,
     keys: Keys | None = None,
+    direct: bool = False,
 ) -> Any:
     """Subscribe with a Python callback; ``on_msg`` gets only valid messages.
 
     With ``keys``, a per-robot key whose message names another robot is rejected
     (``robot_mismatch``). ``on_msg`` runs on the subscriber's own thread: keep it short.
+    ``direct=True`` runs it on Zenoh's receiving thread instead (``Callback(indirect=False)``),
+    saving a thread wake-up per sample, for handlers that only store the message and never
+    block: while it runs, nothing else arrives on that session.
     """
-    return session.declare_subscriber(key, _checked_callback(cls, on_msg, rejections, keys))
+    cb = _checked_callback(cls, on_msg, rejections, keys)
+    if direct:
+        return session.declare_subscriber(key, zenoh.handlers.Callback(cb, indirect=False))
+    return session.declare_subscriber(key, cb)
 
 
 def subscribe_latest(
@@ -161,10 +168,14 @@ def subscribe_latest(
     *,
     keys: Keys | None = None,
     slot: LatestSlot[T] | None = None,
+    direct: bool = False,
 ) -> tuple[Any, LatestSlot[T]]:
-    """Subscribe keeping only the newest valid message in a ``LatestSlot`` (odometry, commands)."""
+    """Subscribe keeping only the newest valid message in a ``LatestSlot`` (odometry, commands).
+
+    ``direct``: see ``subscribe`` (a ``put`` into the slot never blocks).
+    """
     slot = slot if slot is not None else LatestSlot()
-    sub = subscribe(session, key, cls, slot.put, rejections, keys=keys)
+    sub = subscribe(session, key, cls, slot.put, rejections, keys=keys, direct=direct)
     return sub, slot
 
 
