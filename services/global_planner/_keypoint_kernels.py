@@ -48,6 +48,7 @@ def _first_crossing(o: float, s: int) -> tuple[int, float]:
     return c, e
 
 
+SHADOWS_ONLY = 16  # scan_visible's qmask flag: follow the shadows only (the reach)
 IV_CAP = 4096  # shadow intervals per quadrant; beyond it a shadow is dropped (pruning only)
 QSX = np.array([1, -1, -1, 1], dtype=np.int64)
 QSY = np.array([1, 1, -1, -1], dtype=np.int64)
@@ -291,13 +292,16 @@ def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi,
     scans quadrant ``(QSX[k], QSY[k])``. ``nw[q] >= 0`` restricts quadrant q to the
     pseudo-angle windows ``[wl[q, k], wh[q, k]]`` (everything else starts shadowed; 0 windows
     skips the quadrant); ``nw[q] < 0`` scans it whole. Nodes already stamped ``sv`` are
-    skipped. ``lo, hi`` (IV_CAP) and ``gl, gh`` (IV_CAP + 1) are scratch arrays. Returns (new
-    count, Chebyshev reach in cells).
+    skipped. ``lo, hi`` (IV_CAP) and ``gl, gh`` (IV_CAP + 1) are scratch arrays. ``qmask``
+    bit 4 (``SHADOWS_ONLY``): only follow the shadows, test no candidate and walk no axis (the
+    reach alone; the shadows never depend on the candidates). Returns (new count, Chebyshev
+    reach in cells).
     """
     h = b.shape[0]
     w = b.shape[1]
     reach = 0
     rmax = max(w, h) + 3
+    cands = (qmask & SHADOWS_ONLY) == 0
     for q in range(4):
         if not (qmask >> q) & 1:
             continue
@@ -350,7 +354,7 @@ def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi,
                         n = _iv_insert(lo, hi, n, tlo, thi)
             rc_done = r - lag
             # (B) candidates of ring r in the gaps between the shadows
-            m = _gaps(lo, hi, n, gl, gh)
+            m = _gaps(lo, hi, n, gl, gh) if cands else 0
             for gi in range(m):
                 amin, amax, bmin, bmax = _ring_ranges(gl[gi], gh[gi], ex, ey, r)
                 for k in range(amin, amax + 1 + (bmax - bmin + 1 if bmax >= bmin else 0)):
@@ -422,7 +426,7 @@ def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi,
             r += 1
         if r > reach:
             reach = r
-    if lattice:
+    if lattice and cands:
         nout, walk = _axis_walks(b, roles, ox, oy, out, nout, stamp, sv)
         if walk > reach:
             reach = walk
@@ -1312,3 +1316,164 @@ def assemble_path(b, path, n, nxy, sx, sy, svia, scx, scy, gvia, gcx, gcy, gx, g
     p[p.shape[0] - 1, 0] = gx
     p[p.shape[0] - 1, 1] = gy
     return p
+
+
+@numba.njit(cache=True, nogil=True)
+def scan_forward(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_d, pool_n, ptr, cnt, reach):
+    """The build's half scan: from each node only the edges pointing "forward", ``dy > 0`` or
+    ``dy == 0, dx > 0``; ``mirror_edges`` adds each one's reverse to the far node's list.
+
+    Exact because the edge rule is symmetric: a node keeps a visible key point when the line
+    is tangent at the key point, and looks only into its own tangent quadrants, which for
+    the roles of ``keypoints.py`` (bits 0-3) is the same as the line being tangent at the node
+    itself (``_taut_at`` of its role: the open quadrants of the two opposite tangent quadrants,
+    and every axis direction, which borders one of them). So an edge found from one end is
+    found from the other, and scanning the upper quadrants (0, 1) of every node finds every
+    edge once. In cells mode the ``+x`` direction borders quadrants 0 and 3: when only 3 is a
+    tangent quadrant, that one row is walked directly. The lower quadrants are followed for
+    the shadows only, so ``reach`` equals a full scan's. Lists are unsorted here.
+    """
+    w = b.shape[1]
+    rflat = roles.ravel()
+    out = np.empty(rflat.shape[0], dtype=np.int64)
+    lo = np.empty(IV_CAP, dtype=np.float64)
+    hi = np.empty(IV_CAP, dtype=np.float64)
+    gl = np.empty(IV_CAP + 1, dtype=np.float64)
+    gh = np.empty(IV_CAP + 1, dtype=np.float64)
+    wl0 = np.empty((4, 1), dtype=np.float64)
+    wh0 = np.empty((4, 1), dtype=np.float64)
+    nw0 = np.full(4, -1, dtype=np.int64)
+    sv = sv0
+    for u in nodes:
+        role = rflat[u]
+        if role == 0:
+            cnt[u] = 0
+            reach[u] = -1
+            continue
+        sv += 1
+        ox, oy = node_pos(u, w, lattice)
+        stamp[u] = sv
+        qm = taut_quadrants(role)
+        m, rr = scan_visible(b, roles, lattice, ox, oy, qm & 3, out, 0, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0)
+        if qm & 12:
+            _, r2 = scan_visible(
+                b, roles, lattice, ox, oy, (qm & 12) | SHADOWS_ONLY, out, m, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0
+            )
+            if r2 > rr:
+                rr = r2
+        k = 0
+        for t in range(m):  # keep the forward half
+            vx, vy = node_pos(out[t], w, lattice)
+            if vy > oy or (vy == oy and vx > ox):
+                out[k] = out[t]
+                k += 1
+        m = k
+        if not lattice and (qm & 8) and not (qm & 1):  # the +x row: in quadrant 3 only
+            j = u // w
+            i = u % w + 1
+            while i < w and not b[j, i]:
+                v = j * w + i
+                if rflat[v] != 0 and stamp[v] != sv:
+                    stamp[v] = sv
+                    out[m] = v
+                    m += 1
+                i += 1
+        if pool_n + m > pool_nb.shape[0]:
+            cap = max(2 * pool_nb.shape[0], pool_n + m + 1024)
+            nb2 = np.empty(cap, dtype=pool_nb.dtype)
+            d2 = np.empty((cap, 2), dtype=pool_d.dtype)
+            nb2[:pool_n] = pool_nb[:pool_n]
+            d2[:pool_n] = pool_d[:pool_n]
+            pool_nb, pool_d = nb2, d2
+        ptr[u] = pool_n
+        cnt[u] = m
+        reach[u] = rr
+        for t in range(m):
+            vx, vy = node_pos(out[t], w, lattice)
+            pool_nb[pool_n] = out[t]
+            pool_d[pool_n, 0] = round(vx - ox)
+            pool_d[pool_n, 1] = round(vy - oy)
+            pool_n += 1
+    return pool_nb, pool_d, pool_n, sv
+
+
+@numba.njit(cache=True, parallel=True)
+def mirror_edges(nodes, fptr, fcnt, fnb, fd, ptr, cnt, pool_nb, pool_len, pool_d):
+    """Every forward edge u -> v of ``scan_forward`` (``fptr``/``fcnt`` into ``fnb``/``fd``)
+    and its reverse v -> u, as per-node lists at ``ptr``/``cnt`` in the pool (sized by the
+    caller: twice the forward edges), each sorted like ``_emit`` (pseudo-angle, then length),
+    so the pool equals a full scan's. The sorts run in parallel (one node per iteration)."""
+    n_nodes = nodes.shape[0]
+    for t in range(n_nodes):
+        u = nodes[t]
+        cnt[u] = fcnt[u]
+    for t in range(n_nodes):
+        u = nodes[t]
+        for e in range(fptr[u], fptr[u] + fcnt[u]):
+            cnt[fnb[e]] += 1
+    off = 0
+    for t in range(n_nodes):
+        u = nodes[t]
+        ptr[u] = off
+        off += cnt[u]
+    pos = np.empty(n_nodes, dtype=np.int64)
+    slot = np.full(ptr.shape[0], -1, dtype=np.int64)
+    for t in range(n_nodes):
+        u = nodes[t]
+        pos[t] = ptr[u]
+        slot[u] = t
+    for t in range(n_nodes):
+        u = nodes[t]
+        for e in range(fptr[u], fptr[u] + fcnt[u]):
+            v = fnb[e]
+            k = pos[t]
+            pool_nb[k] = v
+            pool_d[k, 0] = fd[e, 0]
+            pool_d[k, 1] = fd[e, 1]
+            pos[t] = k + 1
+            sv_ = slot[v]
+            k = pos[sv_]
+            pool_nb[k] = u
+            pool_d[k, 0] = -fd[e, 0]
+            pool_d[k, 1] = -fd[e, 1]
+            pos[sv_] = k + 1
+    maxdeg = 0
+    for t in range(n_nodes):
+        maxdeg = max(maxdeg, cnt[nodes[t]])
+    nchunk = min(n_nodes, 256)
+    for c in numba.prange(nchunk):  # scratch arrays once per chunk of nodes
+        key = np.empty(maxdeg, dtype=np.float64)
+        ln = np.empty(maxdeg, dtype=np.float64)
+        nb = np.empty(maxdeg, dtype=pool_nb.dtype)
+        dd = np.empty((maxdeg, 2), dtype=pool_d.dtype)
+        for t in range(c * n_nodes // nchunk, (c + 1) * n_nodes // nchunk):
+            u = nodes[t]
+            a = ptr[u]
+            m = cnt[u]
+            for k in range(m):
+                nb[k] = pool_nb[a + k]
+                dd[k, 0] = pool_d[a + k, 0]
+                dd[k, 1] = pool_d[a + k, 1]
+                dx = float(dd[k, 0])
+                dy = float(dd[k, 1])
+                key[k] = pangle(dx, dy)
+                ln[k] = math.sqrt(dx * dx + dy * dy)
+            order = np.argsort(key[:m], kind="mergesort")
+            k = 0
+            while k < m:
+                z = k + 1
+                while z < m and key[order[z]] == key[order[k]]:
+                    z += 1
+                for c0 in range(k + 1, z):
+                    x = order[c0]
+                    q = c0
+                    while q > k and ln[order[q - 1]] > ln[x]:
+                        order[q] = order[q - 1]
+                        q -= 1
+                    order[q] = x
+                k = z
+            for k in range(m):
+                pool_nb[a + k] = nb[order[k]]
+                pool_d[a + k, 0] = dd[order[k], 0]
+                pool_d[a + k, 1] = dd[order[k], 1]
+                pool_len[a + k] = ln[order[k]]

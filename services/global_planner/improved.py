@@ -248,12 +248,17 @@ class KeyPointGraph:
 
     # -- preprocessing -----------------------------------------------------------------------
     def _build(self, nodes: np.ndarray) -> None:
-        """Scan every key point into a fresh edge pool: on one thread for small graphs, else
-        on ``workers`` threads, each scanning consecutive slices of ``nodes`` into its own
-        arrays, joined in node order (the same pool as one thread would write)."""
+        """Scan every key point into a fresh edge pool.
+
+        Each edge is found once, from its lower end (``_kk.scan_forward``: the forward half of
+        the directions, the other half followed for the scan reach only) and mirrored
+        (``_kk.mirror_edges``): the same pool as a full scan of every node (``_kk.scan_nodes``,
+        which updates use), for about half the work. Slices of ``nodes`` are scanned on
+        ``workers`` threads, each into its own arrays, and joined in node order.
+        """
         nodes = np.ascontiguousarray(nodes, dtype=np.int64)
         n = self._roles.size
-        if self._workers <= 1 or len(nodes) < _PAR_MIN:
+        if len(nodes) and int(self._roles.max()) >= 16:  # roles beside an obstacle: no symmetry
             cap = max(1024, 16 * len(nodes))
             self._pool_nb = np.empty(cap, dtype=np.int32)
             self._pool_len = np.empty(cap, dtype=np.float64)
@@ -261,37 +266,42 @@ class KeyPointGraph:
             self._pool_n = 0
             self._scan(nodes)
             return
-        parts = np.array_split(nodes, 8 * self._workers)  # small slices balance the threads
+        threads = self._workers if len(nodes) >= _PAR_MIN else 1
+        parts = np.array_split(nodes, 8 * threads) if threads > 1 else [nodes]
 
         def part(chunk: np.ndarray) -> tuple[np.ndarray, ...]:
             ptr = np.zeros(n, dtype=np.int64)
             cnt = np.zeros(n, dtype=np.int64)
             reach = np.full(n, -1, dtype=np.int64)
-            cap = max(1024, 16 * len(chunk))
-            nb, ln, d, m, _ = _kk.scan_nodes(
+            cap = max(1024, 8 * len(chunk))
+            nb, d, m, _ = _kk.scan_forward(
                 self._b, self._roles, self._lattice, chunk, np.zeros(n, dtype=np.int32), 0,
-                np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.float64),
-                np.empty((cap, 2), dtype=self._ddt), 0, ptr, cnt, reach,
+                np.empty(cap, dtype=np.int32), np.empty((cap, 2), dtype=self._ddt), 0, ptr, cnt, reach,
             )
-            return ptr[chunk], cnt[chunk], reach[chunk], nb[:m], ln[:m], d[:m]
+            return ptr[chunk], cnt[chunk], reach[chunk], nb[:m], d[:m]
 
-        with ThreadPoolExecutor(self._workers) as ex:
-            done = list(ex.map(part, parts))
-        total = sum(len(r[3]) for r in done)
+        if threads > 1:
+            with ThreadPoolExecutor(threads) as ex:
+                done = list(ex.map(part, parts))
+        else:
+            done = [part(parts[0])]
+        fptr = np.zeros(n, dtype=np.int64)
+        fcnt = np.zeros(n, dtype=np.int64)
+        off = 0
+        for chunk, (ptr, cnt, reach, nb, _d) in zip(parts, done, strict=True):
+            fptr[chunk] = ptr + off
+            fcnt[chunk] = cnt
+            self._reach[chunk] = reach
+            off += len(nb)
+        fnb = np.concatenate([r[3] for r in done]) if done else np.empty(0, dtype=np.int32)
+        fd = np.concatenate([r[4] for r in done]) if done else np.empty((0, 2), dtype=self._ddt)
+        total = 2 * len(fnb)
         cap = max(1024, total + total // 8)
         self._pool_nb = np.empty(cap, dtype=np.int32)
         self._pool_len = np.empty(cap, dtype=np.float64)
         self._pool_d = np.empty((cap, 2), dtype=self._ddt)
-        off = 0
-        for chunk, (ptr, cnt, reach, nb, ln, d) in zip(parts, done, strict=True):
-            m = len(nb)
-            self._ptr[chunk] = ptr + off
-            self._cnt[chunk] = cnt
-            self._reach[chunk] = reach
-            self._pool_nb[off : off + m] = nb
-            self._pool_len[off : off + m] = ln
-            self._pool_d[off : off + m] = d
-            off += m
+        _kk.mirror_edges(nodes, fptr, fcnt, fnb, np.ascontiguousarray(fd), self._ptr, self._cnt,
+                         self._pool_nb, self._pool_len, self._pool_d)
         self._pool_n = total
 
     def _scan(self, nodes: np.ndarray) -> None:

@@ -226,3 +226,29 @@ def test_landmarks_skipped_where_the_free_space_forces_no_detour() -> None:
         "..........",
     ])
     assert KeyPointGraph(maze, "corners")._lm.shape[1] > 0
+
+
+@pytest.mark.parametrize("mode", ["cells", "corners", "paper"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_half_scan_build_equals_full_scans(mode: str, seed: int) -> None:
+    """The build scans half the directions and mirrors; updates scan every direction of a
+    node: both must give the same lists (same order), lengths and scan reaches."""
+    from services.global_planner import _keypoint_kernels as kk
+
+    rng = np.random.default_rng(seed)
+    b = rng.random((30 + 5 * seed, 41 - 4 * seed)) < 0.1 + 0.08 * seed
+    g = KeyPointGraph(b, mode, landmarks=0, workers=1)
+    n = g._roles.size
+    nodes = np.flatnonzero(g._roles.ravel()).astype(np.int64)
+    ptr, cnt, reach = np.zeros(n, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64)
+    cap = 16 * len(nodes) + 1024
+    nb, ln, d, _, _ = kk.scan_nodes(
+        g._b, g._roles, g._lattice, nodes, np.zeros(n, np.int32), 0, np.empty(cap, np.int32),
+        np.empty(cap), np.empty((cap, 2), g._ddt), 0, ptr, cnt, reach,
+    )
+    assert cnt.sum() == g.n_edges > 0
+    for u in nodes:
+        a, c = slice(g._ptr[u], g._ptr[u] + g._cnt[u]), slice(ptr[u], ptr[u] + cnt[u])
+        assert list(g._pool_nb[a]) == list(nb[c]), u
+        assert np.array_equal(g._pool_d[a], d[c]) and np.array_equal(g._pool_len[a], ln[c])
+    assert np.array_equal(g._reach[nodes], reach[nodes])
