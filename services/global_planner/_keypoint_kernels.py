@@ -680,6 +680,10 @@ def search(
     best = direct
     best_par = -1
     best_via = direct_via
+    rs = np.empty(8, dtype=np.int64)
+    re = np.empty(8, dtype=np.int64)
+    wlo = np.empty(8, dtype=np.float64)
+    whi = np.empty(8, dtype=np.float64)
     for k in range(g_ids.shape[0]):
         v = g_ids[k]
         gstamp[v] = sv
@@ -757,67 +761,99 @@ def search(
         diy = 0.0
         left = False  # turning left (cross > 0) wraps one of u's obstacles
         right = False
-        a0 = p0  # edges looked at: [a0, a1) and [p0, b1)
-        a1 = p1
-        b1 = p0
+        nr = 1  # edges looked at: the ranges [rs[k], re[k])
+        rs[0] = p0
+        re[0] = p1
         if turn:
             ux, uy = (nxy[u, 0], nxy[u, 1])
             qx, qy = (nxy[parent[u], 0], nxy[parent[u], 1])
             dix = ux - qx
             diy = uy - qy
             ru = rflat[u]
-            nbits = 0
-            kk = 0
             for k in range(4):
                 if ru & (1 << k):
-                    nbits += 1
-                    kk = k
                     a = dix * QSY[k] - diy * QSX[k]
                     if a > 0.0:
                         left = True
                     elif a < 0.0:
                         right = True
-            if nbits == 1 and ru < 16 and left != right:
-                # one obstacle quadrant kk, spanning pseudo-angles (kk, kk + 1): a taut turn
+            if ru < 16:
+                # obstacle quadrant k spans pseudo-angles (k, k + 1): a taut turn around it
                 # stays in the incoming direction's quadrant, up to the obstacle's near side
                 pin = pangle(dix, diy)
-                if left:
-                    lo = pin
-                    hi = float(kk)
-                else:
-                    lo = float((kk + 1) & 3)
-                    hi = pin
-                if hi < lo:
-                    hi += 4.0
-                a0 = _first_angle_at(pool_d, p0, p1, lo - 1e-9)
-                if hi + 1e-9 < 4.0:
-                    a1 = _first_angle_at(pool_d, a0, p1, hi + 1e-9)
-                else:  # the window wraps past +x
-                    b1 = _first_angle_at(pool_d, p0, a0, hi - 4.0 + 1e-9)
-        for e in range(a0, a1 + (b1 - p0)):
-            if e >= a1:
-                e = p0 + (e - a1)
-            if turn:  # the taut test first: it reads the pool only, not the far node
-                dox = float(pool_d[e, 0])
-                doy = float(pool_d[e, 1])
-                cr = dix * doy - diy * dox
-                if cr == 0.0:
-                    if dix * dox + diy * doy <= 0.0:
+                nwin = 0
+                for k in range(4):
+                    if ru & (1 << k):
+                        a = dix * QSY[k] - diy * QSX[k]
+                        if a > 0.0:
+                            lo = pin
+                            hi = float(k)
+                        elif a < 0.0:
+                            lo = float((k + 1) & 3)
+                            hi = pin
+                        else:
+                            continue
+                        if hi < lo:
+                            hi += 4.0
+                        wlo[nwin] = lo
+                        whi[nwin] = min(hi, 4.0)
+                        nwin += 1
+                        if hi + 1e-9 >= 4.0:  # the window wraps past +x
+                            wlo[nwin] = 0.0
+                            whi[nwin] = hi - 4.0
+                            nwin += 1
+                if nwin == 0:  # straight on only
+                    wlo[0] = pin
+                    whi[0] = pin
+                    nwin = 1
+                for k in range(1, nwin):  # sort the windows by their lower end
+                    x0 = wlo[k]
+                    x1 = whi[k]
+                    c = k
+                    while c > 0 and wlo[c - 1] > x0:
+                        wlo[c] = wlo[c - 1]
+                        whi[c] = whi[c - 1]
+                        c -= 1
+                    wlo[c] = x0
+                    whi[c] = x1
+                nr = 0
+                k = 0
+                while k < nwin:  # merged windows -> edge ranges (binary search)
+                    lo = wlo[k]
+                    hi = whi[k]
+                    k += 1
+                    while k < nwin and wlo[k] <= hi + 2e-9:
+                        hi = max(hi, whi[k])
+                        k += 1
+                    a = _first_angle_at(pool_d, p0, p1, lo - 1e-9)
+                    z = _first_angle_at(pool_d, a, p1, hi + 1e-9)
+                    if z > a:
+                        rs[nr] = a
+                        re[nr] = z
+                        nr += 1
+        for ri in range(nr):
+            for e in range(rs[ri], re[ri]):
+                if turn:  # the taut test first: it reads the pool only, not the far node
+                    dox = float(pool_d[e, 0])
+                    doy = float(pool_d[e, 1])
+                    cr = dix * doy - diy * dox
+                    if cr == 0.0:
+                        if dix * dox + diy * doy <= 0.0:
+                            continue
+                    elif not (left if cr > 0.0 else right):
                         continue
-                elif not (left if cr > 0.0 else right):
+                v = pool_nb[e]
+                if rflat[v] == 0 or closed[v] == sv:
                     continue
-            v = pool_nb[e]
-            if rflat[v] == 0 or closed[v] == sv:
-                continue
-            ng = gu + pool_len[e]
-            if seen[v] != sv or ng < g[v]:
-                seen[v] = sv
-                g[v] = ng
-                parent[v] = u
-                vx, vy = (nxy[v, 0], nxy[v, 1])
-                if size >= hk.shape[0]:
-                    return -1, expanded, 0, 0, 0
-                size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
+                ng = gu + pool_len[e]
+                if seen[v] != sv or ng < g[v]:
+                    seen[v] = sv
+                    g[v] = ng
+                    parent[v] = u
+                    vx, vy = (nxy[v, 0], nxy[v, 1])
+                    if size >= hk.shape[0]:
+                        return -1, expanded, 0, 0, 0
+                    size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
     if best < np.inf:  # only the direct connection was left in the heap
         n = 0
         x = best_par
