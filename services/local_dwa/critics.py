@@ -12,6 +12,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple
 
+import math
+
+import numba
 import numpy as np
 
 from .motion import wrap_angle
@@ -58,18 +61,35 @@ class Context(NamedTuple):
 
 def _on_path(px: np.ndarray, py: np.ndarray, pts: np.ndarray, cum: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
-    """Arc length of the nearest point on the polyline ``pts`` and the distance to it [m]."""
-    best_d = np.full(px.shape, np.inf)
-    best_s = np.zeros(px.shape)
-    for k in range(len(pts) - 1):
-        (ax, ay), (bx, by) = pts[k], pts[k + 1]
+    """Arc length of the nearest point on the polyline ``pts`` and the distance to it [m].
+
+    For each point and each segment ``a -> b``: ``t = clip(((p - a) . (b - a)) / |b - a|^2, 0, 1)``,
+    ``d = |p - (a + t (b - a))|``; the segment with the smallest ``d`` wins, ties (within
+    1e-9 m) going to the later segment, so that progress wins. Compiled: the numpy form was
+    a handful of calls per segment on arrays of ~44 points.
+    """
+    px = np.ascontiguousarray(px, dtype=np.float64).reshape(-1)
+    py = np.ascontiguousarray(py, dtype=np.float64).reshape(-1)
+    return _on_path_kernel(px, py, np.ascontiguousarray(pts, dtype=np.float64),
+                           np.ascontiguousarray(cum, dtype=np.float64))
+
+
+@numba.njit(cache=True)
+def _on_path_kernel(px, py, pts, cum):  # pragma: no cover - compiled
+    n = px.shape[0]
+    best_d = np.full(n, np.inf)
+    best_s = np.zeros(n)
+    for k in range(pts.shape[0] - 1):
+        ax, ay, bx, by = pts[k, 0], pts[k, 1], pts[k + 1, 0], pts[k + 1, 1]
         dx, dy = bx - ax, by - ay
         l2 = dx * dx + dy * dy
-        t = np.clip(((px - ax) * dx + (py - ay) * dy) / l2, 0.0, 1.0)
-        d = np.hypot(px - (ax + t * dx), py - (ay + t * dy))
-        better = d <= best_d + 1e-9  # ties go to the later segment: progress wins
-        best_d = np.where(better, d, best_d)
-        best_s = np.where(better, cum[k] + t * (cum[k + 1] - cum[k]), best_s)
+        for i in range(n):
+            t = ((px[i] - ax) * dx + (py[i] - ay) * dy) / l2
+            t = min(max(t, 0.0), 1.0)
+            d = math.hypot(px[i] - (ax + t * dx), py[i] - (ay + t * dy))
+            if d <= best_d[i] + 1e-9:
+                best_d[i] = d
+                best_s[i] = cum[k] + t * (cum[k + 1] - cum[k])
     return best_s, best_d
 
 

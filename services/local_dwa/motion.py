@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
-__all__ = ["propagate", "rollout", "wrap_angle"]
+__all__ = ["propagate", "rollout", "rollout_numpy", "wrap_angle"]
 
 
 def wrap_angle(a):
@@ -33,8 +36,46 @@ def rollout(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarray, dt: 
     v[m], w[m], dt)``. With constant velocities the heading before step ``k`` is
     ``theta + (k - 1) w dt``, so the positions are cumulative sums of the per-step
     displacements: the same numbers as the loop, without a Python loop over the horizon.
-    Column ``k - 1`` holds the pose after ``k`` steps (the start pose is not included).
+    In numpy (``rollout_numpy``, the reference the tests hold this to)::
+
+        th_before = theta + w[:, None] * (arange(steps) * dt)
+        xs = x + cumsum((v c - vy s) dt, axis=1);  ys = y + cumsum((v s + vy c) dt, axis=1)
+        ths = th_before + w dt          # c, s = cos, sin(th_before)
+
+    computed here in one compiled pass (the numpy form is a dozen calls on a ~44 x 30 array,
+    a sixth of a control cycle). Column ``k - 1`` holds the pose after ``k`` steps (the start
+    pose is not included).
     """
+    v = np.ascontiguousarray(v, dtype=np.float64).reshape(-1)
+    w = np.ascontiguousarray(w, dtype=np.float64).reshape(-1)
+    vy_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(vy, dtype=np.float64).reshape(-1), v.shape))
+    return _rollout(float(x), float(y), float(theta), v, w, vy_arr, float(dt), int(steps))
+
+
+@numba.njit(cache=True)
+def _rollout(x, y, theta, v, w, vy, dt, steps):  # pragma: no cover - compiled
+    m = v.shape[0]
+    xs = np.empty((m, steps))
+    ys = np.empty((m, steps))
+    ths = np.empty((m, steps))
+    for i in range(m):
+        ax = 0.0
+        ay = 0.0
+        for k in range(steps):
+            tb = theta + w[i] * (k * dt)
+            c = math.cos(tb)
+            s = math.sin(tb)
+            ax += (v[i] * c - vy[i] * s) * dt
+            ay += (v[i] * s + vy[i] * c) * dt
+            xs[i, k] = x + ax
+            ys[i, k] = y + ay
+            ths[i, k] = tb + w[i] * dt
+    return xs, ys, ths
+
+
+def rollout_numpy(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarray, dt: float, steps: int,
+                  vy: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``rollout`` in plain numpy (the reading of its docstring; tests and benchmarks)."""
     v = np.asarray(v, dtype=float).reshape(-1, 1)
     w = np.asarray(w, dtype=float).reshape(-1, 1)
     vy_arr = np.broadcast_to(np.asarray(vy, dtype=float).reshape(-1, 1), v.shape)

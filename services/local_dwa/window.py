@@ -57,10 +57,13 @@ def sample_axis(lo: float, hi: float, res: float, centre: float) -> np.ndarray:
         return np.array([lo])
     k_lo = math.ceil((lo - centre) / res - 1e-9)
     k_hi = math.floor((hi - centre) / res + 1e-9)
-    pts = centre + res * np.arange(k_lo, k_hi + 1, dtype=float)
-    pts = pts[(pts > lo + 1e-9) & (pts < hi - 1e-9) & (np.abs(pts) > 1e-9)]  # 0 is added exactly
-    extra = [lo, hi] + ([0.0] if lo < 0.0 < hi else [])
-    return np.unique(np.concatenate([pts, extra]))
+    # a few tens of samples: plain floats are faster here than numpy's per-call overhead
+    pts = {centre + res * float(k) for k in range(k_lo, k_hi + 1)}
+    keep = {p for p in pts if lo + 1e-9 < p < hi - 1e-9 and abs(p) > 1e-9}  # 0 is added exactly
+    keep.update((lo, hi))
+    if lo < 0.0 < hi:
+        keep.add(0.0)
+    return np.array(sorted(keep), dtype=float)
 
 
 def sample_window(win: Window, v: float, w: float, p: DWAParams, vy: float = 0.0
@@ -78,8 +81,7 @@ def sample_window(win: Window, v: float, w: float, p: DWAParams, vy: float = 0.0
         vys = sample_axis(max(-p.vy_max, vy - dvy), min(p.vy_max, vy + dvy), p.v_res, vy)
         vv, ww, yy = np.meshgrid(vs, ws, vys, indexing="ij")
         return vv.ravel(), ww.ravel(), yy.ravel()
-    vv, ww = np.meshgrid(vs, ws, indexing="ij")
-    return vv.ravel(), ww.ravel(), np.zeros(vv.size)
+    return np.repeat(vs, len(ws)), np.tile(ws, len(vs)), np.zeros(len(vs) * len(ws))  # meshgrid "ij", raveled
 
 
 def braking_admissible(v: np.ndarray, w: np.ndarray, dist: np.ndarray, ang: np.ndarray, p: DWAParams

@@ -89,3 +89,32 @@ def test_score_is_eq8_and_weight_zero_disables():
     assert total[1] == -np.inf
     _, terms = score(c, adm, DWAParams(alpha=0.0))
     assert "heading" not in terms
+
+
+def _on_path_numpy(px, py, pts, cum):
+    """The numpy reading of ``critics._on_path`` (its docstring)."""
+    best_d, best_s = np.full(px.shape, np.inf), np.zeros(px.shape)
+    for k in range(len(pts) - 1):
+        (ax, ay), (bx, by) = pts[k], pts[k + 1]
+        dx, dy = bx - ax, by - ay
+        t = np.clip(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+        d = np.hypot(px - (ax + t * dx), py - (ay + t * dy))
+        better = d <= best_d + 1e-9
+        best_d, best_s = np.where(better, d, best_d), np.where(better, cum[k] + t * (cum[k + 1] - cum[k]), best_s)
+    return best_s, best_d
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nearest_point_on_path_matches_the_numpy_reading(seed):
+    from services.local_dwa.critics import _on_path
+
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.uniform(-2, 2, (4, 2)), axis=0)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    px, py = rng.uniform(-4, 4, 50), rng.uniform(-4, 4, 50)
+    px[:3], py[:3] = pts[1, 0], pts[1, 1]  # on a vertex: the tie goes to the later segment
+    s, d = _on_path(px, py, pts, cum)
+    s_ref, d_ref = _on_path_numpy(px, py, pts, cum)
+    np.testing.assert_allclose(s, s_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(d, d_ref, rtol=0, atol=1e-12)
+    assert s[0] == pytest.approx(cum[1])

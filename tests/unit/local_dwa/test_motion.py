@@ -59,3 +59,17 @@ def test_rollout_equals_iterated_propagate():
 def test_wrap_angle():
     assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
     assert wrap_angle(-0.5) == pytest.approx(-0.5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_rollout_equals_the_numpy_reading(seed):
+    from services.local_dwa.motion import rollout_numpy
+
+    rng = np.random.default_rng(seed)
+    v, w = rng.uniform(-0.5, 1.5, 37), rng.uniform(-1.2, 1.2, 37)
+    vy = rng.uniform(-0.3, 0.3, 37) if seed % 2 else 0.0
+    args = (rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-4, 4), v, w, 0.1, 30, vy)
+    for a, b in zip(rollout(*args), rollout_numpy(*args), strict=True):
+        # the same operations in the same order; only cos/sin may differ in the last bit
+        # where numpy uses its own SIMD versions
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
