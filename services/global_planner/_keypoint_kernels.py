@@ -777,7 +777,7 @@ def search(
                         left = True
                     elif a < 0.0:
                         right = True
-            if ru < 16:
+            if ru < 16 and p1 - p0 > 12:  # short lists: the exact test alone is cheaper
                 # obstacle quadrant k spans pseudo-angles (k, k + 1): a taut turn around it
                 # stays in the incoming direction's quadrant, up to the obstacle's near side
                 pin = pangle(dix, diy)
