@@ -60,6 +60,7 @@ __all__ = ["KeyPointGraph", "warm_up"]
 _REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
 _PAR_MIN = 4096  # key points: smaller graphs are built on one thread
 _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks are not built
+_DETOUR_MAZE = 2.0  # [-] above it (mazes: the straight line says little), 32 landmarks
 _WARM = False
 _NO_WL = np.empty((4, 1), dtype=np.float64)  # "no angular windows": scan whole quadrants
 _NO_NW = np.full(4, -1, dtype=np.int64)
@@ -138,7 +139,8 @@ class KeyPointGraph:
     the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
     Default: none when the free space forces almost no detour (``_kk.grid_detour`` below
     ``_DETOUR_MIN``: graph distances are then straight-line distances and cannot sharpen H),
-    else 16, or 4 on graphs of more than a million edges.
+    else 16, or 4 on graphs of more than a million edges, and 32 where the mean detour exceeds
+    ``_DETOUR_MAZE`` (mazes, where the Euclidean H is weakest) on graphs of at most a million.
     ``workers``: threads of the build (default ``default_workers()``); the graph is the same
     for any number.
     """
@@ -185,8 +187,11 @@ class KeyPointGraph:
         self._lm_ids = np.empty(0, dtype=np.int64)
         if landmarks is None:  # each costs one Dijkstra over the graph at construction
             landmarks = 16 if self._pool_n <= 1_000_000 else 4
-            if len(nodes) and self._detour(nodes) < _DETOUR_MIN:
+            detour = self._detour(nodes) if len(nodes) else 1.0
+            if detour < _DETOUR_MIN:
                 landmarks = 0
+            elif detour > _DETOUR_MAZE and self._pool_n <= 1_000_000:
+                landmarks = 32
         if landmarks > 0:
             self._build_landmarks(nodes, landmarks)
         warm_up()
