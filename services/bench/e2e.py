@@ -42,8 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--realtime-seconds",
         type=float,
-        default=15.0,
-        help="simulated (= wall) seconds of each real-time mission (default 15; 0 skips it)",
+        default=30.0,
+        help="simulated (= wall) seconds of each real-time mission (default 30: 300 commands, so "
+        "that the p99 is not just the worst one or two; 0 skips it)",
     )
     parser.add_argument(
         "--record",
