@@ -153,10 +153,13 @@ def build_config(s: ZenohSettings, *, attempt_timeout_ms: int | None = 500) -> A
     else:
         conf = zenoh.Config()
         _insert(conf, "scouting/multicast/enabled", False, "default")
-        _insert(conf, "scouting/gossip/enabled", False, "default")
     file_mode = json.loads(conf.get_json("mode") or "null")
     mode = s.mode or file_mode or "client"
     _insert(conf, "mode", mode, "--mode")
+    if not s.config_file:
+        # peers (and routers) learn other peers from the router by gossip and connect to them
+        # directly; a client only ever talks to its router
+        _insert(conf, "scouting/gossip/enabled", mode != "client", "default")
     if mode == "router":
         _insert(conf, "scouting/delay", 0, "default")  # else opening a router takes 0.5 s
     connect = list(s.connect)

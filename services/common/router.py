@@ -90,7 +90,9 @@ def build_router_config(args: argparse.Namespace, env: dict[str, str] | None = N
         else:
             conf = zenoh.Config()
             _insert(conf, "scouting/multicast/enabled", False, "default")
-            _insert(conf, "scouting/gossip/enabled", False, "default")
+            # gossip on: peers connected to this router learn about each other and link up
+            # directly (without it two peers of the same router cannot reach each other)
+            _insert(conf, "scouting/gossip/enabled", True, "default")
         _insert(conf, "mode", "router", "router")
         _insert(conf, "scouting/delay", 0, "default")
         listen = list(args.listen)

@@ -146,3 +146,30 @@ def test_every_service_answers_its_stats_with_rejection_counters(launcher):
             time.sleep(0.05)
         assert stats["planner"].rejected == {"malformed": 1} and stats["planner"].rejected_total == 1
         assert stats["watcher"].rejected_total == 0
+
+
+def test_two_peers_of_the_router_reach_each_other_and_link_up_directly(launcher):
+    """``--mode peer`` services connected to the router: the router gossips them to each other
+    (before, with gossip off, a peer's samples never reached another peer)."""
+    proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
+    endpoint = proc.locator()
+    listen = ("tcp/127.0.0.1:0",)
+    with service("sim", endpoint, mode="peer", listen=listen) as a, service(
+        "dwa", endpoint, mode="peer", listen=listen
+    ) as b, service("planner", endpoint) as c:
+        _, slot_b = subscribe_latest(b.session, b.keys.odom("agv1"), Odometry, b.rejections, keys=b.keys)
+        _, slot_c = subscribe_latest(c.session, c.keys.odom("agv1"), Odometry, c.rejections, keys=c.keys)
+        pub = declare_publisher(a.session, a.keys.odom("agv1"), Odometry, LATEST)
+        got_b = got_c = None
+        for k in range(100):  # until the subscriptions have propagated
+            pub.put(Odometry(stamp_ns=k, robot_id="agv1", x=1.0, y=2.0, theta=0.0, v=0.0, w=0.0, step=k))
+            got_b = got_b or slot_b.wait_for(lambda o: o.step >= 0, timeout=0.05)
+            got_c = got_c or slot_c.wait_for(lambda o: o.step >= 0, timeout=0.05)
+            if got_b is not None and got_c is not None:
+                break
+        assert got_b is not None, "a peer's sample did not reach the other peer"
+        assert got_c is not None, "a peer's sample did not reach a client of the router"
+        deadline = time.monotonic() + 5
+        while str(b.session.zid()) not in {str(z) for z in a.session.info.peers_zid()}:
+            assert time.monotonic() < deadline, "the two peers never linked up"
+            time.sleep(0.05)
