@@ -455,31 +455,50 @@ def pangle(dx: float, dy: float) -> float:
     return 3.0 + dx / (dx - dy)
 
 
+@numba.njit(cache=True, inline="always")
+def _before(key, ln, a, c):
+    """Edge a sorts before edge c: smaller pseudo-angle, then shorter."""
+    return key[a] < key[c] or (key[a] == key[c] and ln[a] < ln[c])
+
+
 @numba.njit(cache=True)
-def _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n):
+def _emit(out, m0, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n):
     """Append the edges from (ox, oy) to the nodes ``out[:m]`` at ``pool_n``, sorted by the
     pseudo-angle of their direction (then by length): the search finds the edges of a turn's
-    angular range by binary search. Returns the new pool size (the pool must have room)."""
+    angular range by binary search. ``out[:m0]`` are already in that order (the edges an
+    update kept): only the rest is sorted, then merged in. Returns the new pool size (the
+    pool must have room)."""
     key = np.empty(m, dtype=np.float64)
     ln = np.empty(m, dtype=np.float64)
     for k in range(m):
         vx, vy = node_pos(out[k], w, lattice)
         key[k] = pangle(vx - ox, vy - oy)
         ln[k] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
-    order = np.argsort(key, kind="mergesort")
+    order = np.empty(m, dtype=np.int64)
+    tail = m0 + np.argsort(key[m0:m], kind="mergesort")
     k = 0
-    while k < m:  # equal directions (nodes on one ray): nearest first
+    nt = m - m0
+    while k < nt:  # equal directions (nodes on one ray): nearest first
         z = k + 1
-        while z < m and key[order[z]] == key[order[k]]:
+        while z < nt and key[tail[z]] == key[tail[k]]:
             z += 1
         for a in range(k + 1, z):
-            x = order[a]
+            x = tail[a]
             c = a
-            while c > k and ln[order[c - 1]] > ln[x]:
-                order[c] = order[c - 1]
+            while c > k and ln[tail[c - 1]] > ln[x]:
+                tail[c] = tail[c - 1]
                 c -= 1
-            order[c] = x
+            tail[c] = x
         k = z
+    a = 0
+    c = 0
+    for k in range(m):  # merge the kept run 0..m0 with the sorted tail
+        if c >= nt or (a < m0 and not _before(key, ln, tail[c], a)):
+            order[k] = a
+            a += 1
+        else:
+            order[k] = tail[c]
+            c += 1
     for k in range(m):
         v = out[order[k]]
         vx, vy = node_pos(v, w, lattice)
@@ -543,7 +562,7 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
         ptr[u] = pool_n
         cnt[u] = m
         reach[u] = rr
-        pool_n = _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
+        pool_n = _emit(out, 0, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
     return pool_nb, pool_len, pool_d, pool_n, sv
 
 
@@ -1147,6 +1166,7 @@ def rescan_windowed(
                 stamp[v] = sv
                 out[m] = v
                 m += 1
+        kept = m  # in the list's (sorted) order
         m, rr = scan_visible(
             b, roles, lattice, ox, oy, taut_quadrants(role), out, m, stamp, sv, lo, hi, gl, gh, wl, wh, nw
         )
@@ -1156,7 +1176,7 @@ def rescan_windowed(
         cnt[u] = m
         if rr > reach[u]:
             reach[u] = rr
-        pool_n = _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
+        pool_n = _emit(out, kept, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
     return pool_nb, pool_len, pool_d, pool_n, sv
 
 
@@ -1249,6 +1269,7 @@ def prune_blocked(
                 continue
             out[m] = v
             m += 1
+        kept = m  # in the list's (sorted) order
         for k in range(fresh.shape[0]):
             v = fresh[k]
             if v == u or rflat[v] == 0:
@@ -1261,7 +1282,7 @@ def prune_blocked(
             pool_nb, pool_len, pool_d = _grow(pool_nb, pool_len, pool_d, pool_n, m)
         ptr[u] = pool_n
         cnt[u] = m
-        pool_n = _emit(out, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
+        pool_n = _emit(out, kept, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n)
     return pool_nb, pool_len, pool_d, pool_n, sv
 
 

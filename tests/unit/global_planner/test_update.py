@@ -18,13 +18,14 @@ def length(pts: np.ndarray) -> float:
     return float(np.hypot(*np.diff(pts, axis=0).T).sum())
 
 
-def edges(g: KeyPointGraph) -> dict[int, set[int]]:
-    """The live adjacency of a graph: key node -> key neighbours."""
+def edges(g: KeyPointGraph) -> dict[int, list[int]]:
+    """The live adjacency of a graph: key node -> key neighbours in list order (the search
+    needs each list sorted by direction, so an updated list must equal a fresh one's)."""
     roles = g._roles.ravel()
     out = {}
     for u in np.flatnonzero(roles):
         p, c = g._ptr[u], g._cnt[u]
-        out[int(u)] = {int(v) for v in g._pool_nb[p : p + c] if roles[v]}
+        out[int(u)] = [int(v) for v in g._pool_nb[p : p + c] if roles[v]]
     return out
 
 
