@@ -18,10 +18,13 @@ Reading of the paper (details and figures in ``docs/improved-astar.md``):
   in the directions tangent to its own obstacle. The edges are the "taut" (bitangent) edges
   of a sparse visibility graph, computed once per map by a ring-by-ring shadow scan
   (``_keypoint_kernels.scan_visible``) whose cost is the visible area, not the number of
-  key points squared.
+  key points squared. The edge rule is symmetric (tangent at both ends), so the build scans
+  only the forward half of each node's directions and mirrors (``scan_forward``,
+  ``mirror_edges``), on several threads.
 * **Search (2.3, Fig. 7)**: A* with F = G + H, G the Euclidean length (eq. 2), H Manhattan
-  by default (eq. 3), or Euclidean / octile. Start and goal are connected at query time by
-  the same scan. The result is start, turning points, goal.
+  by default (eq. 3), or Euclidean / octile. The start is connected at query time by the
+  same scan; the goal too when landmarks sharpen H, otherwise each expanded node checks its
+  own line to the goal. The result is start, turning points, goal.
 
 Completeness and optimality: in ``"corners"`` mode the graph is the tangent visibility graph
 of the free space of the conservative rule, which contains the Euclidean shortest path
