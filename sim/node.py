@@ -380,7 +380,9 @@ def _serve(
         last_sub: dict[str, int] = {}
         last_state: dict[str, tuple[str, str]] = {}
         sensed: set[tuple[int, int]] = set()
-        sent_wall: dict[str, float] = {}
+        # [s] wall time each recent odometry sample went out, by robot and stamp: a Twist echoes
+        # the stamp of the odometry it answers, so its latency is measured against that one
+        sent_wall: dict[str, dict[int, float]] = {r: {} for r in ids}
         next_wall = time.perf_counter()
         done = 0
 
@@ -424,7 +426,10 @@ def _serve(
                         ),
                     )
                 )
-                sent_wall[r] = time.perf_counter()
+                sent = sent_wall[r]
+                sent[stamp] = time.perf_counter()
+                if len(sent) > 64:
+                    del sent[next(iter(sent))]
             return scans
 
         def bookkeeping(scans: dict[str, Any], stepped: list[str]) -> None:
@@ -661,8 +666,11 @@ def _serve(
                         continue  # an answer to another step: not this step's command
                     cmds[r] = (t.v, t.w)
                     m = missions.get(r)
-                    if m is not None and m.end is None and r in sent_wall:
-                        m.latency_ms.append((inbox.twist_wall[r] - sent_wall[r]) * 1e3)
+                    sent = sent_wall.get(r, {}).get(t.stamp_ns)
+                    # while following a plan: an answer to odometry sent before the first plan
+                    # arrived was held back by the DWA on purpose (it waits for the plan)
+                    if m is not None and m.end is None and m.paths and sent is not None and sent >= m.wall0:
+                        m.latency_ms.append((inbox.twist_wall[r] - sent) * 1e3)
                 inbox.fresh.clear()
             for r in act:
                 if r not in cmds:
