@@ -134,7 +134,7 @@ def open_session(
 _HEAP_SETTLED = False
 
 
-def settle_heap() -> None:
+def settle_heap(force: bool = False) -> None:
     """Collect once and move every object alive now (the imported libraries, compiled kernels,
     warm-up results: a few hundred thousand objects) out of the garbage collector's reach.
 
@@ -142,10 +142,10 @@ def settle_heap() -> None:
     to 190 ms (generation 2) and 6 ms (generation 1) in the middle of a control cycle, the
     tail of the odometry-to-command latency. With ``gc.freeze()`` the collections of the
     running service only see what it allocated since (at most about 2 ms measured). Once per
-    process: later calls do nothing.
+    process (later calls do nothing) unless ``force``: a warm-up that ran after it calls it again.
     """
     global _HEAP_SETTLED
-    if _HEAP_SETTLED:
+    if _HEAP_SETTLED and not force:
         return
     _HEAP_SETTLED = True
     gc.collect()

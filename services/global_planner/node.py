@@ -345,6 +345,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+def _warm_up(args: argparse.Namespace) -> None:
+    """Plan once on a small grid with the service's settings, so that the compiled kernels
+    load (about 0.5 s) at start-up, not when the first map arrives: that delayed a mission's
+    first plan (measured: a goal sent right after the map waited 0.3 s)."""
+    from services.global_planner import GlobalPlanner
+    from services.global_planner.grid import Grid
+
+    blocked = np.zeros((10, 10), dtype=bool)
+    blocked[3:6, 4] = True
+    try:
+        GlobalPlanner(
+            Grid(blocked),
+            algorithm=args.algorithm,
+            heuristic=args.heuristic,
+            keypoints=args.keypoints,
+            robot_radius=min(args.radius, 0.5),
+        ).plan_from((1.5, 1.5), (8.5, 8.5))
+    except Exception as exc:  # a warm-up never stops the service; the real map will tell
+        log.debug("planner warm-up: %s", exc)
+    from services.common.session import settle_heap
+
+    settle_heap(force=True)
+
+
 def _main(args: argparse.Namespace) -> int:
     from concurrent.futures import Future
 
@@ -359,6 +383,9 @@ def _main(args: argparse.Namespace) -> int:
     )
     from services.common.session import Service
 
+    # the kernels load (about 0.5 s) while the session opens; jobs wait for the warm-up
+    warm = threading.Thread(target=_warm_up, args=(args,), name="planner-warm-up", daemon=True)
+    warm.start()
     with Service(SERVICE, args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         work: queue.Queue = queue.Queue()
@@ -426,6 +453,7 @@ def _main(args: argparse.Namespace) -> int:
         log.info("planner ready (%s, radius %.2f m)", args.algorithm, args.radius)
 
         def worker() -> None:
+            warm.join()
             while svc.running:
                 try:
                     kind, item = work.get(timeout=0.05)

@@ -340,6 +340,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+def _warm_up(params: Any, radius: float) -> None:
+    """``local_dwa.warm_up`` then settle the heap again (``session.settle_heap``)."""
+    import services.local_dwa
+    from services.common.session import settle_heap
+
+    try:
+        services.local_dwa.warm_up(params, radius)
+    except Exception as exc:  # a warm-up never stops the service
+        log.debug("dwa warm-up: %s", exc)
+    settle_heap(force=True)
+
+
 def _load_params(path: str | None) -> Any:
     if not path:
         return None
@@ -371,7 +383,10 @@ def _main(args: argparse.Namespace) -> int:
     if not valid_robot_id(robot):
         raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
     params = _load_params(args.params)
-    services.local_dwa.warm_up(params, args.radius)  # no kernel loading inside the first mission
+    # the compiled kernels load (about 0.3 s) while the session opens; the controller is only
+    # built on the first map, after the warm-up: no kernel loading inside the first mission
+    warm = threading.Thread(target=_warm_up, args=(params, args.radius), name="dwa-warm-up", daemon=True)
+    warm.start()
     with Service(f"dwa.{robot}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
@@ -444,7 +459,11 @@ def _main(args: argparse.Namespace) -> int:
                 scan = None
             core.step(odom, scan or scan_slot.get())
 
-        subscribe_latched(s, keys.map(), OccupancyGrid, core.on_map, rej)
+        def on_map(msg: OccupancyGrid) -> None:
+            warm.join()
+            core.on_map(msg)
+
+        subscribe_latched(s, keys.map(), OccupancyGrid, on_map, rej)
         subscribe_latched(s, keys.plan(robot), Path, core.on_plan, rej, keys=keys)
         subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
         subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
