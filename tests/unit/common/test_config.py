@@ -31,6 +31,14 @@ def test_defaults_are_a_client_of_the_local_router_without_scouting():
     assert get(conf, "scouting/multicast/enabled") is False
     assert get(conf, "connect/timeout_ms") == 500  # one bounded attempt; open_session retries
     assert get(conf, "connect/exit_on_failure") is False
+    assert get(conf, "scouting/gossip/enabled") is False  # a client only talks to its router
+
+
+def test_peers_gossip_so_that_peers_of_one_router_link_up():
+    conf = build_config(settings_from_args(parse("--mode", "peer", "--connect", "tcp/127.0.0.1:7447"), env={}))
+    assert get(conf, "mode") == "peer"
+    assert get(conf, "scouting/gossip/enabled") is True
+    assert get(conf, "scouting/multicast/enabled") is False
 
 
 def test_cli_flags():
