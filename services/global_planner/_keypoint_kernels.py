@@ -567,9 +567,10 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
 
 
 @numba.njit(cache=True, inline="always")
-def _h(hkind, dx, dy, lm, lmg, v):
+def _h(hkind, dx, dy, lm, lmg, sel, v):
     h = heuristic(hkind, dx, dy)
-    for k in range(lm.shape[1]):
+    for j in range(sel.shape[0]):
+        k = sel[j]
         a = lmg[k]
         c = lm[v, k]
         if a == np.inf or c == np.inf:
@@ -663,6 +664,7 @@ def search(
     prune,
     lm,
     lmg,
+    sel,
     nxy,
     b,
     lazy,
@@ -683,8 +685,9 @@ def search(
 
     ``nxy`` (N, 2): node positions [cells] (a lookup is cheaper than the id division).
     ``lm`` (N, L) graph distances from L landmarks and ``lmg`` (L,) their distances to the
-    goal: H is raised to max_L (lmg - lm[v, :]) (the triangle inequality, still admissible
-    and consistent), used with the Euclidean heuristic only; L = 0 disables it.
+    goal: H is raised to max over the landmarks ``sel`` of (lmg - lm[v, :]) (the triangle
+    inequality, still admissible and consistent: a maximum of consistent bounds), used with
+    the Euclidean heuristic only; an empty ``sel`` disables it.
 
     ``lazy``: ``g_ids`` is not given; instead each expanded node tests its own line to the goal
     (tangent at the node, as the goal's scan would accept it, then the exact line check on
@@ -718,7 +721,7 @@ def search(
             vx, vy = (nxy[v, 0], nxy[v, 1])
             if size >= hk.shape[0]:
                 return -1, expanded, 0, 0, 0
-            size = heap_push(hk, hv, size, g[v] + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
+            size = heap_push(hk, hv, size, g[v] + _h(hkind, gx - vx, gy - vy, lm, lmg, sel, v), v)
     goal = -2
     if best < np.inf:
         size = heap_push(hk, hv, size, best, goal)
@@ -872,7 +875,7 @@ def search(
                     vx, vy = (nxy[v, 0], nxy[v, 1])
                     if size >= hk.shape[0]:
                         return -1, expanded, 0, 0, 0
-                    size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, v), v)
+                    size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, sel, v), v)
     if best < np.inf:  # only the direct connection was left in the heap
         n = 0
         x = best_par
@@ -1411,10 +1414,13 @@ def scan_forward(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_d, pool_n, 
         ox, oy = node_pos(u, w, lattice)
         stamp[u] = sv
         qm = taut_quadrants(role)
-        m, rr = scan_visible(b, roles, lattice, ox, oy, qm & 3, out, 0, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0)
+        m, rr = scan_visible(
+            b, roles, lattice, ox, oy, qm & 3, out, 0, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0
+        )
         if qm & 12:
             _, r2 = scan_visible(
-                b, roles, lattice, ox, oy, (qm & 12) | SHADOWS_ONLY, out, m, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0
+                b, roles, lattice, ox, oy, (qm & 12) | SHADOWS_ONLY, out, m, stamp, sv,
+                lo, hi, gl, gh, wl0, wh0, nw0,
             )
             if r2 > rr:
                 rr = r2

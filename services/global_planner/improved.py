@@ -63,7 +63,8 @@ __all__ = ["KeyPointGraph", "warm_up"]
 _REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
 _PAR_MIN = 4096  # key points: smaller graphs are built on one thread
 _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks are not built
-_DETOUR_MAZE = 2.0  # [-] above it (mazes: the straight line says little), 32 landmarks
+_LM_ACTIVE = 8  # landmarks a query uses: those with the best bounds at its start
+_DETOUR_MAZE = 2.0  # [-] above this mean detour (mazes) a query uses every landmark
 _WARM = False
 _NO_WL = np.empty((4, 1), dtype=np.float64)  # "no angular windows": scan whole quadrants
 _NO_NW = np.full(4, -1, dtype=np.int64)
@@ -142,8 +143,8 @@ class KeyPointGraph:
     the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
     Default: none when the free space forces almost no detour (``_kk.grid_detour`` below
     ``_DETOUR_MIN``: graph distances are then straight-line distances and cannot sharpen H),
-    else 16, or 4 on graphs of more than a million edges, and 32 where the mean detour exceeds
-    ``_DETOUR_MAZE`` (mazes, where the Euclidean H is weakest) on graphs of at most a million.
+    else 32 (fewer on grids of more than 262 144 nodes, keeping the table near 64 MB; at least
+    4), or 4 on graphs of more than a million edges.
     ``workers``: threads of the build (default ``default_workers()``); the graph is the same
     for any number.
     """
@@ -188,13 +189,16 @@ class KeyPointGraph:
         self._gh = np.empty(_kk.IV_CAP + 1, dtype=np.float64)
         self._lm = np.empty((n, 0), dtype=np.float64)  # (N, L): one node's distances together
         self._lm_ids = np.empty(0, dtype=np.int64)
+        detour = self._detour(nodes) if len(nodes) else 1.0
         if landmarks is None:  # each costs one Dijkstra over the graph at construction
-            landmarks = 16 if self._pool_n <= 1_000_000 else 4
-            detour = self._detour(nodes) if len(nodes) else 1.0
+            # up to 32, the table (N, L) float kept to about 64 MB; 4 on graphs of more than a
+            # million edges, where each Dijkstra is expensive
+            landmarks = 4 if self._pool_n > 1_000_000 else max(4, min(32, (1 << 23) // max(n, 1)))
             if detour < _DETOUR_MIN:
                 landmarks = 0
-            elif detour > _DETOUR_MAZE and self._pool_n <= 1_000_000:
-                landmarks = 32
+        # a query reads its _LM_ACTIVE best landmarks; in a maze the best one changes along the
+        # route, and all of them pay for their reads (measured on maze512: 8 cost 8-15 %)
+        self._lm_active = landmarks if detour > _DETOUR_MAZE else min(_LM_ACTIVE, landmarks)
         if landmarks > 0:
             self._build_landmarks(nodes, landmarks)
         warm_up()
@@ -421,10 +425,16 @@ class KeyPointGraph:
                     d = float(np.sum(np.hypot(*np.diff(np.array(pts), axis=0).T)))
                     if d < direct:
                         direct, direct_pts = d, pts
-        lm, lmg = self._lm[:, :0], _NO_COST
-        if use_lm and len(g_ids):
+        lm, lmg, sel = self._lm[:, :0], _NO_COST, _NO_IDS
+        if use_lm and len(g_ids) and len(s_ids):
             lm = self._lm
             lmg = np.min(lm[g_ids] + g_cost[:, None], axis=0)  # landmark -> goal, via its key points
+            # the active landmarks: the best lower bounds on the start-goal distance
+            # (d(L, goal) - d(L, start), d(L, start) bounded via the start's key points)
+            with np.errstate(invalid="ignore"):
+                lms = np.min(lm[s_ids] + s_cost[:, None], axis=0)
+                bound = np.where(np.isfinite(lmg) & np.isfinite(lms), lmg - lms, -np.inf)
+            sel = np.ascontiguousarray(np.argsort(-bound, kind="stable")[: self._lm_active], dtype=np.int64)
         prune = True
         total = 0
         while True:
@@ -434,7 +444,7 @@ class KeyPointGraph:
                 self._pool_nb, self._pool_len, self._pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
-                self._out, prune, lm, lmg, self._nxy, b, not use_lm,
+                self._out, prune, lm, lmg, sel, self._nxy, b, not use_lm,
                 gc[0] if gc else 0.0, gc[1] if gc else 0.0,
                 math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0,
             )
