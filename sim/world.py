@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import math
+
+import numba
 import numpy as np
 
 from services.global_planner.grid import Grid
@@ -83,6 +86,22 @@ class World:
         0 for points inside an obstacle or off the map. Only cells within ``reach`` of the
         points' bounding box are examined, so values above ``reach`` come back as ``reach``.
         """
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        discs = self.discs if movers else self._static_discs
+        if extra_discs is not None:
+            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
+        g = self.grid
+        return _distance(p, self.truth, g.origin_x, g.origin_y, g.resolution, self._lo[0], self._lo[1],
+                         self._hi[0], self._hi[1], float(reach), np.ascontiguousarray(discs, dtype=np.float64))
+
+    def distance_numpy(
+        self,
+        points: np.ndarray,
+        extra_discs: np.ndarray | None = None,
+        reach: float = 1.0,
+        movers: bool = True,
+    ) -> np.ndarray:
+        """``distance`` in numpy: the reading of the compiled kernel (tests hold it to this)."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         g = self.grid
         res = g.resolution
@@ -108,3 +127,60 @@ class World:
             dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
             d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))
         return d
+        i0, j0 = g.world_to_cell(*(p.min(axis=0) - reach))
+        i1, j1 = g.world_to_cell(*(p.max(axis=0) + reach))
+        i0, j0, i1, j1 = max(i0, 0), max(j0, 0), min(i1, g.width - 1), min(j1, g.height - 1)
+        if i0 <= i1 and j0 <= j1:
+            jj, ii = np.nonzero(self.truth[j0 : j1 + 1, i0 : i1 + 1])
+            if len(ii):
+                cx, cy = g.cell_center(ii + i0, jj + j0)
+                dx = np.maximum(np.abs(p[:, :1] - cx[None, :]) - res / 2, 0.0)
+                dy = np.maximum(np.abs(p[:, 1:] - cy[None, :]) - res / 2, 0.0)
+                d = np.minimum(d, np.hypot(dx, dy).min(axis=1))
+        discs = self.discs if movers else self._static_discs
+        if extra_discs is not None:
+            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
+        if len(discs):
+            dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
+            d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))
+        return d
+
+
+@numba.njit(cache=True)
+def _distance(p, truth, ox, oy, res, lox, loy, hix, hiy, reach, discs):  # pragma: no cover - compiled
+    """``World.distance_numpy`` in one compiled pass (the simulator calls it for every sub-step
+    of every robot and for the clearance trace): the same operations, so the same numbers."""
+    n = p.shape[0]
+    d = np.empty(n)
+    if n == 0:
+        return d
+    pminx, pminy, pmaxx, pmaxy = np.inf, np.inf, -np.inf, -np.inf
+    for k in range(n):
+        x, y = p[k, 0], p[k, 1]
+        e = min(min(x - lox, y - loy), min(hix - x, hiy - y))
+        d[k] = min(max(e, 0.0), reach)
+        pminx, pminy = min(pminx, x), min(pminy, y)
+        pmaxx, pmaxy = max(pmaxx, x), max(pmaxy, y)
+    h, w = truth.shape
+    i0 = max(int(math.floor((pminx - reach - ox) / res)), 0)
+    j0 = max(int(math.floor((pminy - reach - oy) / res)), 0)
+    i1 = min(int(math.floor((pmaxx + reach - ox) / res)), w - 1)
+    j1 = min(int(math.floor((pmaxy + reach - oy) / res)), h - 1)
+    half = res / 2
+    for j in range(j0, j1 + 1):
+        cy = oy + (j + 0.5) * res
+        for i in range(i0, i1 + 1):
+            if not truth[j, i]:
+                continue
+            cx = ox + (i + 0.5) * res
+            for k in range(n):
+                dx = max(abs(p[k, 0] - cx) - half, 0.0)
+                dy = max(abs(p[k, 1] - cy) - half, 0.0)
+                d[k] = min(d[k], math.hypot(dx, dy))
+    if discs.shape[0]:
+        for k in range(n):
+            best = np.inf
+            for q in range(discs.shape[0]):
+                best = min(best, math.hypot(p[k, 0] - discs[q, 0], p[k, 1] - discs[q, 1]) - discs[q, 2])
+            d[k] = min(d[k], max(best, 0.0))
+    return d
