@@ -351,10 +351,10 @@ def _serve(
 
         subscribe(s, keys.cmd_vel("*"), Twist, on_twist, rej, keys=keys, direct=True)  # the lockstep path
 
-        def on_goal(goal: Goal) -> None:
-            from messages.codec import MessageError
-            from services.common.boundary import check_goal
+        from messages.codec import MessageError
+        from services.common.boundary import check_goal  # imported now, not in the first goal's callback
 
+        def on_goal(goal: Goal) -> None:
             try:  # the planner refuses these too: the running mission must go on
                 check_goal(goal, grid, known_robots=known)
             except MessageError as err:
@@ -560,6 +560,12 @@ def _serve(
             for kind, msg in inbox.take_events():
                 r = msg.robot_id if hasattr(msg, "robot_id") else ""
                 if kind == "goal":
+                    m = missions.get(r)
+                    if m is not None and m.end is None and msg.mission_id and m.goal.mission_id == msg.mission_id:
+                        # its plan came first (goal and plan travel on different keys and callback
+                        # threads) and started this very mission: keep it, with its plan
+                        m.goal = msg
+                        continue
                     start_mission(r, msg)
                 elif kind == "plan":
                     m = missions.get(r)

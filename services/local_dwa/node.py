@@ -150,6 +150,8 @@ class DWACore:
                     return
             self.goal = goal
             self.cycle_ms.clear()  # cycle times are reported per mission
+            if goal.mission_id and self.path is not None and self.path.mission_id == goal.mission_id:
+                return  # its plan came first (another key, another callback thread): nothing to await
             self.awaiting_since = self.clock()
             self.plan_arrived.clear()
 

@@ -77,3 +77,32 @@ def test_late_planner_still_receives_the_map(stack) -> None:
     s = stack.summary(mission)
     assert s.reached
     assert s.metrics["path_length"] > 30.0  # planned on the map it received late
+
+
+def test_a_plan_that_arrives_before_its_goal_still_ends_the_mission(stack) -> None:
+    """Goal and plan travel on different keys and callback threads, so the simulator and the
+    DWA may see a mission's plan before its goal. Here a stand-in planner (the test) sends the
+    plan first, then the goal of the same mission: the mission must still run and end reached
+    (before the fix the goal restarted the mission without its plan and it never ended)."""
+    from messages.navigation import Goal, Path
+    from services.common.pubsub import declare_publisher
+
+    stack.start("sim", "sim", "--max-time", "120")
+    stack.start("dwa", "dwa")
+    stack.wait_ready("dwa.agv1", "simulator")
+    stack.watch()
+    mission = "plan-first"
+    wp = [(1.5, 1.5), (5.5, 1.5)]  # along the open bottom row of paper25
+    plan = Path(
+        stamp_ns=time.time_ns(), robot_id="agv1", algorithm="improved", waypoints=wp, length=4.0,
+        turning_points=0, planning_time_ms=0.1, seq=1, mission_id=mission,
+    )
+    plan_pub = declare_publisher(stack.session, stack.keys.plan("agv1"), Path)
+    goal_pub = declare_publisher(stack.session, stack.keys.goal("agv1"), Goal)
+    time.sleep(0.5)  # the publishers' routes are set up
+    plan_pub.put(plan)
+    time.sleep(0.2)
+    goal_pub.put(Goal(stamp_ns=time.time_ns(), robot_id="agv1", x=5.5, y=1.5, mission_id=mission))
+    s = stack.summary(mission, timeout=60)
+    assert s.reached, (s.reason, s.events)
+    assert s.metrics["path_length"] == pytest.approx(4.0)  # the mission kept the plan it started with

@@ -111,6 +111,17 @@ def test_follows_a_plan_and_echoes_every_step(core) -> None:
     assert core.bus.debug and core.bus.debug[-1].n_candidates > 0  # throttled debug, with rollouts
 
 
+def test_a_plan_that_comes_before_its_goal_is_not_awaited_again(core) -> None:
+    """Goal and plan travel on different keys and callback threads: either may come first."""
+    core.on_map(_open_grid())
+    core.on_plan(_path())  # mission "m"
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5, mission_id="m"))
+    assert not core.holding()
+    assert core.step(_odom(1), None).v > 0.0 or core.bus.statuses[-1].state == "following"
+    core.on_goal(Goal(stamp_ns=2, robot_id="r1", x=8.0, y=1.5, mission_id="m2"))  # a new mission
+    assert core.holding()
+
+
 def test_the_same_plan_twice_is_applied_once(core) -> None:
     core.on_map(_open_grid())
     core.on_plan(_path())
