@@ -71,6 +71,13 @@ class World:
         """True when the point lies on the map."""
         return self.grid.contains(x, y)
 
+    def _discs_with(self, extra_discs: np.ndarray | None, movers: bool) -> np.ndarray:
+        """The disc obstacles a distance query sees: static, moving (``movers``), ``extra_discs``."""
+        discs = self.discs if movers else self._static_discs
+        if extra_discs is not None:
+            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
+        return discs
+
     def distance(
         self,
         points: np.ndarray,
@@ -87,9 +94,7 @@ class World:
         points' bounding box are examined, so values above ``reach`` come back as ``reach``.
         """
         p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-        discs = self.discs if movers else self._static_discs
-        if extra_discs is not None:
-            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
+        discs = self._discs_with(extra_discs, movers)
         g = self.grid
         return _distance(p, self.truth, g.origin_x, g.origin_y, g.resolution, self._lo[0], self._lo[1],
                          self._hi[0], self._hi[1], float(reach), np.ascontiguousarray(discs, dtype=np.float64))
@@ -120,26 +125,7 @@ class World:
                 dx = np.maximum(np.abs(p[:, :1] - cx[None, :]) - res / 2, 0.0)
                 dy = np.maximum(np.abs(p[:, 1:] - cy[None, :]) - res / 2, 0.0)
                 d = np.minimum(d, np.hypot(dx, dy).min(axis=1))
-        discs = self.discs if movers else self._static_discs
-        if extra_discs is not None:
-            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
-        if len(discs):
-            dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
-            d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))
-        return d
-        i0, j0 = g.world_to_cell(*(p.min(axis=0) - reach))
-        i1, j1 = g.world_to_cell(*(p.max(axis=0) + reach))
-        i0, j0, i1, j1 = max(i0, 0), max(j0, 0), min(i1, g.width - 1), min(j1, g.height - 1)
-        if i0 <= i1 and j0 <= j1:
-            jj, ii = np.nonzero(self.truth[j0 : j1 + 1, i0 : i1 + 1])
-            if len(ii):
-                cx, cy = g.cell_center(ii + i0, jj + j0)
-                dx = np.maximum(np.abs(p[:, :1] - cx[None, :]) - res / 2, 0.0)
-                dy = np.maximum(np.abs(p[:, 1:] - cy[None, :]) - res / 2, 0.0)
-                d = np.minimum(d, np.hypot(dx, dy).min(axis=1))
-        discs = self.discs if movers else self._static_discs
-        if extra_discs is not None:
-            discs = np.vstack([discs, np.reshape(extra_discs, (-1, 3))])
+        discs = self._discs_with(extra_discs, movers)
         if len(discs):
             dd = np.hypot(p[:, :1] - discs[None, :, 0], p[:, 1:] - discs[None, :, 1]) - discs[None, :, 2]
             d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))
