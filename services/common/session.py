@@ -44,6 +44,7 @@ __all__ = [
     "SessionTimeout",
     "run_service",
     "settle_heap",
+    "warm_up_in_background",
 ]
 
 
@@ -150,6 +151,24 @@ def settle_heap(force: bool = False) -> None:
     _HEAP_SETTLED = True
     gc.collect()
     gc.freeze()
+
+
+def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> threading.Thread:
+    """Run a service's warm-up ``fn(*args)`` (compiled kernels loaded by one small run) on a
+    thread while the session opens, then settle the heap again; returns the started thread,
+    which the first real job joins. A failing warm-up is logged, never fatal: the real input
+    will say what is wrong."""
+
+    def run() -> None:
+        try:
+            fn(*args)
+        except Exception as exc:
+            log.debug("%s: %s", name, exc)
+        settle_heap(force=True)
+
+    t = threading.Thread(target=run, name=name, daemon=True)
+    t.start()
+    return t
 
 
 class Service:

@@ -354,19 +354,13 @@ def _warm_up(args: argparse.Namespace) -> None:
 
     blocked = np.zeros((10, 10), dtype=bool)
     blocked[3:6, 4] = True
-    try:
-        GlobalPlanner(
-            Grid(blocked),
-            algorithm=args.algorithm,
-            heuristic=args.heuristic,
-            keypoints=args.keypoints,
-            robot_radius=min(args.radius, 0.5),
-        ).plan_from((1.5, 1.5), (8.5, 8.5))
-    except Exception as exc:  # a warm-up never stops the service; the real map will tell
-        log.debug("planner warm-up: %s", exc)
-    from services.common.session import settle_heap
-
-    settle_heap(force=True)
+    GlobalPlanner(
+        Grid(blocked),
+        algorithm=args.algorithm,
+        heuristic=args.heuristic,
+        keypoints=args.keypoints,
+        robot_radius=min(args.radius, 0.5),
+    ).plan_from((1.5, 1.5), (8.5, 8.5))
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -381,11 +375,10 @@ def _main(args: argparse.Namespace) -> int:
         subscribe,
         subscribe_latched,
     )
-    from services.common.session import Service
+    from services.common.session import Service, warm_up_in_background
 
     # the kernels load (about 0.5 s) while the session opens; jobs wait for the warm-up
-    warm = threading.Thread(target=_warm_up, args=(args,), name="planner-warm-up", daemon=True)
-    warm.start()
+    warm = warm_up_in_background("planner-warm-up", _warm_up, args)
     with Service(SERVICE, args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         work: queue.Queue = queue.Queue()

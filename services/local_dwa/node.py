@@ -342,18 +342,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-def _warm_up(params: Any, radius: float) -> None:
-    """``local_dwa.warm_up`` then settle the heap again (``session.settle_heap``)."""
-    import services.local_dwa
-    from services.common.session import settle_heap
-
-    try:
-        services.local_dwa.warm_up(params, radius)
-    except Exception as exc:  # a warm-up never stops the service
-        log.debug("dwa warm-up: %s", exc)
-    settle_heap(force=True)
-
-
 def _load_params(path: str | None) -> Any:
     if not path:
         return None
@@ -366,7 +354,7 @@ def _load_params(path: str | None) -> Any:
 
 
 def _main(args: argparse.Namespace) -> int:
-    import services.local_dwa  # noqa: F401 - heavy imports before the health token says "ready"
+    import services.local_dwa  # heavy imports before the health token says "ready"
     from messages.keys import valid_robot_id
     from services.common.health import HealthMonitor
     from services.common.pubsub import (
@@ -378,7 +366,7 @@ def _main(args: argparse.Namespace) -> int:
         subscribe_latched,
         subscribe_latest,
     )
-    from services.common.session import Service
+    from services.common.session import Service, warm_up_in_background
 
     sys.setswitchinterval(_SWITCH_INTERVAL)  # hand the GIL to a waiting Zenoh callback sooner
     robot = args.robot
@@ -387,8 +375,7 @@ def _main(args: argparse.Namespace) -> int:
     params = _load_params(args.params)
     # the compiled kernels load (about 0.3 s) while the session opens; the controller is only
     # built on the first map, after the warm-up: no kernel loading inside the first mission
-    warm = threading.Thread(target=_warm_up, args=(params, args.radius), name="dwa-warm-up", daemon=True)
-    warm.start()
+    warm = warm_up_in_background("dwa-warm-up", services.local_dwa.warm_up, params, args.radius)
     with Service(f"dwa.{robot}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
