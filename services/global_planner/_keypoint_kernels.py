@@ -284,6 +284,20 @@ def _axis_walks(b, roles, ox, oy, out, nout, stamp, sv):
     return nout, reach
 
 
+@numba.njit(cache=True, nogil=True)
+def scan_scratch():  # pragma: no cover - compiled
+    """The interval scratch arrays of one scan (one per thread): ``lo, hi`` (IV_CAP) and
+    ``gl, gh`` (IV_CAP + 1), as ``scan_visible`` takes them."""
+    return (np.empty(IV_CAP, dtype=np.float64), np.empty(IV_CAP, dtype=np.float64),
+            np.empty(IV_CAP + 1, dtype=np.float64), np.empty(IV_CAP + 1, dtype=np.float64))
+
+
+@numba.njit(cache=True, nogil=True)
+def no_windows():  # pragma: no cover - compiled
+    """``scan_visible``'s angular windows ``wl, wh, nw`` meaning "none: scan whole quadrants"."""
+    return np.empty((4, 1), dtype=np.float64), np.empty((4, 1), dtype=np.float64), np.full(4, -1, dtype=np.int64)
+
+
 @numba.njit(cache=True)
 def scan_visible(b, roles, lattice, ox, oy, qmask, out, nout, stamp, sv, lo, hi, gl, gh, wl, wh, nw):
     """Append to ``out`` the key points visible from ``o`` and tangent there; see the module doc.
@@ -537,13 +551,8 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
     w = b.shape[1]
     rflat = roles.ravel()
     out = np.empty(rflat.shape[0], dtype=np.int64)
-    lo = np.empty(IV_CAP, dtype=np.float64)
-    hi = np.empty(IV_CAP, dtype=np.float64)
-    gl = np.empty(IV_CAP + 1, dtype=np.float64)
-    gh = np.empty(IV_CAP + 1, dtype=np.float64)
-    wl0 = np.empty((4, 1), dtype=np.float64)
-    wh0 = np.empty((4, 1), dtype=np.float64)
-    nw0 = np.full(4, -1, dtype=np.int64)
+    lo, hi, gl, gh = scan_scratch()
+    wl0, wh0, nw0 = no_windows()
     sv = sv0
     for u in nodes:
         role = rflat[u]
@@ -1140,10 +1149,7 @@ def rescan_windowed(
     w = b.shape[1]
     rflat = roles.ravel()
     out = np.empty(rflat.shape[0], dtype=np.int64)
-    lo = np.empty(IV_CAP, dtype=np.float64)
-    hi = np.empty(IV_CAP, dtype=np.float64)
-    gl = np.empty(IV_CAP + 1, dtype=np.float64)
-    gh = np.empty(IV_CAP + 1, dtype=np.float64)
+    lo, hi, gl, gh = scan_scratch()
     nc = rects.shape[0]
     wl = np.empty((4, nc + 1), dtype=np.float64)
     wh = np.empty((4, nc + 1), dtype=np.float64)
@@ -1396,13 +1402,8 @@ def scan_forward(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_d, pool_n, 
     w = b.shape[1]
     rflat = roles.ravel()
     out = np.empty(rflat.shape[0], dtype=np.int64)
-    lo = np.empty(IV_CAP, dtype=np.float64)
-    hi = np.empty(IV_CAP, dtype=np.float64)
-    gl = np.empty(IV_CAP + 1, dtype=np.float64)
-    gh = np.empty(IV_CAP + 1, dtype=np.float64)
-    wl0 = np.empty((4, 1), dtype=np.float64)
-    wh0 = np.empty((4, 1), dtype=np.float64)
-    nw0 = np.full(4, -1, dtype=np.int64)
+    lo, hi, gl, gh = scan_scratch()
+    wl0, wh0, nw0 = no_windows()
     sv = sv0
     for u in nodes:
         role = rflat[u]

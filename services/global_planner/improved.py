@@ -66,8 +66,6 @@ _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks ar
 _LM_ACTIVE = 8  # landmarks a query uses: those with the best bounds at its start
 _DETOUR_MAZE = 2.0  # [-] above this mean detour (mazes) a query uses every landmark
 _WARM = False
-_NO_WL = np.empty((4, 1), dtype=np.float64)  # "no angular windows": scan whole quadrants
-_NO_NW = np.full(4, -1, dtype=np.int64)
 _NO_IDS = np.empty(0, dtype=np.int64)
 _NO_COST = np.empty(0, dtype=np.float64)
 _NO_VIA = np.empty(0, dtype=np.int8)
@@ -183,10 +181,7 @@ class KeyPointGraph:
         self._hk = np.empty(max(1 << 16, n), dtype=np.float64)  # grown (and the query rerun) if full
         self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
         self._out = np.full(n, 0, dtype=np.int64)
-        self._lo = np.empty(_kk.IV_CAP, dtype=np.float64)
-        self._hi = np.empty(_kk.IV_CAP, dtype=np.float64)
-        self._gl = np.empty(_kk.IV_CAP + 1, dtype=np.float64)
-        self._gh = np.empty(_kk.IV_CAP + 1, dtype=np.float64)
+        self._lo, self._hi, self._gl, self._gh = _kk.scan_scratch()
         self._lm = np.empty((n, 0), dtype=np.float64)  # (N, L): one node's distances together
         self._lm_ids = np.empty(0, dtype=np.int64)
         detour = self._detour(nodes) if len(nodes) else 1.0
