@@ -62,6 +62,17 @@ def point_blocked(b: np.ndarray, px: float, py: float) -> bool:
     return cell_blocked(b, int(math.floor(px)), int(math.floor(py)))
 
 
+@numba.njit(cache=True, inline="always")
+def _next_line(a0: float, d: float) -> tuple[int, float]:
+    """Step sign of a segment along one axis (``d`` its extent) and the first grid line beyond
+    ``a0`` in that direction; ``(0, 0.0)`` when the segment does not move along the axis."""
+    if d > EPS:
+        return 1, math.floor(a0 + EPS) + 1.0
+    if d < -EPS:
+        return -1, math.ceil(a0 - EPS) - 1.0
+    return 0, 0.0
+
+
 @numba.njit(cache=True)
 def segment_free(b: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> bool:
     """True when no point of the closed segment ``(x0, y0)-(x1, y1)`` is blocked.
@@ -75,25 +86,8 @@ def segment_free(b: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> b
         return False
     dx = x1 - x0
     dy = y1 - y0
-    # next vertical grid line X along the segment, and its step
-    if dx > EPS:
-        sx = 1
-        nx = math.floor(x0 + EPS) + 1.0
-    elif dx < -EPS:
-        sx = -1
-        nx = math.ceil(x0 - EPS) - 1.0
-    else:
-        sx = 0
-        nx = 0.0
-    if dy > EPS:
-        sy = 1
-        ny = math.floor(y0 + EPS) + 1.0
-    elif dy < -EPS:
-        sy = -1
-        ny = math.ceil(y0 - EPS) - 1.0
-    else:
-        sy = 0
-        ny = 0.0
+    sx, nx = _next_line(x0, dx)  # next vertical grid line X along the segment, and its step
+    sy, ny = _next_line(y0, dy)
     inf = 2.0
     tx = (nx - x0) / dx if sx != 0 else inf
     ty = (ny - y0) / dy if sy != 0 else inf
