@@ -131,10 +131,22 @@ def _stats(xs: list[float]) -> str:
     return f"{statistics.median(xs):.2f} (min {min(xs):.2f}, max {max(xs):.2f})"
 
 
+def _stack(
+    args: argparse.Namespace, logdir: Path, label: str, realtime: bool, record: str | None, out: Any
+) -> tuple[Any, Any]:
+    """One fresh stack as ``agv-nav demo`` runs it: ``(summary or None, readiness)``."""
+    from services.demo import run_demo
+
+    logdir.mkdir()
+    said = _Null()
+    code, summ, ready = run_demo(_demo_args(args, realtime=realtime, record=record), logdir, out=said)
+    if summ is None:
+        out.write(f"{label}: no summary (exit {code}): {said.last()}\n")
+    return summ, ready
+
+
 def main(args: argparse.Namespace) -> int:
     import msgspec
-
-    from services.demo import run_demo
 
     out = sys.stderr
     res: dict[str, Any] = {"lockstep": [], "realtime": [], "ready": [], "inprocess": []}
@@ -150,13 +162,9 @@ def main(args: argparse.Namespace) -> int:
                     "reached": m.reached,
                 }
             )
-            logdir = Path(tmp) / f"lock{i}"
-            logdir.mkdir()
             record = str(Path(tmp) / f"run{i}.rrd") if args.record else None
-            said = _Null()
-            code, summ, ready = run_demo(_demo_args(args, realtime=False, record=record), logdir, out=said)
+            summ, ready = _stack(args, Path(tmp) / f"lock{i}", f"lockstep run {i + 1}", False, record, out)
             if summ is None:
-                out.write(f"lockstep run {i + 1}: no summary (exit {code}): {said.last()}\n")
                 continue
             res["lockstep"].append(
                 {
@@ -182,12 +190,8 @@ def main(args: argparse.Namespace) -> int:
             )
         if args.realtime_seconds > 0:
             for i in range(args.runs):
-                logdir = Path(tmp) / f"rt{i}"
-                logdir.mkdir()
-                said = _Null()
-                code, summ, ready = run_demo(_demo_args(args, realtime=True, record=None), logdir, out=said)
+                summ, _ = _stack(args, Path(tmp) / f"rt{i}", f"real-time run {i + 1}", True, None, out)
                 if summ is None:
-                    out.write(f"real-time run {i + 1}: no summary (exit {code}): {said.last()}\n")
                     continue
                 res["realtime"].append(
                     {
