@@ -157,7 +157,8 @@ def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> thre
     """Run a service's warm-up ``fn(*args)`` (compiled kernels loaded by one small run) on a
     thread while the session opens, then settle the heap again; returns the started thread,
     which the first real job joins. A failing warm-up is logged, never fatal: the real input
-    will say what is wrong."""
+    will say what is wrong. The heap is then collected once, after the warm-up, not also when
+    the service opens its session."""
 
     def run() -> None:
         try:
@@ -166,6 +167,8 @@ def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> thre
             log.debug("%s: %s", name, exc)
         settle_heap(force=True)
 
+    global _HEAP_SETTLED
+    _HEAP_SETTLED = True  # the warm-up settles it when done: Service need not collect before
     t = threading.Thread(target=run, name=name, daemon=True)
     t.start()
     return t
