@@ -901,47 +901,85 @@ def search(
 @numba.njit(cache=True)
 def refine_centres(b, pts):
     """Shorten a cell-centre path locally: drop a turning point when its neighbours see each
-    other, or slide it to a free cell centre at most two cells away when both its segments
-    stay free and the path gets shorter; repeat until nothing changes. End points stay put."""
+    other, or slide it to the free cell centre at most two cells away that makes the path
+    shortest with both its segments free (ties: the first in the scan order of ``di``, then
+    ``dj``, from -2 to 2); repeat until nothing changes. End points stay put.
+
+    A point's shortcut depends only on its two neighbours and its slide on itself and them,
+    so a sweep re-tests only what a change since the last test can have altered (``cut``,
+    ``slide``), and the candidates of a slide are line-checked shortest first, stopping at
+    the first free one: the result is the same as re-testing every point and checking every
+    shorter candidate.
+    """
     p = pts.copy()
     n = p.shape[0]
+    cut = np.ones(n, dtype=np.bool_)
+    slide = np.ones(n, dtype=np.bool_)
+    cand = np.empty((24, 2), dtype=np.float64)
+    cost = np.empty(24, dtype=np.float64)
+    order = np.empty(24, dtype=np.int64)
     for _ in range(16):
         changed = False
         k = 1
         while k < n - 1:  # shortcuts
-            if segment_free(b, p[k - 1, 0], p[k - 1, 1], p[k + 1, 0], p[k + 1, 1]):
+            if cut[k] and segment_free(b, p[k - 1, 0], p[k - 1, 1], p[k + 1, 0], p[k + 1, 1]):
                 for m in range(k, n - 1):
                     p[m, 0] = p[m + 1, 0]
                     p[m, 1] = p[m + 1, 1]
+                    cut[m] = cut[m + 1]
+                    slide[m] = slide[m + 1]
                 n -= 1
+                cut[k - 1] = True  # both now have a new neighbour
+                cut[k] = True
+                slide[k - 1] = True
+                slide[k] = True
                 changed = True
             else:
+                cut[k] = False
                 k += 1
         for k in range(1, n - 1):  # slides
+            if not slide[k]:
+                continue
+            slide[k] = False
             ax, ay = p[k - 1, 0], p[k - 1, 1]
             cx, cy = p[k + 1, 0], p[k + 1, 1]
             bx, by = p[k, 0], p[k, 1]
             best = math.hypot(bx - ax, by - ay) + math.hypot(cx - bx, cy - by)
+            nc = 0
             for di in range(-2, 3):
                 for dj in range(-2, 3):
                     if di == 0 and dj == 0:
                         continue
-                    qx = p[k, 0] + di
-                    qy = p[k, 1] + dj
+                    qx = bx + di
+                    qy = by + dj
                     if cell_blocked(b, int(math.floor(qx)), int(math.floor(qy))):
                         continue
                     c = math.hypot(qx - ax, qy - ay) + math.hypot(cx - qx, cy - qy)
-                    if (
-                        c < best - 1e-12
-                        and segment_free(b, ax, ay, qx, qy)
-                        and segment_free(b, qx, qy, cx, cy)
-                    ):
-                        best = c
-                        bx, by = qx, qy
-            if bx != p[k, 0] or by != p[k, 1]:
-                p[k, 0] = bx
-                p[k, 1] = by
-                changed = True
+                    if c < best - 1e-12:
+                        cand[nc, 0] = qx
+                        cand[nc, 1] = qy
+                        cost[nc] = c
+                        # insertion by cost, stable: equal costs keep the scan order
+                        m = nc
+                        while m > 0 and cost[order[m - 1]] > c:
+                            order[m] = order[m - 1]
+                            m -= 1
+                        order[m] = nc
+                        nc += 1
+            for t in range(nc):
+                q = order[t]
+                qx = cand[q, 0]
+                qy = cand[q, 1]
+                if segment_free(b, ax, ay, qx, qy) and segment_free(b, qx, qy, cx, cy):
+                    p[k, 0] = qx
+                    p[k, 1] = qy
+                    cut[k - 1] = True
+                    cut[k + 1] = True
+                    slide[k - 1] = True
+                    slide[k] = True
+                    slide[k + 1] = True
+                    changed = True
+                    break
         if not changed:
             break
     return p[:n].copy()
