@@ -232,6 +232,7 @@ def warm_up() -> None:
     """Load the compiled kernel (about 0.2 s from numba's cache) so the first plan is not slow."""
     astar(np.zeros((1, 2), dtype=bool), (0, 0), (1, 0))
     compress_path(np.zeros((3, 2)))
+    path_length(np.zeros((2, 2)))
 
 
 def astar_python(
@@ -332,7 +333,15 @@ def compress_path(points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return _compress(pts, tol)
 
 
+@numba.njit(cache=True)
+def _length(pts):  # pragma: no cover - compiled
+    total = 0.0
+    for k in range(1, pts.shape[0]):
+        total += math.hypot(pts[k, 0] - pts[k - 1, 0], pts[k, 1] - pts[k - 1, 1])
+    return total
+
+
 def path_length(points: np.ndarray) -> float:
     """Sum of the segment lengths of a polyline (same unit as the points)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    return float(_length(pts))

@@ -192,7 +192,7 @@ class GlobalPlanner:
         return ndimage.binary_dilation(raw, structure=self._kernel)
 
     # -- planning -------------------------------------------------------------------------------
-    def _to_cell_units(self, name: str, xy: Any) -> tuple[tuple[float, float], np.ndarray]:
+    def _to_cell_units(self, name: str, xy: Any) -> tuple[tuple[float, float], tuple[float, float]]:
         """Validate a point [m]; return it and its position in cell units."""
         try:
             if isinstance(xy, str | bytes) or len(xy) != 2:
@@ -203,7 +203,7 @@ class GlobalPlanner:
         if not (math.isfinite(x) and math.isfinite(y)):
             raise BadRequest(f"{name} must be finite, got ({x}, {y})")
         g = self._grid
-        cu = np.array(((x - g.origin_x) / g.resolution, (y - g.origin_y) / g.resolution))
+        cu = ((x - g.origin_x) / g.resolution, (y - g.origin_y) / g.resolution)
         if not (0 <= cu[0] < g.width and 0 <= cu[1] < g.height):
             x0, y0 = g.origin_x, g.origin_y
             x1, y1 = x0 + g.size_m[0], y0 + g.size_m[1]
@@ -224,10 +224,7 @@ class GlobalPlanner:
         if self._infl[gij[1], gij[0]]:
             raise GoalOccupied(f"goal ({gm[0]:g}, {gm[1]:g}) m {self._why_blocked(gij)}")
         if self.algorithm == "improved":
-            pts, expanded = self._graph.search(
-                (float(s[0]), float(s[1])), (float(g[0]), float(g[1])), self.heuristic
-            )
-            pts = np.array(pts, dtype=float).reshape(-1, 2)
+            pts, expanded = self._graph.search(s, g, self.heuristic)  # a fresh (N, 2) array
             pts[0], pts[-1] = s, g
         else:
             if self.algorithm == "astar":
