@@ -625,6 +625,34 @@ def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
     return out
 
 
+@numba.njit(cache=True)
+def landmark_bounds(lm, g_ids, g_cost, s_ids, s_cost, active):
+    """The landmarks a query reads: (``lmg`` (L,) landmark -> goal through the goal's visible
+    key points, ``sel``: the ``active`` landmarks with the best lower bounds on the
+    start-goal distance, ``d(L, goal) - d(L, start)``, ties in landmark order)."""
+    nl = lm.shape[1]
+    lmg = np.full(nl, np.inf)
+    lms = np.full(nl, np.inf)
+    for k in range(g_ids.shape[0]):
+        v = g_ids[k]
+        for j in range(nl):
+            c = lm[v, j] + g_cost[k]
+            if c < lmg[j]:
+                lmg[j] = c
+    for k in range(s_ids.shape[0]):
+        v = s_ids[k]
+        for j in range(nl):
+            c = lm[v, j] + s_cost[k]
+            if c < lms[j]:
+                lms[j] = c
+    key = np.empty(nl, dtype=np.float64)
+    for j in range(nl):
+        finite = lmg[j] < np.inf and lms[j] < np.inf
+        key[j] = -(lmg[j] - lms[j]) if finite else np.inf
+    order = np.argsort(key, kind="mergesort")
+    return lmg, order[: min(active, nl)].copy()
+
+
 @numba.njit(cache=True, inline="always")
 def _first_angle_at(pool_d, a, b, t):
     """First edge in [a, b) (sorted by pseudo-angle) whose direction's pseudo-angle is >= t."""
@@ -1380,6 +1408,47 @@ def visible_from(b, roles, lattice, x, y, out, stamp, sv, lo, hi, gl, gh, nxy):
     for k in range(m):
         cost[k] = math.sqrt((nxy[ids[k], 0] - x) ** 2 + (nxy[ids[k], 1] - y) ** 2)
     return ids, cost
+
+
+@numba.njit(cache=True)
+def side_points(b, roles, lattice, x, y, cx, cy, centre, out, stamp, sv, lo, hi, gl, gh, nxy):
+    """The key points a query point (x, y) joins: (ids, costs, via flags, last stamp used).
+
+    Those visible from it (``visible_from``, stamp ``sv + 1``) and, when ``centre``, also
+    those visible from its cell centre (cx, cy) (stamp ``sv + 2``) at the cost through the
+    centre (via 1); a point seen both ways keeps the cheaper cost (on a tie the direct one),
+    and the merged lists are ordered by id.
+    """
+    ids, cost = visible_from(b, roles, lattice, x, y, out, stamp, sv + 1, lo, hi, gl, gh, nxy)
+    if not centre:
+        return ids, cost, np.zeros(ids.shape[0], dtype=np.int8), sv + 1
+    ids2, cost2 = visible_from(b, roles, lattice, cx, cy, out, stamp, sv + 2, lo, hi, gl, gh, nxy)
+    d = math.hypot(cx - x, cy - y)
+    n1 = ids.shape[0]
+    n = n1 + ids2.shape[0]
+    ai = np.empty(n, dtype=np.int64)
+    ac = np.empty(n, dtype=np.float64)
+    ai[:n1] = ids
+    ac[:n1] = cost
+    ai[n1:] = ids2
+    ac[n1:] = cost2 + d
+    order = np.argsort(ai, kind="mergesort")  # stable: a direct entry precedes its via twin
+    rid = np.empty(n, dtype=np.int64)
+    rc = np.empty(n, dtype=np.float64)
+    rv = np.empty(n, dtype=np.int8)
+    m = 0
+    for t in range(n):
+        k = order[t]
+        if m > 0 and rid[m - 1] == ai[k]:
+            if ac[k] < rc[m - 1]:
+                rc[m - 1] = ac[k]
+                rv[m - 1] = 1 if k >= n1 else 0
+            continue
+        rid[m] = ai[k]
+        rc[m] = ac[k]
+        rv[m] = 1 if k >= n1 else 0
+        m += 1
+    return rid[:m].copy(), rc[:m].copy(), rv[:m].copy(), sv + 2
 
 
 @numba.njit(cache=True)

@@ -63,6 +63,8 @@ __all__ = ["KeyPointGraph", "warm_up"]
 _REACH_PAD = 3  # [cells] slack on the scan reach when deciding which nodes to rescan
 _PAR_MIN = 4096  # key points: smaller graphs are built on one thread
 _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks are not built
+_LM_MIN_NODES = 1000  # fewer key points: no landmarks (a search expands a few dozen nodes, and the
+# goal scan and the bounds a landmark query needs cost more than they save: paper25 0.076 -> 0.039 ms)
 _LM_ACTIVE = 8  # landmarks a query uses: those with the best bounds at its start
 _DETOUR_MAZE = 2.0  # [-] above this mean detour (mazes) a query uses every landmark
 _WARM = False
@@ -189,7 +191,7 @@ class KeyPointGraph:
             # up to 32, the table (N, L) float kept to about 64 MB; 4 on graphs of more than a
             # million edges, where each Dijkstra is expensive
             landmarks = 4 if self._pool_n > 1_000_000 else max(4, min(32, (1 << 23) // max(n, 1)))
-            if detour < _DETOUR_MIN:
+            if detour < _DETOUR_MIN or len(nodes) < _LM_MIN_NODES:
                 landmarks = 0
         # a query reads its _LM_ACTIVE best landmarks; in a maze the best one changes along the
         # route, and all of them pay for their reads (measured on maze512: 8 cost 8-15 %)
@@ -342,22 +344,19 @@ class KeyPointGraph:
 
     # -- queries -----------------------------------------------------------------------------
     def _point(self, name: str, p: tuple[float, float]) -> tuple[float, float]:
-        a = np.asarray(p, dtype=float).reshape(-1)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
+        try:
+            x, y = p
+            x, y = float(x), float(y)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be two finite numbers (x, y) in cell units, got {p!r}") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"{name} must be two finite numbers (x, y) in cell units, got {p!r}")
         h, w = self._b.shape
-        x, y = float(a[0]), float(a[1])
         if not (0 <= x < w and 0 <= y < h):
             raise ValueError(f"{name} ({x:g}, {y:g}) lies outside the {w} x {h} grid")
         if self._b[int(y), int(x)]:
             raise ValueError(f"{name} ({x:g}, {y:g}) lies in a blocked cell")
         return x, y
-
-    def _visible(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
-        """Key points visible from (x, y) in every direction, and their distances."""
-        self._sv += 1
-        return _kk.visible_from(self._b, self._roles, self._lattice, x, y, self._out, self._stamp,
-                                self._sv, self._lo, self._hi, self._gl, self._gh, self._nxy)
 
     def _node_xy(self, ids: np.ndarray) -> np.ndarray:
         w = self._b.shape[1]
@@ -366,25 +365,19 @@ class KeyPointGraph:
         return np.stack([ids % w + 0.5, ids // w + 0.5], axis=-1)
 
     def _side(self, p: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None]:
-        """Key points joined to a query point: ids, costs, via-centre flags; the centre used."""
-        ids, cost = self._visible(*p)
+        """Key points joined to a query point: ids, costs, via-centre flags; the centre used
+        (cells and paper modes: also those seen from the point's cell centre)."""
         centre = None
-        via = np.zeros(len(ids), dtype=np.int8)
         if not self._lattice:
             c = (math.floor(p[0]) + 0.5, math.floor(p[1]) + 0.5)
             if c != p:
                 centre = c
-                ids2, cost2 = self._visible(*c)
-                d = math.hypot(c[0] - p[0], c[1] - p[1])
-                ids = np.concatenate([ids, ids2])
-                cost = np.concatenate([cost, cost2 + d])
-                via = np.concatenate([via, np.ones(len(ids2), dtype=np.int8)])
-                order = np.lexsort((cost, ids))
-                ids, cost, via = ids[order], cost[order], via[order]
-                first = np.ones(len(ids), dtype=bool)
-                first[1:] = ids[1:] != ids[:-1]
-                ids, cost, via = ids[first], cost[first], via[first]
-        return np.ascontiguousarray(ids), np.ascontiguousarray(cost), np.ascontiguousarray(via), centre
+        cx, cy = centre or p
+        ids, cost, via, self._sv = _kk.side_points(
+            self._b, self._roles, self._lattice, p[0], p[1], cx, cy, centre is not None, self._out,
+            self._stamp, self._sv, self._lo, self._hi, self._gl, self._gh, self._nxy,
+        )
+        return ids, cost, via, centre
 
     def search(self, start: tuple[float, float], goal: tuple[float, float],
                heuristic: str = "manhattan") -> tuple[np.ndarray, int]:
@@ -423,13 +416,9 @@ class KeyPointGraph:
         lm, lmg, sel = self._lm[:, :0], _NO_COST, _NO_IDS
         if use_lm and len(g_ids) and len(s_ids):
             lm = self._lm
-            lmg = np.min(lm[g_ids] + g_cost[:, None], axis=0)  # landmark -> goal, via its key points
-            # the active landmarks: the best lower bounds on the start-goal distance
-            # (d(L, goal) - d(L, start), d(L, start) bounded via the start's key points)
-            with np.errstate(invalid="ignore"):
-                lms = np.min(lm[s_ids] + s_cost[:, None], axis=0)
-                bound = np.where(np.isfinite(lmg) & np.isfinite(lms), lmg - lms, -np.inf)
-            sel = np.ascontiguousarray(np.argsort(-bound, kind="stable")[: self._lm_active], dtype=np.int64)
+            # landmark -> goal via the goal's key points; the active landmarks: the best lower
+            # bounds on the start-goal distance (d(L, start) bounded via the start's key points)
+            lmg, sel = _kk.landmark_bounds(lm, g_ids, g_cost, s_ids, s_cost, self._lm_active)
         prune = True
         total = 0
         while True:

@@ -225,7 +225,18 @@ def test_landmarks_skipped_where_the_free_space_forces_no_detour() -> None:
         "########..",
         "..........",
     ])
-    assert KeyPointGraph(maze, "corners")._lm.shape[1] > 0
+    # a small maze: a search expands a few dozen nodes, landmarks would only cost time
+    assert KeyPointGraph(maze, "corners")._lm.shape[1] == 0
+    # a serpentine of 3-row corridors with pillars: a large detour and over 1000 key points
+    big = np.zeros((4 * 10 + 3, 121), dtype=bool)
+    for k in range(10):
+        row = 4 * k + 3
+        big[row, :] = True
+        big[row, (0 if k % 2 else 120)] = False  # the gap alternates ends
+        big[row - 2, 2:119:3] = True  # pillars in the corridor's middle row
+    g = KeyPointGraph(big, "corners")
+    assert int((g._roles > 0).sum()) >= 1000
+    assert g._lm.shape[1] > 0
 
 
 @pytest.mark.parametrize("mode", ["cells", "corners", "paper"])
