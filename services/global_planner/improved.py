@@ -47,6 +47,7 @@ built one; the tests check exactly that.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -82,8 +83,8 @@ def warm_up() -> None:
     _WARM = True
     b = np.zeros((4, 5), dtype=bool)
     b[1:3, 2] = True
-    for mode in MODES:
-        g = KeyPointGraph(b, mode)
+    for mode, lms in itertools.product(MODES, (0, 2)):  # both query paths: lazy goal, landmarks
+        g = KeyPointGraph(b, mode, landmarks=lms)
         for s, t, h in (((0.5, 1.5), (4.5, 2.5), "euclidean"), ((0.2, 1.7), (4.6, 2.1), "manhattan")):
             try:
                 g.search(s, t, h)
