@@ -3,4 +3,13 @@
 from .dwa import STATES, DWAController, DWAOutput, RobotState, warm_up
 from .params import DWAParams, ParamsError, paper_params
 
-__all__ = ["STATES", "DWAController", "DWAOutput", "DWAParams", "ParamsError", "RobotState", "paper_params", "warm_up"]
+__all__ = [
+    "STATES",
+    "DWAController",
+    "DWAOutput",
+    "DWAParams",
+    "ParamsError",
+    "RobotState",
+    "paper_params",
+    "warm_up",
+]

@@ -9,10 +9,9 @@ their balance). Every raw term is non-negative, larger is better. Two optional t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
-
-import math
 
 import numba
 import numpy as np

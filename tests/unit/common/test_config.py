@@ -35,7 +35,8 @@ def test_defaults_are_a_client_of_the_local_router_without_scouting():
 
 
 def test_peers_gossip_so_that_peers_of_one_router_link_up():
-    conf = build_config(settings_from_args(parse("--mode", "peer", "--connect", "tcp/127.0.0.1:7447"), env={}))
+    args = parse("--mode", "peer", "--connect", "tcp/127.0.0.1:7447")
+    conf = build_config(settings_from_args(args, env={}))
     assert get(conf, "mode") == "peer"
     assert get(conf, "scouting/gossip/enabled") is True
     assert get(conf, "scouting/multicast/enabled") is False

@@ -100,7 +100,8 @@ def _on_path_numpy(px, py, pts, cum):
         t = np.clip(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
         d = np.hypot(px - (ax + t * dx), py - (ay + t * dy))
         better = d <= best_d + 1e-9
-        best_d, best_s = np.where(better, d, best_d), np.where(better, cum[k] + t * (cum[k + 1] - cum[k]), best_s)
+        s_here = cum[k] + t * (cum[k + 1] - cum[k])
+        best_d, best_s = np.where(better, d, best_d), np.where(better, s_here, best_s)
     return best_s, best_d
 
 

@@ -37,7 +37,8 @@ def test_matches_the_numpy_reading(seed):
     g = Grid(blocked, resolution=res, origin_x=-1.3, origin_y=0.7)
     sx, sy = g.origin_x + 20 * res, g.origin_y + 15 * res
     # random points, points exactly on cell faces and corners, off-map and non-finite ones
-    pts = np.column_stack([rng.uniform(-2, 45, 400), rng.uniform(-2, 35, 400)]) * res + (g.origin_x, g.origin_y)
+    pts = np.column_stack([rng.uniform(-2, 45, 400), rng.uniform(-2, 35, 400)]) * res
+    pts = pts + (g.origin_x, g.origin_y)
     lattice = np.column_stack([rng.integers(-1, 41, 200), rng.integers(-1, 31, 200)]) * res
     lattice = lattice + (g.origin_x, g.origin_y) + rng.choice([0.0, 0.5 * res], size=(200, 2))
     bad = np.array([[np.nan, 1.0], [np.inf, 2.0], [sx, sy]])
