@@ -31,6 +31,8 @@ DEFAULT_PLANNERS = (
     "astar:octile",
     "improved-cells",
     "improved-corners",
+    "improved-corners@0",
+    "improved-corners@0.005",
     "improved-cells:manhattan",
     "improved-paper:manhattan",
     "theta",
@@ -56,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--planners",
         default=",".join(DEFAULT_PLANNERS),
         metavar="LIST",
-        help="comma-separated: astar[:heuristic], improved-cells|corners|paper[:heuristic], "
+        help="comma-separated: astar[:heuristic], improved-cells|corners|paper[:heuristic][@tolerance], "
         "theta[:heuristic], pyastar2d, pathfinding (default: %(default)s)",
     )
     parser.add_argument(
@@ -173,14 +175,21 @@ class Runner:
 
 
 class OursRunner(Runner):
-    def __init__(self, label: str, algorithm: str, keypoints: str, heuristic: str) -> None:
+    def __init__(
+        self, label: str, algorithm: str, keypoints: str, heuristic: str, tolerance: float | None = None
+    ) -> None:
         self.label, self.algorithm, self.keypoints, self.heuristic = label, algorithm, keypoints, heuristic
+        self.tolerance = tolerance
 
     def prepare(self, grid: Any) -> None:
         from services.global_planner.planner import GlobalPlanner
 
         self.planner = GlobalPlanner(
-            grid, algorithm=self.algorithm, keypoints=self.keypoints, heuristic=self.heuristic
+            grid,
+            algorithm=self.algorithm,
+            keypoints=self.keypoints,
+            heuristic=self.heuristic,
+            tolerance=self.tolerance,
         )
 
     def query(self, start, goal):
@@ -257,7 +266,19 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
     runners: list[Runner] = []
     notes: list[str] = []
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
-        name, _, heur = item.partition(":")
+        head, at, tol_text = item.partition("@")  # NAME[:HEURISTIC][@TOLERANCE]
+        name, _, heur = head.partition(":")
+        tol: float | None = None
+        if at:
+            try:
+                tol = float(tol_text)
+            except ValueError:
+                tol = math.nan
+            if not (math.isfinite(tol) and tol >= 0) or not name.startswith("improved"):
+                raise SystemExit(
+                    f"agv-nav bench planners: bad planner {item!r} (@TOLERANCE: a number >= 0, "
+                    "improved planners only)"
+                )
         if name in PEERS:
             if importlib.util.find_spec(name) is None:
                 notes.append(f"peer {name} is not installed (pip install 'agv-nav[bench]'): skipped")
@@ -270,7 +291,8 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
         if algo == "improved" and not mode:
             mode = "cells"
         h = heur or heuristic or DEFAULT_HEURISTIC[algo]
-        runners.append(OursRunner(f"{algo}{'-' + mode if mode else ''}:{h}", algo, mode or "cells", h))
+        label = f"{algo}{'-' + mode if mode else ''}:{h}" + (f"@{tol:g}" if tol is not None else "")
+        runners.append(OursRunner(label, algo, mode or "cells", h, tol))
     return runners, notes
 
 
@@ -360,14 +382,14 @@ def run_case(case: MapCase, runners: list[Runner], bar: Any, path_free: Any) -> 
     return out
 
 
-EXACT = "improved-corners:euclidean"  # the exact any-angle (Euclidean) shortest path
+EXACT = "improved-corners:euclidean@0"  # the exact any-angle (Euclidean) shortest path
 TRADITIONAL = "astar:manhattan"  # the paper's traditional A*
 
 
 def _ratios(res: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Same-run ratios per any-angle planner: median time / pyastar2d and / traditional A*
     (only when it answered every query), turning points relative to traditional A*, and mean
-    length / the exact Euclidean optimum (``improved-corners:euclidean``) on the same queries."""
+    and maximum length / the exact Euclidean optimum (``EXACT``) on the same queries."""
     out: dict[str, dict[str, float]] = {}
     trad, peer, exact = res.get(TRADITIONAL), res.get("pyastar2d"), res.get(EXACT)
     for k, v in res.items():
@@ -386,7 +408,9 @@ def _ratios(res: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
         if exact and k != EXACT:
             n = min(len(v["lengths"]), len(exact["lengths"]))
             r = np.array(v["lengths"][:n]) / np.array(exact["lengths"][:n])
-            row["length / exact Euclidean"] = float(np.nanmean(r)) if np.isfinite(r).any() else math.nan
+            ok = np.isfinite(r).any()
+            row["length / exact Euclidean"] = float(np.nanmean(r)) if ok else math.nan
+            row["length / exact Euclidean, max"] = float(np.nanmax(r)) if ok else math.nan
         out[k] = row
     return out
 

@@ -40,17 +40,22 @@ def markdown(report: dict[str, Any]) -> str:
         "time / traditional A*",
         "turning points vs traditional A*",
         "length / exact Euclidean",
+        "length / exact Euclidean, max",
     ]
     lines += [
         "",
         f"Same-run ratios (median query times, n/a for a planner that failed some queries; "
-        f"traditional A* = {TRADITIONAL}; exact Euclidean = {EXACT}, per query, mean):",
+        f"traditional A* = {TRADITIONAL}; exact Euclidean = {EXACT}, per query: mean and maximum; "
+        "@T: tolerance T, without it the default 0.001):",
         "",
     ]
     lines += ["| map | planner | " + " | ".join(cols) + " |", "| --- | --- |" + " ---: |" * len(cols)]
     for m in report["maps"]:
         for k, row in m["ratios"].items():
-            cells = [_f(row.get(c, math.nan), "+.1%" if "turning" in c else ".3f") for c in cols]
+            cells = [
+                _f(row.get(c, math.nan), "+.1%" if "turning" in c else ".4f" if "max" in c else ".3f")
+                for c in cols
+            ]
             lines.append(f"| {m['map']} | {k} | " + " | ".join(cells) + " |")
     errors = [
         (m["map"], k, s["error"]) for m in report["maps"] for k, s in m["planners"].items() if s["error"]
@@ -88,12 +93,15 @@ def targets(report: dict[str, Any]) -> str:
             if not v:
                 continue
             exact_r = r.get("length / exact Euclidean", math.nan)
+            exact_max = r.get("length / exact Euclidean, max", math.nan)
             tp = r.get("turning points vs traditional A*", math.nan)
             cells = [
                 _check(v["success"] == 1.0, _pct(v["success"])),
                 _check(v["collision_free"] == 1.0, _pct(v["collision_free"])),
                 _check(v["length_ratio_max"] <= 1 + 1e-9, _f(v["length_ratio_max"], ".4f")),
-                "exact" if k == EXACT else _check(exact_r <= 1.05, _f(exact_r, ".3f")),
+                _check(exact_max <= 1.001 + 1e-12, _f(exact_max, ".4f") + " max")
+                if "corners" in k
+                else _check(exact_r <= 1.05, _f(exact_r, ".3f")),
                 _check(
                     r.get("time / pyastar2d", math.nan) <= 0.5, _f(r.get("time / pyastar2d", math.nan), ".2f")
                 )
@@ -110,7 +118,8 @@ def targets(report: dict[str, Any]) -> str:
             lines.append(f"| {m['map']} | {k} | " + " | ".join(cells) + " |")
     head = [
         "Targets of issue 2 on this run: improved A* complete, 100 % collision-free, never longer than the "
-        "octile optimum, cells mode within 5 % of the exact Euclidean optimum; on 512 x 512 maps a median "
+        "octile optimum, corners mode within 0.1 % of the exact Euclidean optimum on every query "
+        "(its default tolerance) and cells mode within 5 % on average; on 512 x 512 maps a median "
         "at most half of pyastar2d's and preprocessing under 2 s; updates of a few cells under 50 ms; at "
         "least 80 % fewer turning points than traditional A* and faster than it.",
         "",

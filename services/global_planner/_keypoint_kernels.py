@@ -295,7 +295,8 @@ def scan_scratch():  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True)
 def no_windows():  # pragma: no cover - compiled
     """``scan_visible``'s angular windows ``wl, wh, nw`` meaning "none: scan whole quadrants"."""
-    return np.empty((4, 1), dtype=np.float64), np.empty((4, 1), dtype=np.float64), np.full(4, -1, dtype=np.int64)
+    wl = np.empty((4, 1), dtype=np.float64)
+    return wl, np.empty((4, 1), dtype=np.float64), np.full(4, -1, dtype=np.int64)
 
 
 @numba.njit(cache=True)
@@ -708,6 +709,7 @@ def search(
     gcx,
     gcy,
     gcd,
+    hw,
 ):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
@@ -733,6 +735,11 @@ def search(
     as a scan from the goal, at the price of a line check per expansion that could still
     improve the best cost (most stop within a few cells) instead of a scan of the goal's whole
     visible area.
+
+    ``hw`` >= 1 weights H in the queue's key (weighted A*, nodes not reopened): with the
+    Euclidean heuristic the path found is at most ``hw`` times the shortest one (Likhachev,
+    Gordon and Thrun, ARA*, 2003: a consistent H keeps that bound without re-expansions);
+    ``hw = 1`` is plain A*.
     """
     size = 0
     expanded = 0
@@ -758,7 +765,7 @@ def search(
             vx, vy = (nxy[v, 0], nxy[v, 1])
             if size >= hk.shape[0]:
                 return -1, expanded, 0, 0, 0
-            size = heap_push(hk, hv, size, g[v] + _h(hkind, gx - vx, gy - vy, lm, lmg, sel, v), v)
+            size = heap_push(hk, hv, size, g[v] + hw * _h(hkind, gx - vx, gy - vy, lm, lmg, sel, v), v)
     goal = -2
     if best < np.inf:
         size = heap_push(hk, hv, size, best, goal)
@@ -912,7 +919,7 @@ def search(
                     vx, vy = (nxy[v, 0], nxy[v, 1])
                     if size >= hk.shape[0]:
                         return -1, expanded, 0, 0, 0
-                    size = heap_push(hk, hv, size, ng + _h(hkind, gx - vx, gy - vy, lm, lmg, sel, v), v)
+                    size = heap_push(hk, hv, size, ng + hw * _h(hkind, gx - vx, gy - vy, lm, lmg, sel, v), v)
     if best < np.inf:  # only the direct connection was left in the heap
         n = 0
         x = best_par

@@ -53,6 +53,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="R",
         help="robot circumscribed radius [m] for obstacle inflation (default: 0)",
     )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        metavar="T",
+        help="improved A*: paths at most (1 + T) times the shortest through the key points, for a faster "
+        "search (weighted A*; default 0.001, 0 for the exact optimum)",
+    )
     parser.add_argument("--resolution", type=float, metavar="R", help="[m/cell] for plain images")
     parser.add_argument("--json", action="store_true", help="one JSON object per plan on stdout")
 
@@ -95,6 +103,7 @@ def main(args: argparse.Namespace) -> int:
             heuristic=args.heuristic,
             keypoints=args.keypoints,
             robot_radius=args.radius,
+            tolerance=args.tolerance,
         )
     except (MapFormatError, OSError) as exc:
         return _fail(args, "bad_request", str(exc), 2)

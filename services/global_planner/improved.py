@@ -381,14 +381,21 @@ class KeyPointGraph:
         return ids, cost, via, centre
 
     def search(self, start: tuple[float, float], goal: tuple[float, float],
-               heuristic: str = "manhattan") -> tuple[np.ndarray, int]:
+               heuristic: str = "manhattan", weight: float = 1.0) -> tuple[np.ndarray, int]:
         """Shortest key-point path from ``start`` to ``goal`` (x, y) [cells].
+
+        ``weight`` >= 1 inflates H (weighted A*): with the Euclidean heuristic the path is at
+        most ``weight`` times the shortest one through the key points, for far fewer
+        expansions where the bound is tight (``_kk.search``).
 
         Returns ``(points, expanded)``: (N, 2) float start, turning points, goal; nodes
         expanded. Raises ``NoPath`` when the goal cannot be reached.
         """
         if heuristic not in HEURISTICS:
             raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {', '.join(HEURISTICS)}")
+        hw = float(weight)
+        if not (math.isfinite(hw) and hw >= 1.0):
+            raise ValueError(f"weight must be a finite number >= 1, got {weight!r}")
         s = self._point("start", start)
         g = self._point("goal", goal)
         b = self._b
@@ -431,7 +438,7 @@ class KeyPointGraph:
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
                 self._out, prune, lm, lmg, sel, self._nxy, b, not use_lm,
                 gc[0] if gc else 0.0, gc[1] if gc else 0.0,
-                math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0,
+                math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0, hw,
             )
             if status == -1:
                 self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)

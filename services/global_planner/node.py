@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import queue
 import threading
 import time
@@ -60,6 +61,7 @@ class PlannerCore:
     algorithm: str = "improved"
     heuristic: str | None = "manhattan"  # the paper's eq. 3, as agv-nav run; None: per algorithm
     keypoints: str = "cells"
+    tolerance: float | None = None  # improved A*: weighted search bound; None: DEFAULT_TOLERANCE
     robot_radius: float = 0.3  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
     rejected: Callable[[], dict[str, int]] = dict
     reject_error: Callable[[Any], None] = lambda err: None  # Rejections.reject_error
@@ -88,6 +90,7 @@ class PlannerCore:
             heuristic=self.heuristic,
             keypoints=self.keypoints,
             robot_radius=self.robot_radius,
+            tolerance=self.tolerance,
         )
         self.map_stamp = msg.stamp_ns
         log.info(
@@ -337,12 +340,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="key-point rule of the improved planner (default: cells)",
     )
     parser.add_argument(
+        "--tolerance",
+        type=_tolerance,
+        default=None,
+        metavar="T",
+        help="improved planner: paths at most (1 + T) times the shortest through the key points, for a "
+        "faster search (weighted A*; default 0.001, 0 for the exact optimum)",
+    )
+    parser.add_argument(
         "--radius",
         type=float,
         default=0.3,
         help="robot radius [m] to inflate obstacles by (default: 0.3, the simulator's AGV)",
     )
     add_zenoh_arguments(parser)
+
+
+def _tolerance(text: str) -> float:
+    """``--tolerance``: a finite number >= 0 (an argparse type: a bad value is a usage error)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
 
 
 def _warm_up(args: argparse.Namespace) -> None:
@@ -360,6 +382,7 @@ def _warm_up(args: argparse.Namespace) -> None:
         heuristic=args.heuristic,
         keypoints=args.keypoints,
         robot_radius=min(args.radius, 0.5),
+        tolerance=args.tolerance,
     ).plan_from((1.5, 1.5), (8.5, 8.5))
 
 
@@ -403,6 +426,7 @@ def _main(args: argparse.Namespace) -> int:
             algorithm=args.algorithm,
             heuristic=args.heuristic,
             keypoints=args.keypoints,
+            tolerance=args.tolerance,
             robot_radius=args.radius,
             rejected=rej.counts,
             reject_error=rej.reject_error,

@@ -29,6 +29,7 @@ from .grid import Grid, inflation_kernel
 __all__ = [
     "ALGORITHMS",
     "DEFAULT_HEURISTIC",
+    "DEFAULT_TOLERANCE",
     "KEYPOINT_MODES",
     "GlobalPlanner",
     "PlanResult",
@@ -41,6 +42,10 @@ KEYPOINT_MODES = ("cells", "corners", "paper")
 # against; Euclidean for the any-angle searches, where it is admissible and consistent, so their
 # paths never exceed the octile optimum (Manhattan does: up to 10 % over it on random512-10-0)
 DEFAULT_HEURISTIC = {"improved": "euclidean", "astar": "manhattan", "theta": "euclidean"}
+# tolerance=None picks this for the improved A*: its search inflates H by (1 + tolerance)
+# (weighted A*), so with the Euclidean heuristic a path is at most 0.1 % longer than the
+# shortest through the key points, for 1.2-2x fewer expansions on cluttered and room maps
+DEFAULT_TOLERANCE = 0.001
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +118,7 @@ def _warm_up(algorithm: str, keypoints: str, heuristic: str) -> None:
     else:
         from .improved import KeyPointGraph
 
-        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (7.5, 7.5), heuristic)
+        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (7.5, 7.5), heuristic, 1.0 + DEFAULT_TOLERANCE)
     compress_path(np.zeros((3, 2)))
 
 
@@ -128,6 +133,11 @@ class GlobalPlanner:
     the inflated obstacle corners), ``"corners"`` (at the corners themselves: exact
     any-angle shortest paths) or ``"paper"`` (the literal Fig. 4 rule,
     incomplete in narrow passages). ``robot_radius`` [m]: inflation radius (circumscribed).
+    ``tolerance`` (improved only): the search's H is weighted by ``1 + tolerance`` (weighted
+    A*), so with the Euclidean heuristic a path is at most ``1 + tolerance`` times the shortest
+    one through the key points; ``0`` for the exact optimum, ``None``: ``DEFAULT_TOLERANCE``.
+    Larger values trade length for speed where the Euclidean bound is tight (cluttered maps:
+    ``docs/improved-astar.md``).
     """
 
     def __init__(
@@ -137,6 +147,7 @@ class GlobalPlanner:
         heuristic: str | None = None,
         keypoints: str = "cells",
         robot_radius: float = 0.0,
+        tolerance: float | None = None,
     ) -> None:
         if not isinstance(grid, Grid):
             raise BadRequest(f"grid must be a Grid, got {type(grid).__name__}")
@@ -156,8 +167,19 @@ class GlobalPlanner:
             raise BadRequest(f"robot_radius must be a number of metres, got {robot_radius!r}") from None
         if not math.isfinite(radius) or radius < 0:
             raise BadRequest(f"robot_radius must be a finite number >= 0 m, got {robot_radius!r}")
+        if tolerance is None:
+            tolerance = DEFAULT_TOLERANCE if algorithm == "improved" else 0.0
+        try:
+            tol = float(tolerance)
+        except (TypeError, ValueError):
+            raise BadRequest(f"tolerance must be a number >= 0, got {tolerance!r}") from None
+        if not math.isfinite(tol) or tol < 0:
+            raise BadRequest(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+        if tol > 0 and algorithm != "improved":
+            raise BadRequest(f"tolerance applies to the improved planner only, not to {algorithm!r}")
         self.algorithm = algorithm
         self.heuristic = heuristic
+        self.tolerance = tol
         self.keypoints = keypoints
         self.robot_radius = radius
         self._kernel = inflation_kernel(radius, grid.resolution)
@@ -224,7 +246,7 @@ class GlobalPlanner:
         if self._infl[gij[1], gij[0]]:
             raise GoalOccupied(f"goal ({gm[0]:g}, {gm[1]:g}) m {self._why_blocked(gij)}")
         if self.algorithm == "improved":
-            pts, expanded = self._graph.search(s, g, self.heuristic)  # a fresh (N, 2) array
+            pts, expanded = self._graph.search(s, g, self.heuristic, 1.0 + self.tolerance)  # a fresh array
             pts[0], pts[-1] = s, g
         else:
             if self.algorithm == "astar":

@@ -121,3 +121,20 @@ def test_no_map_yet_is_an_error_reply() -> None:
     core = PlannerCore(lambda p: None, lambda s: None)
     r = core.on_request(PlanRequest(robot_id="r1", start=(1.0, 1.0), goal=(2.0, 2.0)))
     assert not r.ok and r.code == "no_map"
+
+
+def test_tolerance_reaches_the_planner_and_bad_values_are_usage_errors() -> None:
+    import argparse
+
+    from services.global_planner import node
+
+    core = PlannerCore(lambda p: None, lambda s: None, keypoints="corners", tolerance=0.0, robot_radius=0.1)
+    core.on_map(OccupancyGrid.from_grid(_corridor(), stamp_ns=1))
+    assert core.planner.tolerance == 0.0
+    parser = argparse.ArgumentParser()
+    node.add_arguments(parser)
+    assert parser.parse_args([]).tolerance is None
+    assert parser.parse_args(["--tolerance", "0.01"]).tolerance == pytest.approx(0.01)
+    for bad in ("-1", "nan", "inf", "wide"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--tolerance", bad])

@@ -32,6 +32,18 @@ def test_make_runners_labels_and_unknown_names():
         bench.make_runners("dijkstra", None, 3)
     with pytest.raises(SystemExit, match="unknown planner 'astar-corners'"):
         bench.make_runners("astar-corners", None, 3)
+    runners, _ = bench.make_runners("improved-corners@0,improved-cells:manhattan@0.02,improved", None, 3)
+    assert [r.label for r in runners] == [
+        "improved-corners:euclidean@0",
+        "improved-cells:manhattan@0.02",
+        "improved-cells:euclidean",
+    ]
+    assert [r.tolerance for r in runners] == [0.0, 0.02, None]
+    defaults, _ = bench.make_runners(",".join(bench.DEFAULT_PLANNERS), None, 3)
+    assert bench.EXACT in [r.label for r in defaults]  # the ratios' exact reference runs by default
+    for bad in ("improved-corners@-1", "improved-corners@x", "astar@0.1"):
+        with pytest.raises(SystemExit, match="bad planner"):
+            bench.make_runners(bad, None, 3)
 
 
 def test_run_case_measures_success_ratio_and_turning_points():
@@ -149,8 +161,13 @@ def test_targets_flag_what_misses():
             "turning points vs traditional A*": -0.9,
             "time / traditional A*": 0.5,
             "length / exact Euclidean": 1.01,
-        }
+        },
+        "improved-corners:euclidean": {
+            "length / exact Euclidean": 1.0002,
+            "length / exact Euclidean, max": 1.002,
+        },
     }
+    planners["improved-corners:euclidean"] = dict(planners["improved-cells:euclidean"])
     report = {"maps": [{"map": "big", "size": [512, 512], "planners": planners, "ratios": ratios}]}
     row = next(line for line in planners_report.targets(report).splitlines() if line.startswith("| big |"))
     cells = [c.strip() for c in row.split("|")[3:-1]]
@@ -165,3 +182,9 @@ def test_targets_flag_what_misses():
         "-90% ok",
         "0.50 ok",
     ]
+    corners = next(
+        line
+        for line in planners_report.targets(report).splitlines()
+        if line.startswith("| big | improved-corners")
+    )
+    assert "1.0020 max **no**" in corners  # corners mode is held to 0.1 % on its worst query

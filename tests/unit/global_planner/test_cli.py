@@ -174,3 +174,17 @@ def test_default_algorithm_is_the_improved_planner(capsys):
     )
     rows = [json.loads(line) for line in out.splitlines()]
     assert code == 0 and all(r["ok"] and r["length"] <= r["optimal"] + 1e-9 for r in rows)
+
+
+def test_tolerance_option(capsys):
+    common = ("--map", "paper25", "--start", "1.5,1.5", "--goal", "23.5,23.5", "--keypoints", "corners")
+    code, out, _ = run(capsys, *common, "--tolerance", "0", "--json")
+    exact = json.loads(out)
+    assert code == 0 and exact["length"] == pytest.approx(33.663, abs=1e-3)
+    code, out, _ = run(capsys, *common, "--tolerance", "0.05", "--json")
+    loose = json.loads(out)
+    assert code == 0 and exact["length"] - 1e-9 <= loose["length"] <= 1.05 * exact["length"]
+    code, out, _ = run(capsys, *common, "--tolerance", "-0.5", "--json")
+    assert code == 2 and json.loads(out)["error"] == "bad_request" and "tolerance" in out
+    code, out, _ = run(capsys, *common, "--algorithm", "astar", "--tolerance", "0.1", "--json")
+    assert code == 2 and "improved planner only" in out

@@ -266,3 +266,45 @@ def test_plan_from_escapes_the_radius_margin_but_not_an_obstacle(algorithm):
     assert res.turning_points == count_turning_points(res.waypoints)
     with pytest.raises(StartOccupied, match="in an obstacle"):
         p.plan_from((4.5, 3.5), (8.5, 6.5))
+
+
+@pytest.mark.parametrize("keypoints", ["corners", "cells"])
+@pytest.mark.parametrize("tolerance", [0.001, 0.02, 0.1])
+def test_tolerance_bounds_the_length_over_the_exact_search(keypoints, tolerance):
+    """Weighted A*: never more than (1 + tolerance) times the exact search's length, and
+    tolerance 0 is the exact search itself (same waypoints)."""
+    rng = np.random.default_rng(int(tolerance * 1000) + len(keypoints))
+    longer = 0
+    for _ in range(4):
+        b = rng.random((36, 44)) < 0.18
+        grid = Grid(b, resolution=0.5)
+        exact = GlobalPlanner(grid, keypoints=keypoints, tolerance=0)
+        weighted = GlobalPlanner(grid, keypoints=keypoints, tolerance=tolerance)
+        free = np.argwhere(~b)
+        for _ in range(12):
+            (sj, si), (gj, gi) = free[rng.choice(len(free), 2, replace=False)]
+            s, g = grid.cell_center(si, sj), grid.cell_center(gi, gj)
+            try:
+                e = exact.plan(s, g)
+            except NoPath:
+                with pytest.raises(NoPath):
+                    weighted.plan(s, g)
+                continue
+            w = weighted.plan(s, g)
+            assert w.length <= (1 + tolerance) * e.length + 1e-9
+            longer += w.length > e.length + 1e-9
+            again = GlobalPlanner(grid, keypoints=keypoints, tolerance=0.0).plan(s, g)
+            np.testing.assert_array_equal(again.waypoints, e.waypoints)
+    if tolerance >= 0.1:
+        assert longer > 0  # the weight is really applied: some paths are longer
+
+
+def test_default_tolerance_and_bad_values():
+    g = _corridor()
+    assert GlobalPlanner(g).tolerance == pytest.approx(0.001)
+    assert GlobalPlanner(g, algorithm="astar").tolerance == 0.0
+    for bad in (-0.1, math.nan, math.inf, "x", [1]):
+        with pytest.raises(BadRequest, match="tolerance"):
+            GlobalPlanner(g, tolerance=bad)
+    with pytest.raises(BadRequest, match="improved planner only"):
+        GlobalPlanner(g, algorithm="theta", tolerance=0.01)
