@@ -710,6 +710,10 @@ def search(
     gcy,
     gcd,
     hw,
+    lazy_cap,
+    roles,
+    stamp,
+    scan_sv,
 ):
     """A* over the key-point graph (paper 2.3, Fig. 7): G Euclidean (eq. 2), H by ``hkind`` (eq. 3).
 
@@ -735,6 +739,12 @@ def search(
     as a scan from the goal, at the price of a line check per expansion that could still
     improve the best cost (most stop within a few cells) instead of a scan of the goal's whole
     visible area.
+
+    ``lazy_cap``: after this many expansions a lazy search scans the goal (``side_points``
+    with ``roles``, ``stamp`` and scan stamps ``scan_sv + 1``, ``+ 2``; ``path`` is its scratch
+    until the end) and reads the goal costs of the nodes it expands from then on from it: the
+    same costs, so the same result; the line checks of a long lazy search cost more than one
+    scan of the goal (random512 cells: 2 ms of line checks against a 50 us scan).
 
     ``hw`` >= 1 weights H in the queue's key (weighted A*, nodes not reopened): with the
     Euclidean heuristic the path found is at most ``hw`` times the shortest one (Likhachev,
@@ -790,6 +800,17 @@ def search(
             continue
         closed[u] = sv
         expanded += 1
+        if lazy and expanded > lazy_cap:  # a long search: scan the goal once from now on
+            lo_, hi_, gl_, gh_ = scan_scratch()
+            gi, gk, gv, _ = side_points(
+                b, roles, lattice, gx, gy, gcx, gcy, gcd >= 0.0, path, stamp, scan_sv, lo_, hi_, gl_, gh_, nxy
+            )
+            for k in range(gi.shape[0]):
+                v = gi[k]
+                gstamp[v] = sv
+                gcost[v] = gk[k]
+                gvia[v] = gv[k]
+            lazy = False
         gu = g[u]
         if lazy:
             ux, uy = (nxy[u, 0], nxy[u, 1])

@@ -66,6 +66,7 @@ _PAR_MIN = 4096  # key points: smaller graphs are built on one thread
 _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks are not built
 _LM_MIN_NODES = 1000  # fewer key points: no landmarks (a search expands a few dozen nodes, and the
 # goal scan and the bounds a landmark query needs cost more than they save: paper25 0.076 -> 0.039 ms)
+_LAZY_CAP = 128  # expansions after which a query scans the goal (random512 cells: 7.4 -> 5.1 ms)
 _LM_ACTIVE = 8  # landmarks a query uses: those with the best bounds at its start
 _DETOUR_MAZE = 2.0  # [-] above this mean detour (mazes) a query uses every landmark
 _WARM = False
@@ -438,8 +439,10 @@ class KeyPointGraph:
                 self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
                 self._out, prune, lm, lmg, sel, self._nxy, b, not use_lm,
                 gc[0] if gc else 0.0, gc[1] if gc else 0.0,
-                math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0, hw,
+                math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0, hw, _LAZY_CAP,
+                self._roles, self._stamp, self._sv,
             )
+            self._sv += 2  # the scan stamps the kernel may have used
             if status == -1:
                 self._hk = np.empty(2 * self._hk.shape[0], dtype=np.float64)
                 self._hv = np.empty(self._hk.shape[0], dtype=np.int64)

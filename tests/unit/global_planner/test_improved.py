@@ -263,3 +263,34 @@ def test_half_scan_build_equals_full_scans(mode: str, seed: int) -> None:
         assert list(g._pool_nb[a]) == list(nb[c]), u
         assert np.array_equal(g._pool_d[a], d[c]) and np.array_equal(g._pool_len[a], ln[c])
     assert np.array_equal(g._reach[nodes], reach[nodes])
+
+
+@pytest.mark.parametrize("mode", ["cells", "corners"])
+def test_goal_scan_after_a_long_lazy_search_changes_nothing(mode: str, monkeypatch) -> None:
+    """A lazy search (no landmarks) switches to a scan of the goal after ``_LAZY_CAP``
+    expansions; the goal costs are the same, so paths and expansion counts must be too."""
+    from services.global_planner import improved
+
+    rng = np.random.default_rng(7)
+    b = rng.random((60, 70)) < 0.15
+    g = KeyPointGraph(b, mode, landmarks=0)
+    free = np.argwhere(~b)
+    results = {}
+    for cap in (0, 3, 10**9):
+        monkeypatch.setattr(improved, "_LAZY_CAP", cap)
+        out = []
+        for k in range(25):
+            (sj, si), (gj, gi) = free[np.random.default_rng(k).choice(len(free), 2, replace=False)]
+            s, t = (si + 0.5, sj + 0.5), (gi + 0.3, gj + 0.6)  # an off-centre goal: both goal costs
+            try:
+                out.append(g.search(s, t, "euclidean"))
+            except NoPath:
+                out.append(None)
+        results[cap] = out
+    assert sum(r is not None and r[1] > 3 for r in results[0]) >= 5  # the switch really happens
+    for cap in (0, 3):
+        for a, c in zip(results[cap], results[10**9], strict=True):
+            assert (a is None) == (c is None)
+            if a is not None:
+                np.testing.assert_array_equal(a[0], c[0])
+                assert a[1] == c[1]
