@@ -59,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="T",
         help="improved A*: paths at most (1 + T) times the shortest through the key points, for a faster "
-        "search (weighted A*; default 0.001, 0 for the exact optimum)",
+        "search (weighted A*; default 0.001 with the euclidean heuristic, else 0; 0 for the exact optimum)",
     )
     parser.add_argument("--resolution", type=float, metavar="R", help="[m/cell] for plain images")
     parser.add_argument("--json", action="store_true", help="one JSON object per plan on stdout")

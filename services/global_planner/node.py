@@ -345,7 +345,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="T",
         help="improved planner: paths at most (1 + T) times the shortest through the key points, for a "
-        "faster search (weighted A*; default 0.001, 0 for the exact optimum)",
+        "faster search (weighted A*; default 0.001 with the euclidean heuristic, else 0)",
     )
     parser.add_argument(
         "--radius",

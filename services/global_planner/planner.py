@@ -42,9 +42,11 @@ KEYPOINT_MODES = ("cells", "corners", "paper")
 # against; Euclidean for the any-angle searches, where it is admissible and consistent, so their
 # paths never exceed the octile optimum (Manhattan does: up to 10 % over it on random512-10-0)
 DEFAULT_HEURISTIC = {"improved": "euclidean", "astar": "manhattan", "theta": "euclidean"}
-# tolerance=None picks this for the improved A*: its search inflates H by (1 + tolerance)
-# (weighted A*), so with the Euclidean heuristic a path is at most 0.1 % longer than the
-# shortest through the key points, for 1.2-2x fewer expansions on cluttered and room maps
+# tolerance=None picks this for the improved A* with the Euclidean heuristic: its search
+# inflates H by (1 + tolerance) (weighted A*), so a path is at most 0.1 % longer than the
+# shortest through the key points, for 1.2-2x fewer expansions on cluttered and room maps.
+# With Manhattan or octile (inadmissible: already a weighted search) None means 0: the paper's
+# improved A* runs as written
 DEFAULT_TOLERANCE = 0.001
 
 
@@ -118,7 +120,7 @@ def _warm_up(algorithm: str, keypoints: str, heuristic: str) -> None:
     else:
         from .improved import KeyPointGraph
 
-        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (7.5, 7.5), heuristic, 1.0 + DEFAULT_TOLERANCE)
+        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (7.5, 7.5), heuristic)
     compress_path(np.zeros((3, 2)))
 
 
@@ -131,11 +133,12 @@ class GlobalPlanner:
     ``"euclidean"``, ``"octile"``, or ``None``: ``DEFAULT_HEURISTIC[algorithm]``.
     ``keypoints`` (improved only): ``"cells"`` (key points at cell centres diagonally off
     the inflated obstacle corners), ``"corners"`` (at the corners themselves: exact
-    any-angle shortest paths) or ``"paper"`` (the literal Fig. 4 rule,
+    any-angle shortest paths with ``tolerance=0``) or ``"paper"`` (the literal Fig. 4 rule,
     incomplete in narrow passages). ``robot_radius`` [m]: inflation radius (circumscribed).
     ``tolerance`` (improved only): the search's H is weighted by ``1 + tolerance`` (weighted
     A*), so with the Euclidean heuristic a path is at most ``1 + tolerance`` times the shortest
-    one through the key points; ``0`` for the exact optimum, ``None``: ``DEFAULT_TOLERANCE``.
+    one through the key points; ``0`` for the exact optimum, ``None``: ``DEFAULT_TOLERANCE``
+    with the Euclidean heuristic, 0 with the others.
     Larger values trade length for speed where the Euclidean bound is tight (cluttered maps:
     ``docs/improved-astar.md``).
     """
@@ -168,7 +171,7 @@ class GlobalPlanner:
         if not math.isfinite(radius) or radius < 0:
             raise BadRequest(f"robot_radius must be a finite number >= 0 m, got {robot_radius!r}")
         if tolerance is None:
-            tolerance = DEFAULT_TOLERANCE if algorithm == "improved" else 0.0
+            tolerance = DEFAULT_TOLERANCE if (algorithm, heuristic) == ("improved", "euclidean") else 0.0
         try:
             tol = float(tolerance)
         except (TypeError, ValueError):

@@ -301,7 +301,8 @@ def test_tolerance_bounds_the_length_over_the_exact_search(keypoints, tolerance)
 
 def test_default_tolerance_and_bad_values():
     g = _corridor()
-    assert GlobalPlanner(g).tolerance == pytest.approx(0.001)
+    assert GlobalPlanner(g).tolerance == pytest.approx(0.001)  # improved, Euclidean
+    assert GlobalPlanner(g, heuristic="manhattan").tolerance == 0.0  # the paper's search as written
     assert GlobalPlanner(g, algorithm="astar").tolerance == 0.0
     for bad in (-0.1, math.nan, math.inf, "x", [1]):
         with pytest.raises(BadRequest, match="tolerance"):
