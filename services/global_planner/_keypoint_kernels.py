@@ -626,26 +626,28 @@ def landmark_distances(ptr, cnt, pool_nb, pool_len, rflat, sources):
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _landmarks_via(lm, ids, cost):
+    """(L,) distance from each landmark to a query point through its key points ``ids``."""
+    nl = lm.shape[1]
+    out = np.full(nl, np.inf)
+    for k in range(ids.shape[0]):
+        v = ids[k]
+        for j in range(nl):
+            c = lm[v, j] + cost[k]
+            if c < out[j]:
+                out[j] = c
+    return out
+
+
 @numba.njit(cache=True)
 def landmark_bounds(lm, g_ids, g_cost, s_ids, s_cost, active):
     """The landmarks a query reads: (``lmg`` (L,) landmark -> goal through the goal's visible
     key points, ``sel``: the ``active`` landmarks with the best lower bounds on the
     start-goal distance, ``d(L, goal) - d(L, start)``, ties in landmark order)."""
     nl = lm.shape[1]
-    lmg = np.full(nl, np.inf)
-    lms = np.full(nl, np.inf)
-    for k in range(g_ids.shape[0]):
-        v = g_ids[k]
-        for j in range(nl):
-            c = lm[v, j] + g_cost[k]
-            if c < lmg[j]:
-                lmg[j] = c
-    for k in range(s_ids.shape[0]):
-        v = s_ids[k]
-        for j in range(nl):
-            c = lm[v, j] + s_cost[k]
-            if c < lms[j]:
-                lms[j] = c
+    lmg = _landmarks_via(lm, g_ids, g_cost)
+    lms = _landmarks_via(lm, s_ids, s_cost)
     key = np.empty(nl, dtype=np.float64)
     for j in range(nl):
         finite = lmg[j] < np.inf and lms[j] < np.inf

@@ -105,6 +105,17 @@ def _cells(name: str, cells: Any, grid: Grid) -> np.ndarray:
     return arr
 
 
+def _non_negative(name: str, value: Any, unit: str) -> float:
+    """``value`` as a finite float >= 0, or ``BadRequest`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise BadRequest(f"{name} must be a number >= 0{unit}, got {value!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise BadRequest(f"{name} must be a finite number >= 0{unit}, got {value!r}")
+    return v
+
+
 @functools.cache
 def _warm_up(algorithm: str, keypoints: str, heuristic: str) -> None:
     """Load the compiled kernels once per process (numba's cache: 0.05-0.2 s) on an 8 x 8 grid,
@@ -164,20 +175,10 @@ class GlobalPlanner:
             raise BadRequest(
                 f"unknown keypoints mode {keypoints!r}; expected one of {', '.join(KEYPOINT_MODES)}"
             )
-        try:
-            radius = float(robot_radius)
-        except (TypeError, ValueError):
-            raise BadRequest(f"robot_radius must be a number of metres, got {robot_radius!r}") from None
-        if not math.isfinite(radius) or radius < 0:
-            raise BadRequest(f"robot_radius must be a finite number >= 0 m, got {robot_radius!r}")
+        radius = _non_negative("robot_radius", robot_radius, " m")
         if tolerance is None:
             tolerance = DEFAULT_TOLERANCE if (algorithm, heuristic) == ("improved", "euclidean") else 0.0
-        try:
-            tol = float(tolerance)
-        except (TypeError, ValueError):
-            raise BadRequest(f"tolerance must be a number >= 0, got {tolerance!r}") from None
-        if not math.isfinite(tol) or tol < 0:
-            raise BadRequest(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+        tol = _non_negative("tolerance", tolerance, "")
         if tol > 0 and algorithm != "improved":
             raise BadRequest(f"tolerance applies to the improved planner only, not to {algorithm!r}")
         self.algorithm = algorithm

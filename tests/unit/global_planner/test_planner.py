@@ -219,6 +219,18 @@ def test_theta_through_the_facade():
     assert path_free(grid.blocked, res.waypoints / grid.resolution)
 
 
+def _both(ref, p, start, goal):
+    """Both planners' results, or ``None`` when the reference finds no path (then the other
+    must not find one either)."""
+    try:
+        want = ref.plan(start, goal)
+    except NoPath:
+        with pytest.raises(NoPath):
+            p.plan(start, goal)
+        return None
+    return want, p.plan(start, goal)
+
+
 @pytest.mark.parametrize(
     "algorithm,keypoints", [("improved", "cells"), ("improved", "corners"), ("theta", "cells")]
 )
@@ -237,13 +249,10 @@ def test_any_angle_planners_agree_with_astar_on_random_grids(algorithm, keypoint
         for a, b in free[rng.choice(len(free), (4, 2))]:
             start = g.cell_center(a[1], a[0])
             goal = g.cell_center(b[1], b[0])
-            try:
-                best = ref.plan(start, goal)
-            except NoPath:
-                with pytest.raises(NoPath):
-                    p.plan(start, goal)
+            both = _both(ref, p, start, goal)
+            if both is None:
                 continue
-            res = p.plan(start, goal)
+            best, res = both
             assert res.length <= best.length + 1e-9
             assert path_free(g.blocked, (res.waypoints - (1.0, -2.0)) / 0.5)
 
@@ -284,13 +293,10 @@ def test_tolerance_bounds_the_length_over_the_exact_search(keypoints, tolerance)
         for _ in range(12):
             (sj, si), (gj, gi) = free[rng.choice(len(free), 2, replace=False)]
             s, g = grid.cell_center(si, sj), grid.cell_center(gi, gj)
-            try:
-                e = exact.plan(s, g)
-            except NoPath:
-                with pytest.raises(NoPath):
-                    weighted.plan(s, g)
+            both = _both(exact, weighted, s, g)
+            if both is None:
                 continue
-            w = weighted.plan(s, g)
+            e, w = both
             assert w.length <= (1 + tolerance) * e.length + 1e-9
             longer += w.length > e.length + 1e-9
             again = GlobalPlanner(grid, keypoints=keypoints, tolerance=0.0).plan(s, g)
