@@ -66,7 +66,8 @@ _PAR_MIN = 4096  # key points: smaller graphs are built on one thread
 _DETOUR_MIN = 1.02  # [-] below this mean detour of the free space, landmarks are not built
 _LM_MIN_NODES = 1000  # fewer key points: no landmarks (a search expands a few dozen nodes, and the
 # goal scan and the bounds a landmark query needs cost more than they save: paper25 0.076 -> 0.039 ms)
-_LAZY_CAP = 128  # expansions after which a query scans the goal (random512 cells: 7.4 -> 5.1 ms)
+_LAZY_CAP = 128  # expansions after which a query scans the goal (random512 cells: 7.4 -> 6.3 ms)
+_STAMP_MAX = (1 << 31) - 1  # the int32 stamp arrays: restarted before a counter could pass this
 _LM_ACTIVE = 8  # landmarks a query uses: those with the best bounds at its start
 _DETOUR_MAZE = 2.0  # [-] above this mean detour (mazes) a query uses every landmark
 _WARM = False
@@ -344,6 +345,21 @@ class KeyPointGraph:
         self._cnt[live] = cnt
         self._pool_n = total
 
+    def _check_stamps(self) -> None:
+        """Restart the stamps (scan: ``_sv``, search: ``_qsv``) before they could overflow their
+        int32 arrays: a wrapped stamp never matches, and a search would then reopen nodes
+        forever. One pass of a build or an update takes at most one scan stamp per node, and
+        an update makes three passes; a service that applies sensed updates at 10 Hz on
+        random512 spends about 10 000 scan stamps a second, 2**31 in two and a half days."""
+        if self._sv > _STAMP_MAX - 4 * self._roles.size - 64:
+            self._stamp[:] = 0
+            self._sv = 0
+        if self._qsv > _STAMP_MAX - 64:
+            self._seen[:] = 0
+            self._closed[:] = 0
+            self._gstamp[:] = 0
+            self._qsv = 0
+
     # -- queries -----------------------------------------------------------------------------
     def _point(self, name: str, p: tuple[float, float]) -> tuple[float, float]:
         try:
@@ -400,6 +416,7 @@ class KeyPointGraph:
         s = self._point("start", start)
         g = self._point("goal", goal)
         b = self._b
+        self._check_stamps()
         if segment_free(b, s[0], s[1], g[0], g[1]):  # includes start == goal
             return np.array([s, g], dtype=float), 0
         s_ids, s_cost, s_via, sc = self._side(s)
@@ -486,6 +503,7 @@ class KeyPointGraph:
         h, w = nb.shape
         if ch.size and (ch.min() < 0 or np.any(ch[:, 0] >= w) or np.any(ch[:, 1] >= h)):
             raise ValueError(f"changed cells must lie in the {w} x {h} grid")
+        self._check_stamps()
         old = self._b
         self._b = nb
         if ch.size == 0:

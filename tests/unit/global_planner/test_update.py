@@ -146,3 +146,43 @@ def test_blocking_only_updates_equal_a_fresh_build(mode: str) -> None:
         b[pick[:, 1], pick[:, 0]] = True
         g.update(pick, b)
         assert edges(g) == edges(KeyPointGraph(b, mode)), step
+
+
+@pytest.mark.parametrize("mode", ["cells", "corners"])
+def test_stamps_restart_before_they_overflow(mode: str) -> None:
+    """A long-running planner: queries and updates near the int32 stamp limit restart the
+    stamps and give the same paths and graphs as a fresh planner."""
+    from services.global_planner import improved
+
+    rng = np.random.default_rng(3)
+    b = rng.random((30, 34)) < 0.15
+    b[2, 2:4] = b[27, 31] = False
+    old = KeyPointGraph(b, mode, landmarks=0)
+    old._sv = improved._STAMP_MAX - 10
+    old._qsv = improved._STAMP_MAX - 2
+    s, t = (2.5, 2.5), (31.5, 27.5)
+    old.search(s, (3.5, 2.5), "euclidean")  # a direct line: no search runs, the stamps restart
+    assert old._qsv < 100 and old._sv < improved._STAMP_MAX // 2  # else the next search never ends
+    old._sv = improved._STAMP_MAX - 10
+    old._qsv = improved._STAMP_MAX - 2
+    want = KeyPointGraph(b, mode, landmarks=0)
+    for _ in range(3):
+        try:
+            got, ref = old.search(s, t, "euclidean"), want.search(s, t, "euclidean")
+        except NoPath:
+            with pytest.raises(NoPath):
+                want.search(s, t, "euclidean")
+            continue
+        np.testing.assert_array_equal(got[0], ref[0])
+        assert got[1] == ref[1]
+    assert old._qsv < 100  # restarted
+    old._sv = improved._STAMP_MAX - 10
+    b2 = b.copy()
+    b2[15, 10:14] = True
+    changed = np.argwhere(b2 != b)[:, ::-1]
+    old.update(changed, b2)
+    want.update(changed, b2)
+    assert old._sv < improved._STAMP_MAX // 2
+    for u in np.flatnonzero(want._roles.ravel()):
+        a, z = old._ptr[u], want._ptr[u]
+        assert sorted(old._pool_nb[a : a + old._cnt[u]]) == sorted(want._pool_nb[z : z + want._cnt[u]])
