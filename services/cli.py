@@ -46,6 +46,18 @@ def xy_arg(text: str) -> tuple[float, float]:
     return x, y
 
 
+def tolerance_arg(text: str) -> float:
+    """``--tolerance`` of the services and ``agv-nav run``: a finite number >= 0 (an argparse
+    type, so a bad value is a usage error before anything starts)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
 def _load(module: str):
     try:
         return importlib.import_module(module)

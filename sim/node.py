@@ -561,7 +561,8 @@ def _serve(
                 r = msg.robot_id if hasattr(msg, "robot_id") else ""
                 if kind == "goal":
                     m = missions.get(r)
-                    if m is not None and m.end is None and msg.mission_id and m.goal.mission_id == msg.mission_id:
+                    same = m is not None and m.end is None and m.goal.mission_id == msg.mission_id
+                    if same and msg.mission_id:
                         # its plan came first (goal and plan travel on different keys and callback
                         # threads) and started this very mission: keep it, with its plan
                         m.goal = msg

@@ -20,7 +20,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from services.cli import xy_arg
+from services.cli import tolerance_arg, xy_arg
 from sim.metrics import Metrics, Trace, compute_metrics
 from sim.obstacles import Obstacle, Scenario, goal_reachable, load_scenario, random_obstacles, save_scenario
 from sim.params import SimParams
@@ -42,6 +42,7 @@ def run_mission(
     obstacles: Sequence[Obstacle] = (),
     planner: str = "improved",
     heuristic: str | None = "manhattan",
+    tolerance: float | None = None,
     radius: float | None = None,
     max_time: float = 200.0,
     sim_params: SimParams | None = None,
@@ -70,7 +71,7 @@ def run_mission(
     if check_reachable:
         base["goal_reachable"] = goal_reachable(grid, obstacles, start, goal, r)
 
-    gp = GlobalPlanner(grid, algorithm=planner, heuristic=heuristic, robot_radius=r)
+    gp = GlobalPlanner(grid, algorithm=planner, heuristic=heuristic, robot_radius=r, tolerance=tolerance)
     try:
         first = gp.plan(start, goal)
     except PlanningError as exc:
@@ -170,6 +171,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "euclidean gives the improved A* its shortest paths, but sharper turns for the DWA)",
     )
     parser.add_argument(
+        "--tolerance",
+        type=tolerance_arg,
+        default=None,
+        metavar="T",
+        help="improved planner: paths at most (1 + T) times the shortest through the key points "
+        "(weighted A*; default 0.001 with --heuristic euclidean, else 0)",
+    )
+    parser.add_argument(
         "--random-obstacles",
         type=int,
         default=0,
@@ -255,6 +264,7 @@ def main(args: argparse.Namespace) -> int:
             obstacles=obstacles,
             planner=args.planner,
             heuristic=args.heuristic,
+            tolerance=args.tolerance,
             max_time=args.max_time,
             sim_params=sp,
             seed=args.seed,

@@ -8,9 +8,8 @@ of radius ``r`` at ``p`` is in collision exactly when ``distance(p) < r``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import math
+from collections.abc import Sequence
 
 import numba
 import numpy as np
@@ -96,8 +95,10 @@ class World:
         p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         discs = self._discs_with(extra_discs, movers)
         g = self.grid
-        return _distance(p, self.truth, g.origin_x, g.origin_y, g.resolution, self._lo[0], self._lo[1],
-                         self._hi[0], self._hi[1], float(reach), np.ascontiguousarray(discs, dtype=np.float64))
+        d = np.ascontiguousarray(discs, dtype=np.float64)
+        lo, hi = self._lo, self._hi
+        return _distance(p, self.truth, g.origin_x, g.origin_y, g.resolution, lo[0], lo[1], hi[0], hi[1],
+                         float(reach), d)
 
     def distance_numpy(
         self,

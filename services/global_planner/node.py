@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import queue
 import threading
 import time
@@ -33,6 +32,7 @@ import numpy as np
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from services.cli import tolerance_arg
 
 log = logging.getLogger("agv_nav.planner")
 
@@ -341,7 +341,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--tolerance",
-        type=_tolerance,
+        type=tolerance_arg,
         default=None,
         metavar="T",
         help="improved planner: paths at most (1 + T) times the shortest through the key points, for a "
@@ -354,17 +354,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="robot radius [m] to inflate obstacles by (default: 0.3, the simulator's AGV)",
     )
     add_zenoh_arguments(parser)
-
-
-def _tolerance(text: str) -> float:
-    """``--tolerance``: a finite number >= 0 (an argparse type: a bad value is a usage error)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
 
 
 def _warm_up(args: argparse.Namespace) -> None:

@@ -102,3 +102,26 @@ def test_walled_off_goal_ends_failed_with_no_path(paper25):
     assert m.goal_reachable is False
     assert (m.status, m.reason, m.reached) == ("failed", "no_path", False)
     assert m.collisions == 0 and m.replans >= 1
+
+
+def test_cli_tolerance_is_validated_and_reaches_the_planner(monkeypatch):
+    import services.global_planner as gp_pkg
+
+    seen = []
+    real = gp_pkg.GlobalPlanner
+
+    class Spy(real):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            seen.append(self.tolerance)
+
+    monkeypatch.setattr(gp_pkg, "GlobalPlanner", Spy)
+    args = build_parser().parse_args(
+        ["run", "--heuristic", "euclidean", "--tolerance", "0.05", "--max-time", "0.5", "--json"]
+    )
+    assert args.tolerance == 0.05
+    main(args)
+    assert seen and seen[-1] == 0.05  # the mission's planner got it
+    for bad in ("-1", "nan", "x"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["run", "--tolerance", bad])
