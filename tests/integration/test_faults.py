@@ -84,10 +84,13 @@ def test_watchdog_stops_the_agv_when_the_dwa_dies_and_a_new_dwa_finishes(stack, 
     at_kill = stack.odoms["agv1"]
     stopped = _wait(lambda: _stopped(stack), 30, "the AGV to stop")
     dist = math.hypot(stopped.x - at_kill.x, stopped.y - at_kill.y)
-    bound = at_kill.v * 0.5 + at_kill.v**2 / (2 * 0.2)  # watchdog timeout at speed, then v^2 / 2a
+    # at speed for the watchdog's 0.5 s plus two steps of 0.1 s (the command the DWA sent before
+    # it died is applied a step after the odometry it answered, and the latest odometry the test
+    # holds can be a step old), then braking at most v^2 / 2a
+    bound = at_kill.v * (0.5 + 2 * 0.1) + at_kill.v**2 / (2 * 0.2)
     print(
         f"\nstopping distance after the DWA was killed at v={at_kill.v:.2f} m/s: {dist:.2f} m "
-        f"(braking bound v^2/2a = {at_kill.v**2 / 0.4:.2f} m, + 0.5 s watchdog at speed = {bound:.2f} m)"
+        f"(braking bound v^2/2a = {at_kill.v**2 / 0.4:.2f} m, + 0.7 s at speed = {bound:.2f} m)"
     )
     assert dist <= bound + 0.05
     assert not stopped.collided
