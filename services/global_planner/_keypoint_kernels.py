@@ -476,6 +476,26 @@ def _before(key, ln, a, c):
     return key[a] < key[c] or (key[a] == key[c] and ln[a] < ln[c])
 
 
+@numba.njit(cache=True, inline="always")
+def _nearest_first(order, key, ln):
+    """``order`` (indices sorted by ``key``, stably): within each run of equal keys (edges in
+    one direction, nodes on one ray) put the smaller ``ln`` first, in place (stable)."""
+    n = order.shape[0]
+    k = 0
+    while k < n:
+        z = k + 1
+        while z < n and key[order[z]] == key[order[k]]:
+            z += 1
+        for a in range(k + 1, z):
+            x = order[a]
+            c = a
+            while c > k and ln[order[c - 1]] > ln[x]:
+                order[c] = order[c - 1]
+                c -= 1
+            order[c] = x
+        k = z
+
+
 @numba.njit(cache=True)
 def _emit(out, m0, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n):
     """Append the edges from (ox, oy) to the nodes ``out[:m]`` at ``pool_n``, sorted by the
@@ -491,20 +511,8 @@ def _emit(out, m0, m, ox, oy, w, lattice, pool_nb, pool_len, pool_d, pool_n):
         ln[k] = math.sqrt((vx - ox) ** 2 + (vy - oy) ** 2)
     order = np.empty(m, dtype=np.int64)
     tail = m0 + np.argsort(key[m0:m], kind="mergesort")
-    k = 0
     nt = m - m0
-    while k < nt:  # equal directions (nodes on one ray): nearest first
-        z = k + 1
-        while z < nt and key[tail[z]] == key[tail[k]]:
-            z += 1
-        for a in range(k + 1, z):
-            x = tail[a]
-            c = a
-            while c > k and ln[tail[c - 1]] > ln[x]:
-                tail[c] = tail[c - 1]
-                c -= 1
-            tail[c] = x
-        k = z
+    _nearest_first(tail, key, ln)  # equal directions (nodes on one ray): nearest first
     a = 0
     c = 0
     for k in range(m):  # merge the kept run 0..m0 with the sorted tail
@@ -538,6 +546,23 @@ def _grow(pool_nb, pool_len, pool_d, pool_n, m):
     return nb2, ln2, d2
 
 
+@numba.njit(cache=True, inline="always")
+def _begin_node(u, rflat, w, lattice, stamp, sv, cnt, reach, clear):
+    """The start of a pass's work at node ``u``: ``(role, ox, oy, sv)``, ``u`` stamped with the
+    next stamp. A node that is no longer a key point (role 0) gets no stamp and, when
+    ``clear``, an empty edge list and no scan reach."""
+    role = rflat[u]
+    if role == 0:
+        if clear:
+            cnt[u] = 0
+            reach[u] = -1
+        return role, 0.0, 0.0, sv
+    sv += 1
+    ox, oy = node_pos(u, w, lattice)
+    stamp[u] = sv
+    return role, ox, oy, sv
+
+
 @numba.njit(cache=True, nogil=True)
 def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, pool_n, ptr, cnt, reach):
     """Scan from every node in ``nodes`` (tangent directions only) and append its edge list.
@@ -556,14 +581,9 @@ def scan_nodes(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_len, pool_d, 
     wl0, wh0, nw0 = no_windows()
     sv = sv0
     for u in nodes:
-        role = rflat[u]
+        role, ox, oy, sv = _begin_node(u, rflat, w, lattice, stamp, sv, cnt, reach, True)
         if role == 0:
-            cnt[u] = 0
-            reach[u] = -1
             continue
-        sv += 1
-        ox, oy = node_pos(u, w, lattice)
-        stamp[u] = sv
         m, rr = scan_visible(
             b, roles, lattice, ox, oy, taut_quadrants(role), out, 0, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0
         )
@@ -814,35 +834,31 @@ def search(
                 gvia[v] = gv[k]
             lazy = False
         gu = g[u]
+        # u's own connection to the goal: straight, or (cells, paper) through the goal's cell centre
+        cand = np.inf
+        cvia = 0
         if lazy:
             ux, uy = (nxy[u, 0], nxy[u, 1])
             ru = rflat[u]
             c = gu + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2)
             if c < best and _taut_at(ru, gx - ux, gy - uy) and segment_free(b, ux, uy, gx, gy):
-                best = c
-                best_par = u
-                best_via = 0
-                if size >= hk.shape[0]:
-                    return -1, expanded, 0, 0, 0
-                size = heap_push(hk, hv, size, c, goal)
+                cand = c
             if gcd >= 0.0:
                 c = gu + math.sqrt((gcx - ux) ** 2 + (gcy - uy) ** 2) + gcd
-                if c < best and _taut_at(ru, gcx - ux, gcy - uy) and segment_free(b, ux, uy, gcx, gcy):
-                    best = c
-                    best_par = u
-                    best_via = 1
-                    if size >= hk.shape[0]:
-                        return -1, expanded, 0, 0, 0
-                    size = heap_push(hk, hv, size, c, goal)
+                ok = c < min(best, cand) and _taut_at(ru, gcx - ux, gcy - uy)
+                if ok and segment_free(b, ux, uy, gcx, gcy):
+                    cand = c
+                    cvia = 1
         elif gstamp[u] == sv:
-            c = gu + gcost[u]
-            if c < best:
-                best = c
-                best_par = u
-                best_via = gvia[u]
-                if size >= hk.shape[0]:
-                    return -1, expanded, 0, 0, 0
-                size = heap_push(hk, hv, size, c, goal)
+            cand = gu + gcost[u]
+            cvia = gvia[u]
+        if cand < best:
+            best = cand
+            best_par = u
+            best_via = cvia
+            if size >= hk.shape[0]:
+                return -1, expanded, 0, 0, 0
+            size = heap_push(hk, hv, size, cand, goal)
         p0 = ptr[u]
         p1 = p0 + cnt[u]
         turn = prune and parent[u] >= 0
@@ -1252,14 +1268,9 @@ def rescan_windowed(
     nw = np.zeros(4, dtype=np.int64)
     sv = sv0
     for u in nodes:
-        role = rflat[u]
+        role, ox, oy, sv = _begin_node(u, rflat, w, lattice, stamp, sv, cnt, reach, True)
         if role == 0:
-            cnt[u] = 0
-            reach[u] = -1
             continue
-        sv += 1
-        ox, oy = node_pos(u, w, lattice)
-        stamp[u] = sv
         _cell_windows(ox, oy, rects, wl, wh, nw)
         m = 0
         for e in range(ptr[u], ptr[u] + cnt[u]):
@@ -1355,12 +1366,9 @@ def prune_blocked(
     out = np.empty(rflat.shape[0], dtype=np.int64)
     sv = sv0
     for u in nodes:
-        role = rflat[u]
+        role, ox, oy, sv = _begin_node(u, rflat, w, lattice, stamp, sv, cnt, cnt, False)
         if role == 0:
             continue
-        sv += 1
-        ox, oy = node_pos(u, w, lattice)
-        stamp[u] = sv
         for k in range(fresh.shape[0]):
             stamp[fresh[k]] = sv  # handled below
         m = 0
@@ -1543,14 +1551,9 @@ def scan_forward(b, roles, lattice, nodes, stamp, sv0, pool_nb, pool_d, pool_n, 
     wl0, wh0, nw0 = no_windows()
     sv = sv0
     for u in nodes:
-        role = rflat[u]
+        role, ox, oy, sv = _begin_node(u, rflat, w, lattice, stamp, sv, cnt, reach, True)
         if role == 0:
-            cnt[u] = 0
-            reach[u] = -1
             continue
-        sv += 1
-        ox, oy = node_pos(u, w, lattice)
-        stamp[u] = sv
         qm = taut_quadrants(role)
         m, rr = scan_visible(
             b, roles, lattice, ox, oy, qm & 3, out, 0, stamp, sv, lo, hi, gl, gh, wl0, wh0, nw0
@@ -1660,19 +1663,7 @@ def mirror_edges(nodes, fptr, fcnt, fnb, fd, ptr, cnt, pool_nb, pool_len, pool_d
                 key[k] = pangle(dx, dy)
                 ln[k] = math.sqrt(dx * dx + dy * dy)
             order = np.argsort(key[:m], kind="mergesort")
-            k = 0
-            while k < m:
-                z = k + 1
-                while z < m and key[order[z]] == key[order[k]]:
-                    z += 1
-                for c0 in range(k + 1, z):
-                    x = order[c0]
-                    q = c0
-                    while q > k and ln[order[q - 1]] > ln[x]:
-                        order[q] = order[q - 1]
-                        q -= 1
-                    order[q] = x
-                k = z
+            _nearest_first(order, key, ln)
             for k in range(m):
                 pool_nb[a + k] = nb[order[k]]
                 pool_d[a + k, 0] = dd[order[k], 0]
