@@ -259,6 +259,12 @@ class KeyPointGraph:
             self._lm = np.ascontiguousarray(np.stack(list(ex.map(one, range(len(picks)))), axis=1))
 
     # -- preprocessing -----------------------------------------------------------------------
+    def _new_pool(self, cap: int) -> None:
+        """Empty edge-pool arrays of ``cap`` edges: far node, length, offset (dx, dy)."""
+        self._pool_nb = np.empty(cap, dtype=np.int32)
+        self._pool_len = np.empty(cap, dtype=np.float64)
+        self._pool_d = np.empty((cap, 2), dtype=self._ddt)
+
     def _build(self, nodes: np.ndarray) -> None:
         """Scan every key point into a fresh edge pool.
 
@@ -271,10 +277,7 @@ class KeyPointGraph:
         nodes = np.ascontiguousarray(nodes, dtype=np.int64)
         n = self._roles.size
         if len(nodes) and int(self._roles.max()) >= 16:  # roles beside an obstacle: no symmetry
-            cap = max(1024, 16 * len(nodes))
-            self._pool_nb = np.empty(cap, dtype=np.int32)
-            self._pool_len = np.empty(cap, dtype=np.float64)
-            self._pool_d = np.empty((cap, 2), dtype=self._ddt)
+            self._new_pool(max(1024, 16 * len(nodes)))
             self._pool_n = 0
             self._scan(nodes)
             return
@@ -308,10 +311,7 @@ class KeyPointGraph:
         fnb = np.concatenate([r[3] for r in done]) if done else np.empty(0, dtype=np.int32)
         fd = np.concatenate([r[4] for r in done]) if done else np.empty((0, 2), dtype=self._ddt)
         total = 2 * len(fnb)
-        cap = max(1024, total + total // 8)
-        self._pool_nb = np.empty(cap, dtype=np.int32)
-        self._pool_len = np.empty(cap, dtype=np.float64)
-        self._pool_d = np.empty((cap, 2), dtype=self._ddt)
+        self._new_pool(max(1024, total + total // 8))
         _kk.mirror_edges(nodes, fptr, fcnt, fnb, np.ascontiguousarray(fd), self._ptr, self._cnt,
                          self._pool_nb, self._pool_len, self._pool_d)
         self._pool_n = total
@@ -332,10 +332,7 @@ class KeyPointGraph:
         nb = self._pool_nb[idx]
         ln = self._pool_len[idx]
         dd = self._pool_d[idx]
-        cap = max(1024, 2 * total)
-        self._pool_nb = np.empty(cap, dtype=np.int32)
-        self._pool_len = np.empty(cap, dtype=np.float64)
-        self._pool_d = np.empty((cap, 2), dtype=self._ddt)
+        self._new_pool(max(1024, 2 * total))
         self._pool_nb[:total] = nb
         self._pool_len[:total] = ln
         self._pool_d[:total] = dd
@@ -382,14 +379,18 @@ class KeyPointGraph:
             return np.stack([ids % (w + 1), ids // (w + 1)], axis=-1).astype(float)
         return np.stack([ids % w + 0.5, ids // w + 0.5], axis=-1)
 
+    def _cell_centre(self, p: tuple[float, float]) -> tuple[float, float] | None:
+        """The centre of ``p``'s cell, through which cells and paper modes also join ``p`` to the
+        graph; ``None`` in corners mode or when ``p`` is that centre."""
+        if self._lattice:
+            return None
+        c = (math.floor(p[0]) + 0.5, math.floor(p[1]) + 0.5)
+        return c if c != p else None
+
     def _side(self, p: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None]:
         """Key points joined to a query point: ids, costs, via-centre flags; the centre used
         (cells and paper modes: also those seen from the point's cell centre)."""
-        centre = None
-        if not self._lattice:
-            c = (math.floor(p[0]) + 0.5, math.floor(p[1]) + 0.5)
-            if c != p:
-                centre = c
+        centre = self._cell_centre(p)
         cx, cy = centre or p
         ids, cost, via, self._sv = _kk.side_points(
             self._b, self._roles, self._lattice, p[0], p[1], cx, cy, centre is not None, self._out,
@@ -426,10 +427,7 @@ class KeyPointGraph:
             g_ids, g_cost, g_via, gc = self._side(g)
         else:  # expanded nodes test their line to the goal themselves (``_kk.search``)
             g_ids, g_cost, g_via = _NO_IDS, _NO_COST, _NO_VIA
-            gc = None
-            if not self._lattice:
-                c = (math.floor(g[0]) + 0.5, math.floor(g[1]) + 0.5)
-                gc = c if c != g else None
+            gc = self._cell_centre(g)
         # direct connections through the start / goal cell centres (cells and paper modes)
         direct, direct_pts = np.inf, None
         for a in ([s] + ([sc] if sc else [])):
