@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from services.cli import tolerance_arg
+
 DEFAULT_PLANNERS = (
     "astar:manhattan",
     "astar:octile",
@@ -270,15 +272,12 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
         name, _, heur = head.partition(":")
         tol: float | None = None
         if at:
+            if not name.startswith("improved"):
+                raise SystemExit(f"agv-nav bench planners: bad planner {item!r} (@T: improved planners only)")
             try:
-                tol = float(tol_text)
-            except ValueError:
-                tol = math.nan
-            if not (math.isfinite(tol) and tol >= 0) or not name.startswith("improved"):
-                raise SystemExit(
-                    f"agv-nav bench planners: bad planner {item!r} (@TOLERANCE: a number >= 0, "
-                    "improved planners only)"
-                )
+                tol = tolerance_arg(tol_text)
+            except argparse.ArgumentTypeError as exc:
+                raise SystemExit(f"agv-nav bench planners: bad planner {item!r} (@T: {exc})") from None
         if name in PEERS:
             if importlib.util.find_spec(name) is None:
                 notes.append(f"peer {name} is not installed (pip install 'agv-nav[bench]'): skipped")

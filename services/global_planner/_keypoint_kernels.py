@@ -1438,9 +1438,8 @@ def grid_detour(b, si, sj):
 def visible_from(b, roles, lattice, x, y, out, stamp, sv, lo, hi, gl, gh, nxy):
     """Key points visible from (x, y) in every direction (``scan_visible`` with stamp ``sv``)
     and their distances: (ids, costs)."""
-    wl = np.empty((4, 1), dtype=np.float64)
-    nw = np.full(4, -1, dtype=np.int64)
-    m, _ = scan_visible(b, roles, lattice, x, y, 15, out, 0, stamp, sv, lo, hi, gl, gh, wl, wl, nw)
+    wl, wh, nw = no_windows()
+    m, _ = scan_visible(b, roles, lattice, x, y, 15, out, 0, stamp, sv, lo, hi, gl, gh, wl, wh, nw)
     ids = out[:m].copy()
     cost = np.empty(m, dtype=np.float64)
     for k in range(m):
