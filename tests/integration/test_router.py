@@ -7,6 +7,7 @@ import socket
 import time
 
 import pytest
+import zenoh
 
 from messages import Goal, NavStatus, Odometry
 from services.common import (
@@ -50,7 +51,10 @@ def test_router_prints_its_real_locator_and_carries_pub_sub(launcher):
             if got is not None:
                 break
         assert got is not None and got.x == 1.0 and got.robot_id == "agv1"
-        a.session.put(a.keys.odom("agv1"), b"\x00\x01garbage")
+        # BLOCK: a session put defaults to DROP, which a loaded router may apply to this one sample
+        a.session.put(
+            a.keys.odom("agv1"), b"\x00\x01garbage", congestion_control=zenoh.CongestionControl.BLOCK
+        )
         deadline = time.monotonic() + 5
         while not b.rejections.counts() and time.monotonic() < deadline:
             time.sleep(0.02)
