@@ -156,8 +156,12 @@ def test_only_the_dwa_identity_can_command_the_robot(secure_router):
             op.session.put(
                 op.keys.cmd_vel("agv1"), b"\x84\xa8stamp_ns\x00\xa8robot_id\xa4agv1\xa1v\x01\xa1w\x00"
             )
-        legit.put(Twist(stamp_ns=10**6, robot_id="agv1", v=0.25, w=0.0, step=7))
-        assert wait_until(lambda: any(t.step == 7 for t in received))
+        # the last legitimate command marks the end; repeated, as LATEST is a DROP publisher
+        def marked() -> bool:
+            legit.put(Twist(stamp_ns=10**6, robot_id="agv1", v=0.25, w=0.0, step=7))
+            return any(t.step == 7 for t in received)
+
+        assert wait_until(marked)
         assert received and {t.v for t in received} == {0.25}  # nothing from the operator or the planner
         assert not sim.rejections.counts()
 
