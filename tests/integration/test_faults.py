@@ -100,7 +100,7 @@ def test_watchdog_stops_the_agv_when_the_dwa_dies_and_a_new_dwa_finishes(stack, 
     stack.start("dwa2", "dwa")  # picks up the latched plan and the odometry
     s = stack.summary(mission)
     assert s.reached and s.collisions == 0
-    sim.stop()  # SIGTERM: the recording is complete although a service crashed during it
+    assert sim.stop(grace=20.0) == 0  # SIGTERM: the recording is complete although a service crashed
     assert _verify(rrd) == 0
 
 

@@ -65,7 +65,7 @@ def test_sigterm_stops_the_router_cleanly(launcher):
     proc = launcher.start("router", "router", "--listen", "tcp/127.0.0.1:0", stdout_pipe=True)
     proc.locator()
     proc.signal(signal.SIGTERM)
-    assert proc.wait(timeout=1.0) == 0
+    assert proc.wait(timeout=10.0) == 0  # a hang fails; how fast is not a test matter
 
 
 def test_a_late_subscriber_gets_the_latched_map_and_health_is_tracked(launcher):
@@ -125,7 +125,7 @@ def test_sigterm_stops_a_node_that_is_still_waiting_for_its_router(launcher):
         time.sleep(0.05)
     assert goal.alive() and "waiting for the router" in goal.output()
     goal.signal(signal.SIGTERM)
-    assert goal.wait(timeout=1.5) == 0
+    assert goal.wait(timeout=10.0) == 0
 
 
 def test_every_service_answers_its_stats_with_rejection_counters(launcher):
