@@ -1044,7 +1044,9 @@ def refine_centres(b, pts):
                 q = order[t]
                 qx = cand[q, 0]
                 qy = cand[q, 1]
-                if segment_free(b, ax, ay, qx, qy) and segment_free(b, qx, qy, cx, cy):
+                # both walks start at the candidate: what blocks a slide lies near the corner
+                # it would cut, so they stop within a cell or two (segment_free is symmetric)
+                if segment_free(b, qx, qy, ax, ay) and segment_free(b, qx, qy, cx, cy):
                     p[k, 0] = qx
                     p[k, 1] = qy
                     cut[k - 1] = True

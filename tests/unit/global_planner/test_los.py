@@ -187,3 +187,18 @@ def test_against_dense_sampling_on_random_points(seed: int) -> None:
         if hit:
             assert not free, (p0, p1)
         assert free == reference_free(b, tuple(p0), tuple(p1)), (p0, p1)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_check_does_not_depend_on_the_direction(seed: int) -> None:
+    """``refine_centres`` walks its slide checks from the candidate end: the answer must be
+    the same both ways, on centres, lattice points and half-lattice points (the near-ties)."""
+    rng = np.random.default_rng(200 + seed)
+    b = rng.random((30, 30)) < 0.1 + 0.1 * seed
+    n = 20000
+    p0 = rng.integers(0, 61, (n, 2)) * 0.5
+    p1 = np.where(rng.random((n, 1)) < 0.5, rng.integers(0, 30, (n, 2)) + 0.5, rng.integers(0, 31, (n, 2)))
+    p1 = p1.astype(float)
+    forward = segments_free(b, p0, p1)
+    assert forward.any() and not forward.all()
+    np.testing.assert_array_equal(forward, segments_free(b, p1, p0))
