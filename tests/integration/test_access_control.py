@@ -156,6 +156,7 @@ def test_only_the_dwa_identity_can_command_the_robot(secure_router):
             op.session.put(
                 op.keys.cmd_vel("agv1"), b"\x84\xa8stamp_ns\x00\xa8robot_id\xa4agv1\xa1v\x01\xa1w\x00"
             )
+
         # the last legitimate command marks the end; repeated, as LATEST is a DROP publisher
         def marked() -> bool:
             legit.put(Twist(stamp_ns=10**6, robot_id="agv1", v=0.25, w=0.0, step=7))
