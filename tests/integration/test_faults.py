@@ -108,8 +108,9 @@ def test_planner_lost_mid_run_the_replan_waits_for_its_return(stack, tmp_path: P
     sc = _scenario(tmp_path, [(22, 1)])  # far down the lower corridor: met after the kill
     planner = stack.start("planner", "planner")
     stack.start("dwa", "dwa")
-    # simulated time runs on while the DWA waits for the planner (about 50x the wall clock):
-    # the default 300 s limit is 6 s of wall time, less than a planner restart on a loaded machine
+    # the DWA holds its commands for a replan only --plan-wait (0.5 s); with no planner there,
+    # simulated time then runs on at about 50x the wall clock, and the default 300 s limit is
+    # 6 s of wall time: less than a planner restart on a loaded machine
     stack.start("sim", "sim", "--scenario", str(sc), "--max-time", "3000")
     stack.wait_ready("planner", "dwa.agv1", "simulator")
     mission = stack.goal(*GOAL)
