@@ -11,6 +11,7 @@ import argparse
 import importlib
 import math
 import sys
+from collections.abc import Callable
 
 # command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -56,6 +57,23 @@ def tolerance_arg(text: str) -> float:
     if not math.isfinite(v) or v < 0:
         raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
     return v
+
+
+def add_tolerance_argument(
+    parser: argparse.ArgumentParser, type_: Callable[[str], float] = tolerance_arg
+) -> None:
+    """``--tolerance T`` of ``agv-nav plan``, ``planner`` and ``run`` (default None: the planner's
+    ``DEFAULT_TOLERANCE`` rule). ``type_``: ``tolerance_arg`` makes a bad value a usage error;
+    ``agv-nav plan`` passes ``float`` and reports it as a ``bad_request`` result instead."""
+    parser.add_argument(
+        "--tolerance",
+        type=type_,
+        default=None,
+        metavar="T",
+        help="improved planner: paths at most (1 + T) times the shortest through the key points, for a "
+        "faster search (weighted A*; default 0.001 with the euclidean heuristic, else 0; 0 for the "
+        "exact optimum)",
+    )
 
 
 def _load(module: str):

@@ -20,7 +20,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from services.cli import tolerance_arg, xy_arg
+from services.cli import add_tolerance_argument, xy_arg
 from sim.metrics import Metrics, Trace, compute_metrics
 from sim.obstacles import Obstacle, Scenario, goal_reachable, load_scenario, random_obstacles, save_scenario
 from sim.params import SimParams
@@ -170,14 +170,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="planner heuristic (default: manhattan, the paper's eq. 3, for every planner of the hybrid; "
         "euclidean gives the improved A* its shortest paths, but sharper turns for the DWA)",
     )
-    parser.add_argument(
-        "--tolerance",
-        type=tolerance_arg,
-        default=None,
-        metavar="T",
-        help="improved planner: paths at most (1 + T) times the shortest through the key points "
-        "(weighted A*; default 0.001 with --heuristic euclidean, else 0)",
-    )
+    add_tolerance_argument(parser)
     parser.add_argument(
         "--random-obstacles",
         type=int,

@@ -11,7 +11,7 @@ import json
 import sys
 from typing import Any
 
-from services.cli import xy_arg
+from services.cli import add_tolerance_argument, xy_arg
 
 ALGORITHMS = ("improved", "astar", "theta")
 HEURISTICS = ("manhattan", "euclidean", "octile")
@@ -53,14 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="R",
         help="robot circumscribed radius [m] for obstacle inflation (default: 0)",
     )
-    parser.add_argument(
-        "--tolerance",
-        type=float,
-        default=None,
-        metavar="T",
-        help="improved A*: paths at most (1 + T) times the shortest through the key points, for a faster "
-        "search (weighted A*; default 0.001 with the euclidean heuristic, else 0; 0 for the exact optimum)",
-    )
+    add_tolerance_argument(parser, float)  # a bad value: a bad_request result, like any bad input
     parser.add_argument("--resolution", type=float, metavar="R", help="[m/cell] for plain images")
     parser.add_argument("--json", action="store_true", help="one JSON object per plan on stdout")
 

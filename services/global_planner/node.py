@@ -32,7 +32,7 @@ import numpy as np
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
-from services.cli import tolerance_arg
+from services.cli import add_tolerance_argument
 
 log = logging.getLogger("agv_nav.planner")
 
@@ -339,14 +339,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("cells", "corners", "paper"),
         help="key-point rule of the improved planner (default: cells)",
     )
-    parser.add_argument(
-        "--tolerance",
-        type=tolerance_arg,
-        default=None,
-        metavar="T",
-        help="improved planner: paths at most (1 + T) times the shortest through the key points, for a "
-        "faster search (weighted A*; default 0.001 with the euclidean heuristic, else 0)",
-    )
+    add_tolerance_argument(parser)
     parser.add_argument(
         "--radius",
         type=float,
