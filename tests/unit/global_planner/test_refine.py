@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from services.global_planner import _keypoint_kernels as kk
-from services.global_planner.astar import astar, compress_path
+from services.global_planner.astar import astar, compress_path, path_length
 from services.global_planner.los import path_free, segment_free
 
 
@@ -77,7 +77,6 @@ def test_refine_matches_the_plain_reading(seed: int) -> None:
         np.testing.assert_array_equal(got, want)
         assert path_free(b, got)
         assert np.array_equal(got[0], pts[0]) and np.array_equal(got[-1], pts[-1])
-        seg = lambda q: float(np.hypot(*np.diff(q, axis=0).T).sum())  # noqa: E731
-        assert seg(got) <= seg(pts) + 1e-9
+        assert path_length(got) <= path_length(pts) + 1e-9
         checked += 1
     assert checked >= 10
