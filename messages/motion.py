@@ -1,7 +1,9 @@
 """Motion messages: odometry (``agv/<robot>/odom``), commands (``cmd_vel``) and range scans (``scan``).
 
 Lockstep: the simulator stamps step ``k`` as ``stamp_ns = k * dt_ns`` and sets ``step = k``;
-the DWA echoes that step in its ``Twist`` so the simulator knows which step it answers.
+the DWA echoes that step in its ``Twist`` so the simulator knows which step it answers. Both
+carry the ``plan_seq`` of the plan in force, so that every reaction to step ``k`` (a replan
+included) is applied before step ``k + 1`` (docs/services.md).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from typing import Annotated
 import msgspec
 from msgspec import Meta
 
-from .types import MAX_SCAN_RAYS, Finite, NonNegative, Positive, RobotId, StampNs, Step
+from .types import MAX_SCAN_RAYS, Count, Finite, NonNegative, Positive, RobotId, StampNs, Step
 
 __all__ = ["Odometry", "Twist", "Scan"]
 
@@ -28,6 +30,9 @@ class Odometry(msgspec.Struct, frozen=True, kw_only=True):
     w: Finite  # [rad/s] angular velocity
     step: Step = -1  # lockstep step index k (stamp_ns = k * dt_ns), -1 in real-time mode
     collided: bool = False  # the simulator saw the footprint touch an obstacle
+    # lockstep: the plan (``Path.seq``) this step runs under, as the simulator knows it; a DWA
+    # answers the step only once it holds that plan (docs/services.md, the virtual clock)
+    plan_seq: Count = 0
 
 
 class Twist(msgspec.Struct, frozen=True, kw_only=True):
@@ -38,6 +43,7 @@ class Twist(msgspec.Struct, frozen=True, kw_only=True):
     v: Finite  # [m/s]
     w: Finite  # [rad/s]
     step: Step = -1  # the odometry step this command answers (lockstep), -1 otherwise
+    plan_seq: Count = 0  # the plan (``Path.seq``) the command was computed under (after any replan)
 
 
 class Scan(msgspec.Struct, frozen=True, kw_only=True):

@@ -16,11 +16,11 @@ from collections.abc import Callable
 # command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("services.global_planner.cli", "plan a global path on a map"),
-    "run": ("sim.runner", "run the hybrid A*-DWA in one process and print its metrics"),
+    "run": ("services.runner", "run the hybrid A*-DWA in one process and print its metrics"),
     "router": ("services.common.router", "run the embedded Zenoh router"),
     "planner": ("services.global_planner.node", "run the global-planner service"),
     "dwa": ("services.local_dwa.node", "run the local DWA service"),
-    "sim": ("sim.node", "run the AGV simulator service"),
+    "sim": ("services.sim_service", "run the AGV simulator service"),
     "goal": ("services.common.goal", "publish a goal for a robot"),
     "demo": ("services.demo", "start router, planner, DWA and simulator; drive one mission"),
     "schema": ("messages.schema", "print the JSON Schema of every message"),

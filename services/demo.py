@@ -187,6 +187,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="global planner (default: improved)",
     )
     parser.add_argument(
+        "--heuristic",
+        choices=("manhattan", "euclidean", "octile"),
+        default="manhattan",
+        help="planner heuristic (default: manhattan, the paper's eq. 3, as agv-nav run)",
+    )
+    parser.add_argument(
+        "--scenario",
+        metavar="FILE",
+        default=None,
+        help="replay a scenario JSON (map, start, heading, goal, obstacles: agv-nav run/sim --save-scenario)",
+    )
+    parser.add_argument(
         "--record", metavar="FILE.rrd", default=None, help="save the simulator's Rerun recording"
     )
     parser.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
@@ -260,23 +272,25 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
     robot = "agv1"
     keys = Keys()
     sx, sy = args.start
-    sim_args = [
-        "sim",
-        "--map",
-        args.map,
-        "--robot",
-        f"{robot}:{sx},{sy}",
-        "--goal",
-        f"{args.goal[0]},{args.goal[1]}",
-        "--random-obstacles",
-        str(args.random_obstacles),
-        "--seed",
-        str(args.seed),
-        "--planner",
-        args.planner,
-        "--max-time",
-        str(getattr(args, "max_time", 300.0)),
-    ]
+    common = ["--seed", str(args.seed), "--planner", args.planner, "--heuristic", args.heuristic]
+    if getattr(args, "scenario", None):
+        from sim.obstacles import load_scenario
+
+        sc = load_scenario(args.scenario)  # the world, its start and its goal come from the file
+        args.goal = tuple(sc.goal)
+        sim_args = ["sim", "--scenario", str(Path(args.scenario).resolve()), *common]
+    else:
+        sim_args = [
+            "sim",
+            "--map",
+            args.map,
+            f"--robot={robot}:{sx},{sy}",
+            f"--goal={args.goal[0]},{args.goal[1]}",
+            "--random-obstacles",
+            str(args.random_obstacles),
+            *common,
+        ]
+    sim_args += ["--max-time", str(getattr(args, "max_time", 300.0))]
     if args.record:
         sim_args += ["--record", str(Path(args.record).resolve())]
     if args.realtime:
@@ -286,7 +300,9 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
         endpoint = stack.start_router()
         _say(out, f"router up on {endpoint} ({time.monotonic() - t0:.2f} s)")
         started = {
-            "planner": stack.start("planner", "planner", "--algorithm", args.planner),
+            "planner": stack.start(
+                "planner", "planner", "--algorithm", args.planner, "--heuristic", args.heuristic
+            ),
             f"dwa.{robot}": stack.start("dwa", "dwa", "--robot", robot),
             "simulator": stack.start("sim", *sim_args),
         }

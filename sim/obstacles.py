@@ -74,6 +74,7 @@ class Scenario(msgspec.Struct, frozen=True, kw_only=True):
     reachable: bool | None = None  # goal reachable from start in the true world (None = unknown)
     obstacles: list[Obstacle] = msgspec.field(default_factory=list)
     version: int = 1
+    theta: float | None = None  # [rad] start heading (None: along the first segment of the route)
 
 
 class ScenarioError(ValueError):

@@ -76,7 +76,7 @@ def _inprocess(ns: argparse.Namespace) -> Any:
     from services.global_planner import GlobalPlanner, load_map
     from sim.obstacles import random_obstacles
     from sim.params import SimParams
-    from sim.runner import run_mission
+    from services.runner import run_mission
 
     grid = load_map(ns.map)
     r = SimParams().robot_radius

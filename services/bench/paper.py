@@ -111,7 +111,7 @@ def _grid(name: str):
 def _warm_up(map_name: str = "paper25") -> None:
     """Compile the numba kernels of every planner, the DWA and the sensor once per process, so
     that no mission's planning time includes a JIT compilation."""
-    from sim.runner import run_mission
+    from services.runner import run_mission
 
     for p in PLANNERS:
         try:
@@ -132,7 +132,7 @@ def _run_task(task: tuple) -> tuple:
     """Worker: one mission. ``task = (key, map, planner, obstacles_json, seed, max_time, keep_trace)``."""
     from sim.metrics import Trace
     from sim.obstacles import Obstacle
-    from sim.runner import run_mission
+    from services.runner import run_mission
 
     key, map_name, planner, obs_json, seed, max_time, keep = task
     obstacles = msgspec.json.decode(obs_json, type=list[Obstacle])

@@ -372,7 +372,7 @@ def _main(args: argparse.Namespace) -> int:
     from concurrent.futures import Future
 
     import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
-    import sim.runner  # noqa: F401
+
     from services.common.pubsub import (
         declare_latched_publisher,
         declare_publisher,

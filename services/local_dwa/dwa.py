@@ -112,6 +112,11 @@ class DWAController:
         self.state = "failed"
         self.reason = reason or "failed"
 
+    def start_recovery(self) -> None:
+        """Begin the recovery manoeuvre now (the node's replan-loop escalation)."""
+        if self.state in ("following", "recovering"):
+            self._start_recovery()
+
     def clear_path(self) -> None:
         """Forget the path: stop and go idle."""
         self.sub = None

@@ -24,6 +24,8 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +35,7 @@ from messages.debug import DWADebug
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
 
 log = logging.getLogger("agv_nav.dwa")
 
@@ -40,6 +43,9 @@ log = logging.getLogger("agv_nav.dwa")
 # while the main or control thread computes waits up to this long (STACK_NOTES 1.4): in the
 # lockstep loop that is latency on every step.
 _SWITCH_INTERVAL = 0.0005
+# [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
+# (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
+_LOCKSTEP_SCAN_WAIT = 10.0
 
 __all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
 
@@ -88,6 +94,9 @@ class DWACore:
     publish_debug: Callable[[DWADebug], None]
     publish_update: Callable[[MapUpdate], None]
     request_plan: Callable[[PlanRequest], None]  # asynchronous; the answer comes to on_reply
+    # lockstep: ask and wait for the answer (None: given up), so that a replan made during step
+    # k is part of step k (docs/services.md); None: lockstep replans go through request_plan too
+    ask_plan: Callable[[PlanRequest], PlanReply | None] | None = None
     robot_radius: float = 0.3  # [m] the AGV footprint (simulator default)
     params: Any = None  # DWAParams (None: the paper's defaults)
     debug_every: int = 5  # publish dwa/debug every N control cycles (0 = never)
@@ -106,6 +115,10 @@ class DWACore:
     _last: tuple = ("", "", -2)
     _lock: threading.RLock = field(default_factory=threading.RLock)
     plan_arrived: threading.Event = field(default_factory=threading.Event)
+    # sensed cells (i, j) not yet handed to the planner: the controller reports each cell once,
+    # in the cycle it first sees it; all of them go with the next replan
+    pending_cells: list[np.ndarray] = field(default_factory=list)
+    guard: ReplanGuard = field(default_factory=ReplanGuard)
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -125,11 +138,23 @@ class DWACore:
         with self._lock:
             if self.path is not None and (path.stamp_ns, path.seq) == (self.path.stamp_ns, self.path.seq):
                 return  # the same plan twice (latched history, or reply + publication)
-            self.path = path
+            replaced, self.path = self.path, path
             self.awaiting_since = None
             self.replan_inflight = False
+            wp = path.waypoints_array()
+            if replaced is None or replaced.mission_id != path.mission_id:
+                self.guard.reset(wp, path.length)
+                verdict = "ok"
+            else:
+                verdict = self.guard.observe(wp, path.length)
             if self.ctrl is not None:
-                self.ctrl.set_path(path.waypoints_array())
+                self.ctrl.set_path(wp)
+                if verdict == "recover":
+                    log.warning("%s: replan loop (%d repeats): recovery", self.robot, self.guard.repeats)
+                    self.ctrl.start_recovery()
+                elif verdict == "fail":
+                    log.warning("%s: replan loop (%d repeats): giving up", self.robot, self.guard.repeats)
+                    self.ctrl.fail(LOOP_REASON)
             log.info(
                 "%s: plan #%d, %d waypoints, %.2f m", self.robot, path.seq, len(path.waypoints), path.length
             )
@@ -150,6 +175,7 @@ class DWACore:
                     return
             self.goal = goal
             self.cycle_ms.clear()  # cycle times are reported per mission
+            self.guard.reset()
             if goal.mission_id and self.path is not None and self.path.mission_id == goal.mission_id:
                 return  # its plan came first (another key, another callback thread): nothing to await
             self.awaiting_since = self.clock()
@@ -181,13 +207,27 @@ class DWACore:
         self.plan_arrived.set()
 
     # -- the control cycle ----------------------------------------------------------------------
-    def holding(self) -> bool:
-        """True while a plan is awaited and the hold has not run out."""
+    def holding(self, odom: Odometry | None = None) -> bool:
+        """Must the answer to ``odom`` wait for a plan?
+
+        Lockstep (``odom.step >= 0``): while the step runs under a plan (``odom.plan_seq``)
+        this core does not hold yet; it is on its way (the simulator saw it). Real time: while
+        a plan is awaited and the hold of ``plan_wait`` has not run out.
+        """
         with self._lock:
+            if odom is not None and odom.step >= 0:
+                behind = odom.plan_seq > (self.path.seq if self.path is not None else 0)
+                return behind or (odom.plan_seq > 0 and self.ctrl is None)  # the map is on its way too
             return self.awaiting_since is not None and self.clock() - self.awaiting_since < self.plan_wait
 
     def step(self, odom: Odometry, scan: Scan | None) -> Twist:
-        """One control cycle on one odometry sample: publish the command (and status, debug)."""
+        """One control cycle on one odometry sample: publish status (and debug), any replan,
+        then the command.
+
+        In lockstep a replan is asked and awaited (``ask_plan``) before the command goes out,
+        so the new plan is in force from step ``k + 1`` on whatever the machine's load; the
+        command itself is the one this cycle chose (the planner answers for the next cycle).
+        """
         from services.local_dwa import RobotState
 
         with self._lock:
@@ -203,49 +243,76 @@ class DWACore:
                 self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
                 if len(self.cycle_ms) > 10_000:
                     del self.cycle_ms[:5_000]
+                self._keep_cells(out.obstacle_cells)
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
                 v, w = 0.0, 0.0
-            twist = Twist(stamp_ns=odom.stamp_ns, robot_id=self.robot, v=v, w=w, step=odom.step)
-            self.publish_cmd(twist)
-            if out is None:
-                state, reason, sub = ("idle", "no_map" if self.ctrl is None else "", -1)
-            else:
-                state, reason, sub = nav_state(out.state), str(out.reason or ""), int(out.subtarget_index)
-                if out.state == "blocked" and not reason:
-                    reason = "blocked"
-            if self.awaiting_since is not None and state in ("idle", "reached", "failed"):
-                state = "planning"
-            key = (state, reason, sub)
-            if key != self._last or self.cycles % self.status_every == 0:
-                self._last = key
-                extra = {}
-                if _CYCLE_FIELDS and self.cycle_ms:  # our own cycle time over this mission [ms]
-                    c = np.asarray(self.cycle_ms[-2000:])
-                    extra = {
-                        "cycle_ms_median": float(np.median(c)),
-                        "cycle_ms_p95": float(np.percentile(c, 95)),
-                    }
-                self.publish_status(
-                    NavStatus(
-                        stamp_ns=odom.stamp_ns,
-                        robot_id=self.robot,
-                        state=state,
-                        reason=reason[:256],
-                        source="dwa",
-                        step=odom.step,
-                        plan_seq=self.path.seq if self.path else 0,
-                        subtarget_index=sub,
-                        rejected=self.rejected(),
-                        mission_id=self._mission(),
-                        **extra,
-                    )
-                )
+            self._publish_status(odom, out)
             if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
-                self._debug(odom, out, v, w, state)
+                self._debug(odom, out, v, w, nav_state(out.state))
+            req = None
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
-                self._replan(odom, out)
-            return twist
+                req = self._replan(odom)
+        if req is not None:
+            if odom.step >= 0 and self.ask_plan is not None:
+                self.on_reply(self.ask_plan(req))  # outside the lock: the answer takes it
+            else:
+                self.request_plan(req)
+        with self._lock:
+            twist = Twist(
+                stamp_ns=odom.stamp_ns,
+                robot_id=self.robot,
+                v=v,
+                w=w,
+                step=odom.step,
+                plan_seq=self.path.seq if self.path is not None else 0,
+            )
+        self.publish_cmd(twist)
+        return twist
+
+    def _keep_cells(self, cells: Any) -> None:
+        """Keep this cycle's newly sensed cells (on the map) for the next replan."""
+        c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        if len(c) and self.ctrl is not None:
+            g = self.ctrl.grid
+            c = c[(c[:, 0] >= 0) & (c[:, 0] < g.width) & (c[:, 1] >= 0) & (c[:, 1] < g.height)]
+            if len(c):  # the map edge is a wall the planner knows already
+                self.pending_cells.append(c)
+
+    def _publish_status(self, odom: Odometry, out: Any) -> None:
+        if out is None:
+            state, reason, sub = ("idle", "no_map" if self.ctrl is None else "", -1)
+        else:
+            state, reason, sub = nav_state(out.state), str(out.reason or ""), int(out.subtarget_index)
+            if out.state == "blocked" and not reason:
+                reason = "blocked"
+        if self.awaiting_since is not None and state in ("idle", "reached", "failed"):
+            state = "planning"
+        key = (state, reason, sub)
+        if key != self._last or self.cycles % self.status_every == 0:
+            self._last = key
+            extra = {}
+            if _CYCLE_FIELDS and self.cycle_ms:  # our own cycle time over this mission [ms]
+                c = np.asarray(self.cycle_ms[-2000:])
+                extra = {
+                    "cycle_ms_median": float(np.median(c)),
+                    "cycle_ms_p95": float(np.percentile(c, 95)),
+                }
+            self.publish_status(
+                NavStatus(
+                    stamp_ns=odom.stamp_ns,
+                    robot_id=self.robot,
+                    state=state,
+                    reason=reason[:256],
+                    source="dwa",
+                    step=odom.step,
+                    plan_seq=self.path.seq if self.path else 0,
+                    subtarget_index=sub,
+                    rejected=self.rejected(),
+                    mission_id=self._mission(),
+                    **extra,
+                )
+            )
 
     def _mission(self) -> str:
         """The mission being driven: the goal's, or (after a restart) the latched plan's."""
@@ -278,41 +345,42 @@ class DWACore:
             return
         self.publish_debug(msg)
 
-    def _replan(self, odom: Odometry, out: Any) -> None:
-        cells = np.asarray(getattr(out, "obstacle_cells", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
-        if len(cells):
-            self.publish_update(
-                MapUpdate(
-                    stamp_ns=odom.stamp_ns,
-                    blocked=[tuple(map(int, c)) for c in cells],
-                    source=f"dwa:{self.robot}",
-                    robot_id=self.robot,
-                )
-            )
+    def _replan(self, odom: Odometry) -> PlanRequest | None:
+        """The replan request of this cycle, with every cell sensed since the last one (also
+        published on ``agv/map/updates`` for the other robots' planners and the recording)."""
+        cells = (
+            np.unique(np.concatenate(self.pending_cells), axis=0)
+            if self.pending_cells
+            else np.zeros((0, 2), dtype=np.int64)
+        )
         if self.goal is not None:
             goal = (self.goal.x, self.goal.y)
         elif self.path is not None and self.path.waypoints:
             goal = tuple(self.path.waypoints[-1])
         else:
-            return
+            return None
+        self.pending_cells.clear()
+        blocked = [(int(i), int(j)) for i, j in cells]
+        if blocked:
+            self.publish_update(
+                MapUpdate(stamp_ns=odom.stamp_ns, blocked=blocked, source=f"dwa:{self.robot}", robot_id=self.robot)
+            )
         self.replan_inflight = True
         self.awaiting_since = self.clock()
         self.plan_arrived.clear()
         log.info(
-            "%s: replan requested at (%.2f, %.2f), %d sensed cells", self.robot, odom.x, odom.y, len(cells)
+            "%s: replan requested at (%.2f, %.2f), %d sensed cells", self.robot, odom.x, odom.y, len(blocked)
         )
-        self.request_plan(
-            PlanRequest(
-                robot_id=self.robot,
-                start=(odom.x, odom.y),
-                goal=goal,
-                algorithm=self.path.algorithm if self.path else "",
-                blocked=[tuple(map(int, c)) for c in cells],
-                replan=True,
-                stamp_ns=odom.stamp_ns,
-                reason="replan: blocked",
-                mission_id=self._mission(),
-            )
+        return PlanRequest(
+            robot_id=self.robot,
+            start=(odom.x, odom.y),
+            goal=goal,
+            algorithm=self.path.algorithm if self.path else "",
+            blocked=blocked,
+            replan=True,
+            stamp_ns=odom.stamp_ns,
+            reason="replan: blocked",
+            mission_id=self._mission(),
         )
 
 
@@ -383,13 +451,24 @@ def _main(args: argparse.Namespace) -> int:
         debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
         update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
         health = HealthMonitor(s, keys)
-        requests: list[PlanRequest] = []
+        requests: list[tuple[PlanRequest, Future | None]] = []
         req_cond = threading.Condition()
 
-        def request_plan(req: PlanRequest) -> None:
+        def request_plan(req: PlanRequest, fut: Future | None = None) -> None:
             with req_cond:
-                requests.append(req)
+                requests.append((req, fut))
                 req_cond.notify()
+
+        def ask_plan(req: PlanRequest) -> PlanReply | None:
+            """Lockstep: the request's answer, however long the planner takes (it may restart)."""
+            fut: Future = Future()
+            request_plan(req, fut)
+            while svc.running:
+                try:
+                    return fut.result(timeout=0.1)
+                except FutureTimeout:
+                    continue
+            return None
 
         core = DWACore(
             robot,
@@ -404,6 +483,7 @@ def _main(args: argparse.Namespace) -> int:
             plan_wait=args.plan_wait,
             rejected=rej.counts,
             reject_error=rej.reject_error,
+            ask_plan=ask_plan,
         )
 
         def requester() -> None:
@@ -413,7 +493,8 @@ def _main(args: argparse.Namespace) -> int:
                     if not requests:
                         req_cond.wait(0.1)
                         continue
-                    req = requests.pop(0)
+                    req, fut = requests.pop(0)
+                reply = None
                 while svc.running:
                     if not health.is_alive("planner"):
                         health.wait_for(["planner"], timeout=0.5, stop=svc.stop)
@@ -427,8 +508,11 @@ def _main(args: argparse.Namespace) -> int:
                     if reply is None:  # the planner vanished between the check and the query
                         time.sleep(0.05)
                         continue
-                    core.on_reply(reply)
                     break
+                if fut is not None:
+                    fut.set_result(reply)  # the control cycle that asked applies it
+                else:
+                    core.on_reply(reply)
 
         threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
         _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys, direct=True)
@@ -440,12 +524,16 @@ def _main(args: argparse.Namespace) -> int:
             wake-up per cycle on the lockstep's critical path. Samples of one subscriber are
             delivered one after the other, so cycles never overlap.
             """
-            while core.holding() and svc.running:
-                core.plan_arrived.wait(0.005)
+            while core.holding(odom) and svc.running:
+                if core.plan_arrived.wait(0.005):
+                    time.sleep(0.001)  # a plan came but not the one this step names (or no map yet)
+            scan = None
             if odom.step >= 0:  # lockstep: the scan of this very step (published just before)
-                scan = scan_slot.wait_for(lambda m, k=odom.step: m.step >= k, timeout=0.05, stop=svc.stop)
-            else:
-                scan = None
+                deadline = time.monotonic() + _LOCKSTEP_SCAN_WAIT
+                while scan is None and svc.running and time.monotonic() < deadline:
+                    scan = scan_slot.wait_for(lambda m, k=odom.step: m.step >= k, timeout=0.1, stop=svc.stop)
+                if scan is None and svc.running:
+                    log.warning("%s: no scan of step %d within %g s", robot, odom.step, _LOCKSTEP_SCAN_WAIT)
             core.step(odom, scan or scan_slot.get())
 
         def on_map(msg: OccupancyGrid) -> None:

@@ -6,7 +6,7 @@ import pytest
 
 from services.global_planner import load_map
 from sim.obstacles import load_scenario
-from sim.runner import run_mission
+from services.runner import run_mission
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 

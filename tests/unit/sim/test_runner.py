@@ -6,7 +6,7 @@ import pytest
 from services.cli import build_parser
 from services.global_planner import load_map
 from sim import CellObstacle, Trace
-from sim.runner import main, run_mission
+from services.runner import main, run_mission
 
 
 @pytest.fixture(scope="module")

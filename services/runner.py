@@ -1,0 +1,246 @@
+"""``agv-nav run``: the hybrid A*-DWA (the paper's Fig. 9) in one process, and its metrics.
+
+This is the multi-process stack in one process: the planner's ``PlannerCore``, the DWA's
+``DWACore`` and the simulator's ``SimCore`` meet on an in-memory bus (``services/bus.py``)
+with the same key expressions, messages and lockstep protocol as over Zenoh, only with
+synchronous delivery. No decision is made here: the cores plan, control, replan, hand off
+sensed obstacles and judge the mission exactly as the Zenoh nodes do, so a lockstep run of
+the stack gives the same pose trace as this one (tests/integration/test_equivalence.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Sequence
+
+import msgspec
+
+from messages.keys import Keys
+from messages.map import MapUpdate, OccupancyGrid
+from messages.motion import Odometry, Scan, Twist
+from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from services.bus import InMemoryBus
+from services.cli import add_tolerance_argument, xy_arg
+from services.scenario import DEFAULT_GOAL, DEFAULT_START, add_world_arguments, world_from_args
+from sim.core import RobotSpec, SimCore
+from sim.metrics import Metrics, Trace
+from sim.obstacles import Obstacle
+from sim.params import SimParams
+
+__all__ = ["DEFAULT_START", "DEFAULT_GOAL", "ROBOT", "run_mission", "add_arguments", "main"]
+
+ROBOT = "agv1"
+
+
+class StackError(RuntimeError):
+    """A core did not answer a step in process, where every answer is synchronous: a bug."""
+
+
+def run_mission(
+    grid,
+    start: tuple[float, float] = DEFAULT_START,
+    goal: tuple[float, float] = DEFAULT_GOAL,
+    *,
+    obstacles: Sequence[Obstacle] = (),
+    planner: str = "improved",
+    heuristic: str | None = "manhattan",
+    keypoints: str | None = None,
+    tolerance: float | None = None,
+    radius: float | None = None,
+    max_time: float = 200.0,
+    sim_params: SimParams | None = None,
+    dwa_params=None,
+    seed: int = 0,
+    theta0: float | None = None,
+    trace: Trace | None = None,
+    check_reachable: bool = True,
+    robot: str = ROBOT,
+) -> Metrics:
+    """One mission on ``grid`` with ``obstacles`` unknown to the planner; returns its metrics.
+
+    ``radius`` [m]: the AGV's disc footprint, used by the simulator, the DWA and the planner's
+    inflation (default ``SimParams.robot_radius``). ``theta0`` [rad]: initial heading, by
+    default along the first segment of the planner's route. ``keypoints``: the improved
+    planner's key-point mode (None: the planner service's default). ``trace``: filled with the
+    per-step samples.
+    """
+    from services.global_planner import PlanningError
+    from services.global_planner.node import PlannerCore
+    from services.local_dwa.node import DWACore
+    from services.scenario import heading_along, route
+
+    wall0 = time.perf_counter()
+    sp = sim_params or SimParams()
+    if radius is not None:
+        sp = msgspec.structs.replace(sp, robot_radius=float(radius))
+    r = sp.robot_radius
+    base = {"planner": planner, "seed": seed, "obstacles": len(obstacles)}
+    try:  # the route on the static map: the start heading, and a start or goal the planner refuses
+        # (the stack rejects such a goal at its boundary and starts no mission; here it is an outcome)
+        first = route(grid, start, goal, r, algorithm=planner, heuristic=heuristic, tolerance=tolerance, **(
+            {} if keypoints is None else {"keypoints": keypoints}))
+    except PlanningError as exc:
+        return Metrics(reached=False, status="failed", reason=exc.code, wall_time_s=time.perf_counter() - wall0,
+                       **base)  # fmt: skip
+    if theta0 is None:
+        theta0 = heading_along(first)
+    keys = Keys()
+    bus = InMemoryBus()
+    pkw = {} if keypoints is None else {"keypoints": keypoints}
+    pcore = PlannerCore(
+        lambda p: bus.publish(keys.plan(p.robot_id), p, True),
+        lambda st: bus.publish(keys.status(st.robot_id), st),
+        algorithm=planner,
+        heuristic=heuristic,
+        tolerance=tolerance,
+        robot_radius=r,
+        **pkw,
+    )
+    scan_slot: dict[str, Scan] = {}
+
+    def ask(req: PlanRequest) -> PlanReply | None:
+        return bus.query(keys.planner_plan(), req)
+
+    dcore = DWACore(
+        robot,
+        bus.publisher(keys.cmd_vel(robot)),
+        bus.publisher(keys.status(robot)),
+        bus.publisher(keys.dwa_debug(robot)),
+        bus.publisher(keys.map_updates()),
+        lambda req: dcore.on_reply(ask(req)),
+        robot_radius=r,
+        params=dwa_params,
+        debug_every=0,
+        ask_plan=ask,
+    )
+    score = SimCore(
+        grid,
+        obstacles,
+        [RobotSpec(robot, float(start[0]), float(start[1]), float(theta0))],
+        sp,
+        seed=seed,
+        max_time=max_time,
+        publish_odom=lambda o: bus.publish(keys.odom(o.robot_id), o),
+        publish_scan=lambda s: bus.publish(keys.scan(s.robot_id), s),
+        publish_summary=lambda m: bus.publish(keys.summary(m.robot_id), m, True),
+        check_reachable=check_reachable,
+    )
+
+    def on_odom(odom: Odometry) -> None:
+        if dcore.holding(odom):
+            raise StackError(f"step {odom.step} runs under plan #{odom.plan_seq}, which the DWA never got")
+        dcore.step(odom, scan_slot.get(odom.robot_id))
+
+    # the subscriptions of the three nodes, in the order a goal reaches them over Zenoh
+    bus.subscribe(keys.cmd_vel("*"), Twist, score.on_twist)
+    bus.subscribe(keys.goal("*"), Goal, score.on_goal)
+    bus.subscribe(keys.status("*"), NavStatus, score.on_status)
+    bus.subscribe(keys.plan("*"), Path, score.on_plan)
+    bus.subscribe(keys.map_updates(), MapUpdate, score.on_update)
+    bus.subscribe(keys.map(), OccupancyGrid, dcore.on_map, latched=True)
+    bus.subscribe(keys.plan(robot), Path, dcore.on_plan, latched=True)
+    bus.subscribe(keys.goal(robot), Goal, dcore.on_goal)
+    bus.subscribe(keys.status(robot), NavStatus, dcore.on_planner_status)
+    bus.subscribe(keys.scan(robot), Scan, lambda s: scan_slot.__setitem__(s.robot_id, s))
+    bus.subscribe(keys.odom(robot), Odometry, on_odom)
+    bus.subscribe(keys.map(), OccupancyGrid, pcore.on_map, latched=True)
+    bus.subscribe(keys.map_updates(), MapUpdate, pcore.on_update)
+    bus.subscribe(keys.odom("*"), Odometry, pcore.on_odom)
+    bus.subscribe(keys.goal("*"), Goal, pcore.on_goal)
+    bus.serve(keys.planner_plan(), PlanRequest, pcore.on_request, PlanReply)
+
+    bus.publish(keys.map(), score.map_message(), latched=True)
+    score.start()
+    bus.publish(
+        keys.goal(robot), Goal(stamp_ns=0, robot_id=robot, x=float(goal[0]), y=float(goal[1]), mission_id="run")
+    )
+    drive(score)
+    if not score.results:
+        raise StackError("the mission never started")
+    res = score.results[-1]
+    tr = res.trace
+    tr.cycle_ms[:] = dcore.cycle_ms
+    if trace is not None:
+        for name in ("t", "x", "y", "theta", "v", "w", "clearance", "cycle_ms", "paths"):
+            getattr(trace, name)[:] = getattr(tr, name)
+    return msgspec.structs.replace(
+        res.metrics, wall_time_s=time.perf_counter() - wall0, planner=planner
+    )
+
+
+def drive(core: SimCore) -> None:
+    """The lockstep loop in process: every answer to step ``k`` is in when ``publish`` returns."""
+    while True:
+        core.handle_events()
+        act = core.active()
+        if not act:
+            return
+        late = [r for r in act if not core.answered(r)]
+        if late:
+            raise StackError(f"no command for step {core.k} from {', '.join(late)}")
+        core.advance(core.take_commands(lockstep=True))
+
+
+# -- command line ------------------------------------------------------------------------------
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_world_arguments(parser)
+    parser.add_argument("--start", type=xy_arg, default=None, help=f"X,Y [m] (default {DEFAULT_START})")
+    parser.add_argument("--goal", type=xy_arg, default=None, help=f"X,Y [m] (default {DEFAULT_GOAL})")
+    parser.add_argument(
+        "--theta", type=float, default=None, help="initial heading [rad] (default: along the path)"
+    )
+    add_tolerance_argument(parser)
+    parser.add_argument("--max-time", type=float, default=200.0, help="simulated time limit [s]")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "-" if math.isnan(v) else f"{v:.4g}"
+    return "-" if v is None else str(v)
+
+
+def main(args: argparse.Namespace) -> int:
+    from services.scenario import WorldError
+
+    start = args.start
+    try:
+        world = world_from_args(
+            args, [(ROBOT, start[0] if start else None, start[1] if start else None, args.theta)]
+        )
+    except WorldError as exc:
+        print(f"agv-nav run: {exc}", file=sys.stderr)
+        return 2 if "no route" not in str(exc) else 1
+    except ValueError as exc:
+        print(f"agv-nav run: {exc}", file=sys.stderr)
+        return 2
+    r0 = world.robots[0]
+    goal = world.goal or DEFAULT_GOAL
+    sp = SimParams() if args.radius is None else SimParams(robot_radius=args.radius)
+    try:
+        m = run_mission(
+            world.grid,
+            (r0.x, r0.y),
+            goal,
+            obstacles=world.obstacles,
+            planner=args.planner,
+            heuristic=args.heuristic,
+            tolerance=args.tolerance,
+            max_time=args.max_time,
+            sim_params=sp,
+            seed=world.seed,
+            theta0=r0.theta,
+        )
+    except ValueError as exc:  # e.g. the AGV's footprint overlaps an obstacle at the start
+        print(f"agv-nav run: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(msgspec.json.encode(m).decode())
+    else:
+        width = max(len(k) for k in msgspec.structs.asdict(m))
+        for k, v in msgspec.structs.asdict(m).items():
+            print(f"{k:<{width}}  {_fmt(v)}")
+    return 0 if m.reached else 1

@@ -1,0 +1,556 @@
+"""``SimCore``: every decision of the simulator service, free of transport.
+
+The Zenoh node (``sim/node.py``) and the in-process runner (``services/runner.py``) drive the
+same core: messages in (``on_goal``, ``on_plan``, ``on_status``, ``on_twist``, ...), messages
+out (the ``publish_*`` callables), and one step of the virtual clock at a time
+(``handle_events``, ``answered``, ``take_commands``, ``advance``). What the core decides:
+when a mission starts and ends, which command answers which step, the mission's trace and
+metrics, its summary. What it leaves to the transport: how long to wait.
+
+The lockstep protocol (docs/services.md): step ``k`` is published (scan, then odometry, both
+stamped ``k * dt`` and carrying the ``plan_seq`` the step runs under); it closes when every
+waited robot's ``Twist`` for step ``k`` has come, computed under at least that plan, and the
+simulator holds every plan a command names (a replan made during step ``k`` is part of step
+``k``). A mission's first step waits for its first plan and is published again with it.
+
+Inputs may come from any thread; the loop methods run on one. ``wait`` lets a transport sleep
+until an input arrives.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from messages.map import MapUpdate
+from messages.motion import Odometry, Scan, Twist
+from messages.navigation import Goal, MissionSummary, NavStatus, Path
+from sim.metrics import Metrics, Trace, compute_metrics
+from sim.obstacles import CellObstacle, Obstacle, goal_reachable
+from sim.params import SimParams
+from sim.simulator import Simulator
+from sim.world import World
+
+__all__ = ["RobotSpec", "SimCore", "MissionResult", "metrics_dict", "ends_mission"]
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot and its start pose [m, m, rad]."""
+
+    robot_id: str
+    x: float
+    y: float
+    theta: float | None  # None: along the first segment of its route (resolved by the world builder)
+
+
+@dataclass
+class _Mission:
+    """Per-robot mission bookkeeping (trace for the metrics, events for the summary)."""
+
+    goal: Goal
+    k0: int
+    wall0: float
+    trace: Trace
+    reachable: bool | None
+    paths: list[Path] = field(default_factory=list)
+    latency_ms: list[float] = field(default_factory=list)
+    events: list[str] = field(default_factory=list)
+    cycle: tuple[float, float] | None = None  # [ms] the DWA's cycle median, p95 (from its status)
+    missed: int = 0  # steps without a command for this step (lockstep) / without a fresh one
+    # [s] summed over the mission: step, sense + publish, record + trace, wake-up after a command
+    work: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    end: tuple[str, str] | None = None  # (status, reason) once over
+
+
+@dataclass(frozen=True)
+class MissionResult:
+    """An ended mission: its metrics and its per-step trace (the runner returns these)."""
+
+    robot_id: str
+    metrics: Metrics
+    trace: Trace
+    summary: MissionSummary
+
+
+def ends_mission(m: _Mission, st: NavStatus) -> bool:
+    """Does this status end mission ``m``? The planner's ``failed`` does; the DWA's ``reached``
+    or ``failed`` only once it follows a plan of this mission (not a stale status of the last).
+    """
+    if st.state not in ("reached", "failed"):
+        return False
+    if st.mission_id and m.goal.mission_id and st.mission_id != m.goal.mission_id:
+        return False
+    if st.source == "planner":
+        return st.state == "failed"
+    return bool(m.paths) and st.plan_seq >= m.paths[0].seq
+
+
+def metrics_dict(metrics: Any, extra: dict[str, float] | None = None) -> dict[str, float]:
+    """The numeric fields of ``sim.Metrics`` (+ ``extra``) as name -> float, finite values only.
+
+    Booleans become 0/1; missing values (NaN, None) are left out: the wire carries only
+    finite floats.
+    """
+    out: dict[str, float] = {}
+    items = list(msgspec.structs.asdict(metrics).items()) + list((extra or {}).items())
+    for k, v in items:
+        if isinstance(v, bool):
+            out[k] = float(v)
+        elif isinstance(v, (int, float)) and math.isfinite(float(v)):
+            out[k] = float(v)
+    return out
+
+
+_NOOP = lambda *a, **k: None  # noqa: E731
+
+
+class SimCore:
+    """The simulator service's logic; see the module docstring."""
+
+    def __init__(
+        self,
+        grid: Any,
+        obstacles: Sequence[Obstacle],
+        robots: Sequence[RobotSpec],
+        params: SimParams | None = None,
+        *,
+        seed: int = 0,
+        max_time: float = 300.0,
+        realtime: bool = False,
+        publish_odom: Callable[[Odometry], None] = _NOOP,
+        publish_scan: Callable[[Scan], None] = _NOOP,
+        publish_summary: Callable[[MissionSummary], None] = _NOOP,
+        recorder: Any = None,
+        check_reachable: bool = False,
+        log: Callable[[str], None] = _NOOP,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.params = sp = params or SimParams()
+        self.grid = grid
+        self.obstacles = list(obstacles)
+        self.robots = list(robots)
+        self.ids = [r.robot_id for r in self.robots]
+        self.seed = seed
+        self.max_time = float(max_time)
+        self.realtime = realtime
+        self.publish_odom = publish_odom
+        self.publish_scan = publish_scan
+        self.publish_summary = publish_summary
+        self.rec = recorder
+        self.check_reachable = check_reachable
+        self.log = log
+        self.clock = clock
+        self.sim = Simulator(
+            World(grid, self.obstacles), sp, robots={r.robot_id: (r.x, r.y, r.theta or 0.0) for r in self.robots},
+            seed=seed,
+        )  # fmt: skip
+        self.dt_ns = int(round(sp.dt * 1e9))
+        self.missions: dict[str, _Mission] = {}
+        self.results: list[MissionResult] = []
+        self.done = 0
+        self.cond = threading.Condition()
+        self._events: list[tuple[str, Any]] = []
+        self._twists: dict[str, Twist] = {}
+        self._twist_wall: dict[str, float] = {}
+        self._fresh: set[str] = set()
+        self._plan_seq: dict[str, int] = {r: 0 for r in self.ids}  # newest plan held, per robot
+        self._published_seq: dict[str, int] = {r: 0 for r in self.ids}  # plan_seq of the last odometry
+        self._sent_wall: dict[str, dict[int, float]] = {r: {} for r in self.ids}
+        self._scans: dict[str, Any] = {}
+        self._last_sub: dict[str, int] = {}
+        self._last_state: dict[str, tuple[str, str]] = {}
+        self._sensed: set[tuple[int, int]] = set()
+        self._clear: dict[str, float] = {}
+
+    # -- inputs (any thread) ------------------------------------------------------------------
+    def knows(self, robot: str) -> bool:
+        return robot in self._plan_seq
+
+    def on_twist(self, t: Twist) -> None:
+        with self.cond:
+            self._twists[t.robot_id] = t
+            self._twist_wall[t.robot_id] = self.clock()
+            self._fresh.add(t.robot_id)
+            self.cond.notify_all()
+
+    def on_goal(self, msg: Goal) -> None:
+        self._put("goal", msg)
+
+    def on_plan(self, msg: Path) -> None:
+        self._put("plan", msg)
+
+    def on_status(self, msg: NavStatus) -> None:
+        self._put("status", msg)
+
+    def on_debug(self, msg: Any) -> None:
+        self._put("debug", msg)
+
+    def on_update(self, msg: MapUpdate) -> None:
+        self._put("update", msg)
+
+    def _put(self, kind: str, msg: Any) -> None:
+        with self.cond:
+            self._events.append((kind, msg))
+            self.cond.notify_all()
+
+    def wait(self, timeout: float) -> None:
+        """Sleep until an input arrives or ``timeout`` [s] passes."""
+        with self.cond:
+            if not self._events:
+                self.cond.wait(timeout)
+
+    def map_message(self) -> Any:
+        """The static map, as the simulator publishes it (latched) for the planner and the DWAs."""
+        from messages.map import OccupancyGrid
+
+        return OccupancyGrid.from_grid(self.grid, stamp_ns=time.time_ns())
+
+    # -- the clock ----------------------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        return self.sim.k
+
+    def start(self) -> None:
+        """Publish step ``k`` (the initial state) for every robot."""
+        self._publish()
+
+    def republish(self) -> None:
+        """Publish the current step again (lockstep between missions: the clock stands still)."""
+        self._publish()
+
+    def active(self) -> list[str]:
+        """Robots with a running mission."""
+        return [r for r, m in self.missions.items() if m.end is None]
+
+    def awaiting_plan(self, robot: str) -> bool:
+        """A mission runs but its first plan has not come: its clock stands still."""
+        m = self.missions.get(robot)
+        return m is not None and m.end is None and not m.paths
+
+    def last_command_wall(self, robots: Sequence[str]) -> float | None:
+        """Wall time [clock] the latest of these robots' commands arrived."""
+        with self.cond:
+            t = [self._twist_wall[r] for r in robots if r in self._twist_wall]
+        return max(t) if t else None
+
+    def answered(self, robot: str) -> bool:
+        """Lockstep: has step ``k``'s command of ``robot`` come, under the plan the step named,
+        and does the simulator hold every plan that command names?"""
+        with self.cond:
+            t = self._twists.get(robot) if robot in self._fresh else None
+        return t is not None and self.answered_locked(robot, t, self.sim.k)
+
+    def take_commands(self, lockstep: bool) -> dict[str, tuple[float, float]]:
+        """The commands to apply at this step (lockstep: only answers to this very step)."""
+        cmds: dict[str, tuple[float, float]] = {}
+        k = self.sim.k
+        with self.cond:
+            for r in list(self._fresh):
+                t = self._twists[r]
+                if lockstep and not self.answered_locked(r, t, k):
+                    continue  # an answer to another step or under an older plan
+                cmds[r] = (t.v, t.w)
+                m = self.missions.get(r)
+                sent = self._sent_wall.get(r, {}).get(t.stamp_ns)
+                # while following a plan: an answer to odometry sent before the first plan
+                # arrived was held back by the DWA on purpose (it waits for the plan)
+                if m is not None and m.end is None and m.paths and sent is not None and sent >= m.wall0:
+                    m.latency_ms.append((self._twist_wall[r] - sent) * 1e3)
+            self._fresh.clear()
+        for r in self.active():
+            if r not in cmds:
+                self.missions[r].missed += 1  # no command for this step: the watchdog counts
+        return cmds
+
+    def answered_locked(self, r: str, t: Twist, k: int) -> bool:
+        """``t`` answers step ``k`` of robot ``r`` (see ``answered``)."""
+        return t.step == k and self._published_seq[r] <= t.plan_seq <= self._plan_seq[r]
+
+    def advance(self, cmds: dict[str, tuple[float, float]], wake: float = 0.0) -> None:
+        """Step the world by ``dt`` with ``cmds``, publish the new step, keep the books.
+
+        ``wake`` [s]: how long the transport took from the last command's arrival to this call."""
+        act = self.active()
+        t0 = self.clock()
+        self.sim.step(cmds)
+        self._trace(act)
+        t1 = self.clock()
+        if self.active() or self.realtime:  # between lockstep missions the transport republishes
+            self._publish()
+        t2 = self.clock()
+        self._record()
+        t3 = self.clock()
+        for r in act:  # where the simulator's own share of a step goes [s]
+            w = self.missions[r].work
+            w[0], w[1], w[2], w[3] = w[0] + t1 - t0, w[1] + t2 - t1, w[2] + t3 - t2, w[3] + max(wake, 0.0)
+
+    # -- outputs ------------------------------------------------------------------------------
+    def _publish(self, only: str | None = None) -> None:
+        """Send scan + odometry of step ``k`` (``only``: of one robot)."""
+        sim, sp = self.sim, self.params
+        stamp = sim.k * self.dt_ns if not self.realtime else time.time_ns()
+        step = sim.k if not self.realtime else -1
+        last = sim.collisions[-1] if sim.collisions else None
+        for r in self.ids if only is None else [only]:
+            o = sim.odometry(r)
+            sc = self._scans[r] = sim.scan(r)
+            ang = np.asarray(sc.angles, dtype=float)
+            inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
+            rng = np.minimum(np.asarray(sc.ranges, dtype=float), sp.sensor.max_range)
+            seq = self._plan_seq[r] if self.missions.get(r) is not None else 0
+            self._published_seq[r] = seq
+            self.publish_scan(
+                Scan(
+                    stamp_ns=stamp,
+                    robot_id=r,
+                    angle_min=float(ang[0] - o.theta) if len(ang) else 0.0,
+                    angle_increment=inc,
+                    range_max=float(sp.sensor.max_range),
+                    ranges=rng.tolist(),
+                    x=o.x,
+                    y=o.y,
+                    theta=o.theta,
+                    step=step,
+                )
+            )
+            sent = self._sent_wall[r]
+            sent[stamp] = self.clock()
+            if len(sent) > 64:
+                del sent[next(iter(sent))]
+            self.publish_odom(
+                Odometry(
+                    stamp_ns=stamp,
+                    robot_id=r,
+                    x=o.x,
+                    y=o.y,
+                    theta=o.theta,
+                    v=o.v,
+                    w=o.w,
+                    step=step,
+                    collided=bool(last is not None and last.robot == r and last.k == sim.k),
+                    plan_seq=seq,
+                )
+            )
+
+    def _trace(self, stepped: list[str]) -> None:
+        """The new state into each running mission's trace; the time limit."""
+        sim = self.sim
+        self._clear = {}
+        for r in self.ids:
+            clear = self._clear[r] = sim.clearance(r)
+            m = self.missions.get(r)
+            if r in stepped and m is not None:
+                m.trace.add(sim.t, sim.state(r), clear)
+                if (sim.k - m.k0) * self.params.dt >= self.max_time - 1e-9 and m.end is None:
+                    self._finish(r, m, "timeout", f"no arrival within {self.max_time:g} s")
+
+    def _record(self) -> None:
+        """Collision events and the recording of the new state (after it went out)."""
+        sim = self.sim
+        if self.rec is not None:
+            for r in self.ids:
+                st = sim.state(r)
+                scan = self._scans.get(r)
+                self.rec.log_state(
+                    sim.k, sim.t, r, st.x, st.y, st.theta, st.v, st.w,
+                    clearance=self._clear[r], scan_xy=scan.points_xy if scan is not None else None,
+                )  # fmt: skip
+        for c in sim.collisions:
+            if c.k == sim.k:
+                self._event(c.robot, f"collision with {c.other} at ({c.x:.2f}, {c.y:.2f})", "ERROR")
+
+    def _event(self, r: str, text: str, level: str = "INFO") -> None:
+        """A text event: into the recording and the mission's summary."""
+        if self.rec is not None:
+            self.rec.log_event(self.sim.k, self.sim.t, f"{r}: {text}" if r else text, level)
+        m = self.missions.get(r)
+        if m is not None and m.end is None:
+            m.events.append(f"{self.sim.t:.1f} s: {text}"[:256])
+
+    # -- events -------------------------------------------------------------------------------
+    def handle_events(self) -> None:
+        """Apply the inputs that came since the last call, in arrival order (and those that
+        come while they are applied: a republished step's replan, in process)."""
+        while True:
+            with self.cond:
+                events, self._events = self._events, []
+            if not events:
+                return
+            for kind, msg in events:
+                getattr(self, f"_handle_{kind}")(msg)
+
+    def _handle_goal(self, msg: Goal) -> None:
+        r = msg.robot_id
+        m = self.missions.get(r)
+        if m is not None and m.end is None and msg.mission_id and m.goal.mission_id == msg.mission_id:
+            # its plan came first (goal and plan travel on different keys and callback threads)
+            # and started this very mission: keep it, with its plan
+            self.missions[r].goal = msg
+            return
+        self._start_mission(r, msg)
+
+    def _start_mission(self, r: str, goal: Goal, how: str = "goal") -> _Mission:
+        tr = Trace()
+        reach = None
+        if self.check_reachable:
+            st = self.sim.state(r)
+            reach = goal_reachable(
+                self.grid, self.obstacles, (st.x, st.y), (goal.x, goal.y), self.params.robot_radius
+            )
+        m = self.missions[r] = _Mission(goal=goal, k0=self.sim.k, wall0=self.clock(), trace=tr, reachable=reach)
+        tr.add(self.sim.t, self.sim.state(r), self.sim.clearance(r))
+        self._event(r, f"{how} ({goal.x:.2f}, {goal.y:.2f})")
+        return m
+
+    def _handle_plan(self, msg: Path) -> None:
+        r = msg.robot_id
+        m = self.missions.get(r)
+        if m is None or (msg.mission_id and msg.mission_id != m.goal.mission_id):
+            # a plan for a mission whose goal we missed (sent before we were up)
+            x, y = msg.waypoints[-1] if msg.waypoints else (float("nan"), float("nan"))
+            m = self._start_mission(
+                r,
+                Goal(stamp_ns=msg.stamp_ns, robot_id=r, x=x, y=y, mission_id=msg.mission_id),
+                "goal taken from its plan",
+            )
+        if m.end is not None or any(p.seq == msg.seq and p.stamp_ns == msg.stamp_ns for p in m.paths):
+            return
+        first = not m.paths
+        if first:
+            m.wall0 = self.clock()  # the speed counts from the first plan
+        m.paths.append(msg)
+        m.trace.paths.append(msg.waypoints_array().copy())
+        self._plan_seq[r] = max(self._plan_seq[r], msg.seq)
+        if self.rec is not None:
+            self.rec.log_plan(self.sim.k, self.sim.t, r, msg.waypoints_array())
+        what = "plan received" if first else "replan received"
+        self._event(
+            r,
+            f"{what} #{msg.seq}: {len(msg.waypoints)} waypoints, {msg.length:.2f} m, "
+            f"{msg.turning_points} turning points",
+        )
+        if first and not self.realtime:
+            self._publish(only=r)  # the mission's first step, again, now under its plan
+
+    def _handle_status(self, msg: NavStatus) -> None:
+        r = msg.robot_id
+        m = self.missions.get(r)
+        if msg.source == "dwa" and msg.subtarget_index != self._last_sub.get(r, -1):
+            if self._last_sub.get(r, -1) >= 0 or msg.subtarget_index > 0:
+                self._event(r, f"sub-target switched to {msg.subtarget_index}")
+            self._last_sub[r] = msg.subtarget_index
+        if msg.state in ("recovering", "failed") and msg.reason and self._last_state.get(r) != (
+            msg.state,
+            msg.reason,
+        ):
+            self._event(r, f"{msg.source}: {msg.state} ({msg.reason})", "WARN")
+        self._last_state[r] = (msg.state, msg.reason)
+        med = msg.cycle_ms_median
+        if m is not None and m.end is None and msg.source == "dwa" and med > 0:
+            m.cycle = (float(med), float(msg.cycle_ms_p95 or med))
+        if m is not None and m.end is None and ends_mission(m, msg):
+            self._finish(r, m, msg.state, msg.reason, msg.step if msg.step >= 0 else None)
+
+    def _handle_debug(self, msg: Any) -> None:
+        if self.rec is not None:
+            self.rec.log_debug(self.sim.k, self.sim.t, msg.robot_id, list(msg.candidates_array()), msg.chosen)
+
+    def _handle_update(self, msg: MapUpdate) -> None:
+        new = {tuple(c) for c in msg.blocked} - self._sensed
+        self._sensed.difference_update({tuple(c) for c in msg.freed})
+        if new or msg.freed:
+            self._sensed.update(new)
+            if self.rec is not None:
+                cells = np.array(sorted(self._sensed), dtype=float).reshape(-1, 2)
+                self.rec.log_sensed(self.sim.k, self.sim.t, self.grid.cells_to_world(cells), self.grid.resolution)
+            self._event(msg.robot_id, f"replan: {len(new)} obstacle cells sensed by {msg.source}")
+
+    # -- the end of a mission -----------------------------------------------------------------
+    def _finish(self, r: str, m: _Mission, status: str, reason: str, k_end: int | None = None) -> None:
+        """End mission ``m``. ``k_end``: the step the deciding status answered (lockstep); the
+        metrics cover the steps up to it, however far the clock has run since."""
+        sim, dt = self.sim, self.params.dt
+        self._event(r, f"mission {status} {reason}".strip(), "INFO" if status == "reached" else "WARN")
+        m.end = (status, reason)
+        first = m.paths[0] if m.paths else None
+        if k_end is None or not (m.k0 <= k_end <= sim.k):
+            k_end = sim.k
+        n = k_end - m.k0 + 1
+        for name in ("t", "x", "y", "theta", "v", "w", "clearance"):
+            del getattr(m.trace, name)[n:]
+        wall = self.clock() - m.wall0
+        metrics = compute_metrics(
+            m.trace,
+            reached=status == "reached",
+            status=status,
+            reason=reason,
+            collisions=sum(1 for c in sim.collisions if c.robot == r and m.k0 < c.k <= k_end),
+            time_to_goal=(k_end - m.k0) * dt if status == "reached" else None,
+            sim_time=(k_end - m.k0) * dt,
+            goal_error=math.hypot(m.trace.x[-1] - m.goal.x, m.trace.y[-1] - m.goal.y),
+            path_length=float(first.length) if first else float("nan"),
+            turning_points=int(first.turning_points) if first else 0,
+            planning_time_ms=float(first.planning_time_ms) if first else 0.0,
+            replan_time_ms=float(sum(p.planning_time_ms for p in m.paths[1:])),
+            replans=max(len(m.paths) - 1, 0),
+            wall_time_s=wall,
+            planner=first.algorithm if first else "",
+            seed=self.seed,
+            obstacles=len(self.obstacles),
+            goal_reachable=m.reachable,
+        )
+        if m.cycle is not None:  # the DWA's own cycle time, from its last status
+            metrics = msgspec.structs.replace(metrics, dwa_cycle_median_ms=m.cycle[0], dwa_cycle_p95_ms=m.cycle[1])
+        lat = np.asarray(m.latency_ms, dtype=float)
+        steps = max(sim.k - m.k0, 1)
+        extra = {
+            "cmd_latency_median_ms": float(np.median(lat)) if len(lat) else float("nan"),
+            "cmd_latency_p99_ms": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
+            "sim_speed": (sim.k - m.k0) * dt / wall if wall > 0 else float("nan"),
+            "realtime": float(bool(self.realtime)),
+            "k_end": float(k_end),
+            "k_start": float(m.k0),
+            "missed_commands": float(m.missed),
+            **{f"sim_{name}_ms": 1e3 * m.work[i] / steps for i, name in enumerate(("step", "publish", "record", "wake"))},
+        }
+        summary = MissionSummary(
+            stamp_ns=time.time_ns(),
+            robot_id=r,
+            reached=metrics.reached,
+            collisions=metrics.collisions,
+            steps=metrics.steps,
+            metrics=metrics_dict(metrics, extra),
+            events=m.events[-4000:],
+            reason=f"{status}: {reason}" if reason else status,
+            mission_id=m.goal.mission_id,
+        )
+        self.results.append(MissionResult(r, metrics, m.trace, summary))
+        self.publish_summary(summary)
+        self.log(
+            f"{r}: mission {status}{f' ({reason})' if reason else ''} after {(k_end - m.k0) * dt:.1f} s "
+            f"simulated ({wall:.2f} s wall, {extra['sim_speed']:.0f}x real time), {metrics.collisions} collisions"
+        )
+        self.done += 1
+
+
+def log_world(rec: Any, grid: Any, obstacles: Sequence[Obstacle]) -> None:
+    """The static map and the true obstacles, into a recording."""
+    rec.log_map(grid.blocked, grid.resolution, grid.origin_x, grid.origin_y)
+    cells = [o for o in obstacles if isinstance(o, CellObstacle)]
+    discs = [o for o in obstacles if not isinstance(o, CellObstacle)]
+    res = grid.resolution
+    if cells:
+        rec.log_obstacles(
+            np.array([[grid.origin_x + o.i * res, grid.origin_y + o.j * res] for o in cells]),
+            np.array([[o.size * res, o.size * res] for o in cells]),
+        )
+    if discs:
+        rec.log_obstacle_discs(np.array([[o.x, o.y] for o in discs]), np.array([o.r for o in discs]))
