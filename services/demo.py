@@ -206,6 +206,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-time", type=float, default=300.0, help="simulated-time limit of the mission [s] (default 300)"
     )
+    parser.add_argument(
+        "--trace", metavar="FILE.json", default=None, help="write the mission's per-step trace (JSON)"
+    )
     parser.add_argument("--logs", metavar="DIR", default=None, help="keep the services' logs in DIR")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
@@ -293,6 +296,8 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
     sim_args += ["--max-time", str(getattr(args, "max_time", 300.0))]
     if args.record:
         sim_args += ["--record", str(Path(args.record).resolve())]
+    if getattr(args, "trace", None):
+        sim_args += ["--trace", str(Path(args.trace).resolve())]
     if args.realtime:
         sim_args.append("--realtime")
     with Stack(logdir) as stack:

@@ -194,6 +194,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_tolerance_argument(parser)
     parser.add_argument("--max-time", type=float, default=200.0, help="simulated time limit [s]")
+    parser.add_argument(
+        "--trace", metavar="FILE.json", default=None, help="write the mission's per-step trace (JSON)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -220,6 +223,7 @@ def main(args: argparse.Namespace) -> int:
     r0 = world.robots[0]
     goal = world.goal or DEFAULT_GOAL
     sp = SimParams() if args.radius is None else SimParams(robot_radius=args.radius)
+    tr = Trace()
     try:
         m = run_mission(
             world.grid,
@@ -233,10 +237,15 @@ def main(args: argparse.Namespace) -> int:
             sim_params=sp,
             seed=world.seed,
             theta0=r0.theta,
+            trace=tr,
         )
     except ValueError as exc:  # e.g. the AGV's footprint overlaps an obstacle at the start
         print(f"agv-nav run: {exc}", file=sys.stderr)
         return 2
+    if args.trace:
+        from sim.metrics import save_trace
+
+        save_trace(args.trace, tr, m, ROBOT, "run")
     if args.json:
         print(msgspec.json.encode(m).decode())
     else:

@@ -128,6 +128,7 @@ class SimCore:
         publish_odom: Callable[[Odometry], None] = _NOOP,
         publish_scan: Callable[[Scan], None] = _NOOP,
         publish_summary: Callable[[MissionSummary], None] = _NOOP,
+        on_result: Callable[[MissionResult], None] = _NOOP,
         recorder: Any = None,
         check_reachable: bool = False,
         log: Callable[[str], None] = _NOOP,
@@ -144,6 +145,7 @@ class SimCore:
         self.publish_odom = publish_odom
         self.publish_scan = publish_scan
         self.publish_summary = publish_summary
+        self.on_result = on_result
         self.rec = recorder
         self.check_reachable = check_reachable
         self.log = log
@@ -305,7 +307,9 @@ class SimCore:
             ang = np.asarray(sc.angles, dtype=float)
             inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
             rng = np.minimum(np.asarray(sc.ranges, dtype=float), sp.sensor.max_range)
-            seq = self._plan_seq[r] if self.missions.get(r) is not None else 0
+            m = self.missions.get(r)
+            # 0 between missions: a controller then idles (its clock stands still, as ours does)
+            seq = self._plan_seq[r] if m is not None and m.end is None else 0
             self._published_seq[r] = seq
             self.publish_scan(
                 Scan(
@@ -532,7 +536,9 @@ class SimCore:
             reason=f"{status}: {reason}" if reason else status,
             mission_id=m.goal.mission_id,
         )
-        self.results.append(MissionResult(r, metrics, m.trace, summary))
+        res = MissionResult(r, metrics, m.trace, summary)
+        self.results.append(res)
+        self.on_result(res)
         self.publish_summary(summary)
         self.log(
             f"{r}: mission {status}{f' ({reason})' if reason else ''} after {(k_end - m.k0) * dt:.1f} s "

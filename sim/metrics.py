@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 import msgspec
 import numpy as np
 
-__all__ = ["Metrics", "Trace", "compute_metrics", "path_length", "count_turning_points"]
+__all__ = ["Metrics", "Trace", "compute_metrics", "path_length", "count_turning_points", "save_trace", "load_trace"]
+
+TRACE_FIELDS = ("t", "x", "y", "theta", "v", "w", "clearance")
 
 
 class Metrics(msgspec.Struct, kw_only=True):
@@ -106,3 +108,27 @@ def compute_metrics(trace: Trace, **outcome) -> Metrics:
         steps=max(len(trace.t) - 1, 0),
         **outcome,
     )
+
+
+def save_trace(path, trace: Trace, metrics: Metrics, robot_id: str = "", mission_id: str = "") -> None:
+    """One mission's per-step trace and metrics as JSON (``agv-nav run/sim/demo --trace``), so
+    that two runs can be compared step by step (floats are written exactly: shortest repr)."""
+    import json
+    from pathlib import Path
+
+    doc = {
+        "robot_id": robot_id,
+        "mission_id": mission_id,
+        "metrics": msgspec.to_builtins(metrics),
+        "trace": {k: list(getattr(trace, k)) for k in TRACE_FIELDS},
+        "paths": [np.asarray(p, dtype=float).tolist() for p in trace.paths],
+    }
+    Path(path).write_text(json.dumps(doc, allow_nan=True))
+
+
+def load_trace(path) -> dict:
+    """A file written by ``save_trace``, as a dict."""
+    import json
+    from pathlib import Path
+
+    return json.loads(Path(path).read_text())

@@ -91,6 +91,9 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--once", action="store_true", help="exit after the first mission ends")
     parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save a Rerun recording")
+    parser.add_argument(
+        "--trace", metavar="FILE.json", default=None, help="write each ended mission's per-step trace (JSON)"
+    )
     parser.add_argument("--spawn", action="store_true", help="stream to a spawned Rerun viewer")
     add_zenoh_arguments(parser)
 
@@ -157,7 +160,9 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
             publish_odom=lambda o: odom_pub[o.robot_id].put(o),
             publish_scan=lambda m: scan_pub[m.robot_id].put(m),
             publish_summary=lambda m: sum_pub[m.robot_id].put(m),
+            on_result=lambda res: _write_trace(args.trace, res),
             recorder=rec,
+            check_reachable=True,
             log=log.info,
         )
         declare_latched_publisher(s, keys.map(), OccupancyGrid).put(core.map_message())
@@ -203,6 +208,14 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         _loop(args, sp, core, health, svc)
         health.undeclare()
     return 0
+
+
+def _write_trace(path: str | None, res: Any) -> None:
+    """``--trace``: the mission's trace and metrics (one file, the newest mission's)."""
+    if path:
+        from sim.metrics import save_trace
+
+        save_trace(path, res.trace, res.metrics, res.robot_id, res.summary.mission_id)
 
 
 def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: Any) -> None:

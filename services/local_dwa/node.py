@@ -119,6 +119,7 @@ class DWACore:
     # in the cycle it first sees it; all of them go with the next replan
     pending_cells: list[np.ndarray] = field(default_factory=list)
     guard: ReplanGuard = field(default_factory=ReplanGuard)
+    _answered: tuple | None = None  # lockstep: (step, plan_seq, Twist) of the last cycle run
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -231,10 +232,16 @@ class DWACore:
         from services.local_dwa import RobotState
 
         with self._lock:
+            lockstep = odom.step >= 0
+            if lockstep and self._answered is not None and self._answered[:2] == (odom.step, odom.plan_seq):
+                twist = self._answered[2]  # the same step again: the same answer, no second cycle
+                self.publish_cmd(twist)
+                return twist
             self.cycles += 1
             out = None
-            if self.ctrl is not None and self.path is not None:  # no plan yet: idle, and the
-                # controller's own clock does not run (missions replay exactly in lockstep)
+            # no plan yet, or (lockstep) no mission at the simulator: idle, and the controller's
+            # own clock does not run, so that a mission replays exactly in lockstep
+            if self.ctrl is not None and self.path is not None and not (lockstep and odom.plan_seq == 0):
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
@@ -267,6 +274,8 @@ class DWACore:
                 step=odom.step,
                 plan_seq=self.path.seq if self.path is not None else 0,
             )
+            if lockstep:
+                self._answered = (odom.step, odom.plan_seq, twist)
         self.publish_cmd(twist)
         return twist
 
