@@ -48,8 +48,11 @@ def _open_grid() -> OccupancyGrid:
     return OccupancyGrid.from_grid(Grid(b, 0.5), stamp_ns=1)
 
 
-def _odom(k: int, x: float = 1.5, y: float = 1.5, v: float = 0.0) -> Odometry:
-    return Odometry(stamp_ns=k * 100_000_000, robot_id="r1", x=x, y=y, theta=0.0, v=v, w=0.0, step=k)
+def _odom(k: int, x: float = 1.5, y: float = 1.5, v: float = 0.0, plan_seq: int = 1) -> Odometry:
+    """Lockstep odometry of step ``k`` under plan ``plan_seq`` (the simulator's mission plan)."""
+    return Odometry(
+        stamp_ns=k * 100_000_000, robot_id="r1", x=x, y=y, theta=0.0, v=v, w=0.0, step=k, plan_seq=plan_seq
+    )
 
 
 def _path(seq: int = 1) -> Path:
@@ -167,3 +170,76 @@ def test_goal_inside_an_obstacle_is_rejected_and_the_plan_kept(core) -> None:
     core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=50.0, y=0.25))
     assert kinds == ["goal_in_obstacle", "goal_out_of_bounds"]
     assert not core.holding() and core.goal is None
+
+
+# -- the lockstep protocol (docs/services.md) --------------------------------------------------
+def test_a_step_is_held_until_the_plan_it_names_arrives(core) -> None:
+    core.on_map(_open_grid())
+    assert not core.holding(_odom(1, plan_seq=0))  # no mission at the simulator: nothing to await
+    assert core.holding(_odom(1, plan_seq=1))  # plan 1 runs at the simulator, not here yet
+    core.on_plan(_path(1))
+    assert not core.holding(_odom(1, plan_seq=1))
+    assert core.holding(_odom(2, plan_seq=2))
+
+
+def test_without_a_mission_at_the_simulator_the_controller_clock_stands_still(core) -> None:
+    core.on_map(_open_grid())
+    core.on_plan(_path())
+    tw = core.step(_odom(1, plan_seq=0), None)  # the simulator runs no mission: idle
+    assert (tw.v, tw.w) == (0.0, 0.0) and core.ctrl.t == 0.0
+    core.step(_odom(1), None)
+    assert core.ctrl.t == pytest.approx(0.1)
+
+
+def test_the_same_step_twice_gets_the_same_answer_without_a_second_cycle(core) -> None:
+    core.on_map(_open_grid())
+    core.on_plan(_path())
+    first = core.step(_odom(1), None)
+    again = core.step(_odom(1), None)
+    assert again == first and core.ctrl.t == pytest.approx(0.1) and len(core.bus.cmds) == 2
+
+
+def _wall_scan(k: int, x: float) -> Scan:
+    """A scan from (x, 1.5) heading +x that sees a wall 2 m ahead (rays -0.4..0.4 rad)."""
+    ang = np.linspace(-0.4, 0.4, 9)
+    return Scan(
+        stamp_ns=k, robot_id="r1", angle_min=-0.4, angle_increment=0.1, range_max=6.0,
+        ranges=list(2.0 / np.cos(ang)), x=x, y=1.5, theta=0.0, step=k,
+    )  # fmt: skip
+
+
+def test_sensed_cells_of_every_cycle_go_with_the_next_replan_and_a_lockstep_replan_is_awaited(core) -> None:
+    asked: list[PlanRequest] = []
+    order: list[str] = []
+
+    def ask(req: PlanRequest) -> PlanReply:
+        asked.append(req)
+        order.append("ask")
+        wp = [(1.5, 1.5), (1.5, 6.0), (8.0, 6.0), (8.0, 1.5)]
+        return PlanReply(ok=True, path=Path(
+            stamp_ns=9, robot_id="r1", algorithm="improved", waypoints=wp, length=15.5, turning_points=2,
+            planning_time_ms=0.1, seq=2, mission_id="m",
+        ))  # fmt: skip
+
+    core.ask_plan = ask
+    sent = core.publish_cmd
+    core.publish_cmd = lambda tw: (order.append("cmd"), sent(tw))
+    core.on_map(_open_grid())
+    core.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5, mission_id="m"))
+    core.on_plan(_path())
+    reported: set = set()
+    tw = None
+    for k in range(1, 40):
+        order.clear()
+        tw = core.step(_odom(k, plan_seq=1 if not asked else 2), _wall_scan(k, 1.5))
+        if asked:
+            break
+        for u in core.bus.updates:
+            reported.update(map(tuple, u.blocked))
+    assert asked, "the wall across the path never asked for a replan"
+    req = asked[0]
+    assert req.replan and len(req.blocked) > 0
+    # every cell the controller reported since the start went with the request
+    assert {tuple(c) for c in core.bus.updates[-1].blocked} == {tuple(c) for c in req.blocked}
+    assert order == ["ask", "cmd"]  # the answer is in force before the step's command goes out
+    assert tw.plan_seq == 2 and core.path.seq == 2 and not core.pending_cells
