@@ -193,6 +193,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="planner heuristic (default: manhattan, the paper's eq. 3, as agv-nav run)",
     )
     parser.add_argument(
+        "--keypoints",
+        choices=("cells", "corners", "paper"),
+        default=None,
+        help="the improved planner's key-point mode (default: the planner service's)",
+    )
+    parser.add_argument(
         "--scenario",
         metavar="FILE",
         default=None,
@@ -306,7 +312,8 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
         _say(out, f"router up on {endpoint} ({time.monotonic() - t0:.2f} s)")
         started = {
             "planner": stack.start(
-                "planner", "planner", "--algorithm", args.planner, "--heuristic", args.heuristic
+                "planner", "planner", "--algorithm", args.planner, "--heuristic", args.heuristic,
+                *(["--keypoints", args.keypoints] if getattr(args, "keypoints", None) else []),
             ),
             f"dwa.{robot}": stack.start("dwa", "dwa", "--robot", robot),
             "simulator": stack.start("sim", *sim_args),

@@ -52,6 +52,9 @@ PAPER_TABLE5 = {
 START, GOAL = (1.5, 1.5), (23.5, 23.5)
 # the paper's H for every hybrid (eq. 3); the library's own default for improved/theta is euclidean
 HEURISTIC = "manhattan"
+# the improved planner's key-point mode in this suite, named (the service default may differ):
+# key points at cell centres diagonally off the inflated corners, as in every earlier report
+KEYPOINTS = "cells"
 READING = """## How the paper is read here
 
 - **Reference [18]** is not named in the paper; Theta* (any-angle A*) stands in for it, as a
@@ -121,6 +124,7 @@ def _warm_up(map_name: str = "paper25") -> None:
                 GOAL,
                 planner=p,
                 heuristic=HEURISTIC,
+                keypoints=KEYPOINTS,
                 max_time=0.3,
                 check_reachable=False,
             )
@@ -145,6 +149,7 @@ def _run_task(task: tuple) -> tuple:
             obstacles=obstacles,
             planner=planner,
             heuristic=HEURISTIC,
+            keypoints=KEYPOINTS,
             seed=seed,
             max_time=max_time,
             trace=tr,
@@ -161,7 +166,45 @@ def _run_task(task: tuple) -> tuple:
             "obstacles": len(obstacles),
             "goal_reachable": None,
         }
-    return key, out, (tr if keep else None)
+    return key, out, tr, keep
+
+
+def _run_task_stack(task: tuple, folder: Path) -> tuple:
+    """One mission through the multi-process stack (``agv-nav demo --scenario``, lockstep):
+    router, planner, DWA and simulator as four processes over Zenoh."""
+    from services import demo
+    from sim.metrics import Trace, load_trace
+    from sim.obstacles import Obstacle, Scenario, save_scenario
+
+    key, map_name, planner, obs_json, seed, max_time, keep = task
+    obstacles = msgspec.json.decode(obs_json, type=list[Obstacle])
+    env, _, sd = key
+    name = f"{'free' if sd is None else f'seed{sd}'}-{planner}"
+    sc_file, tr_file = folder / f"{name}.json", folder / f"{name}.trace.json"
+    save_scenario(sc_file, Scenario(map=map_name, start=START, goal=GOAL, seed=seed, obstacles=obstacles))
+    parser = argparse.ArgumentParser()
+    demo.add_arguments(parser)
+    args = parser.parse_args(
+        ["--scenario", str(sc_file), "--planner", planner, "--heuristic", HEURISTIC, "--keypoints", KEYPOINTS,
+         "--max-time", str(max_time), "--timeout", "900", "--trace", str(tr_file)]
+    )  # fmt: skip
+    logdir = folder / f"{name}.logs"
+    logdir.mkdir(parents=True, exist_ok=True)
+    with open(logdir / "demo.log", "w") as out:
+        code, summary, _ = demo.run_demo(args, logdir, out)
+    if not tr_file.exists():
+        return key, {"reached": False, "status": "error", "reason": f"stack exit {code}, logs in {logdir}",
+                     "collisions": 0, "planner": planner, "seed": seed, "obstacles": len(obstacles),
+                     "goal_reachable": None}, None, keep  # fmt: skip
+    doc = load_trace(tr_file)
+    tr = Trace()
+    for f, vals in doc["trace"].items():
+        getattr(tr, f)[:] = vals
+    tr.paths[:] = [np.asarray(p, dtype=float) for p in doc["paths"]]
+    out_m = dict(doc["metrics"])
+    if summary is not None:
+        out_m["sim_speed"] = summary.metrics.get("sim_speed")
+    return key, out_m, tr, keep
 
 
 def _scenarios(grid, seeds: int, lo: int, hi: int, kind: str, size: float) -> list[tuple[int, list]]:
@@ -215,6 +258,7 @@ def run_suite(
     max_time: float = 200.0,
     figure_seed: int = 0,
     progress: bool = True,
+    stack: str = "process",
 ):
     """Run every mission; returns ``(records, traces, scenarios)``.
 
@@ -232,7 +276,15 @@ def run_suite(
         ]
     records, traces = [], {}
     bar = _progress(len(tasks), progress)
-    if workers > 1:
+    if stack == "zenoh":
+        import tempfile
+        from concurrent.futures import ThreadPoolExecutor
+
+        with tempfile.TemporaryDirectory(prefix="agv-nav-bench-paper-") as tmp:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                for res in pool.map(lambda t: _run_task_stack(t, Path(tmp)), tasks):
+                    _collect(res, records, traces, bar)
+    elif workers > 1:
         ctx = mp.get_context("spawn")
         with ctx.Pool(workers, initializer=_warm_up, initargs=(map_name,)) as pool:
             results = pool.imap_unordered(_run_task, tasks, chunksize=1)
@@ -248,10 +300,12 @@ def run_suite(
 
 
 def _collect(res, records, traces, bar) -> None:
-    (env, planner, seed), out, tr = res
+    (env, planner, seed), out, tr, keep = res
     out = dict(out, env=env, planner=planner, seed=seed)
+    if tr is not None:  # the poses, to compare the two transports mission by mission
+        out["_pose"] = (tuple(tr.x), tuple(tr.y), tuple(tr.theta))
     records.append(out)
-    if tr is not None:
+    if tr is not None and keep:
         traces[(env, planner)] = tr
     bar.advance(note=f"{env} {planner} seed {seed}: {out['status']}")
 
@@ -471,6 +525,76 @@ def report(
     return "\n".join(L) + "\n"
 
 
+def compare_stacks(process: list[dict], stack: list[dict]) -> dict:
+    """Mission by mission: the Zenoh stack's pose trace against the in-process runner's."""
+    by = {(r["env"], r["planner"], r["seed"]): r for r in process}
+    out = {"missions": 0, "identical": 0, "same_outcome": 0, "worst": 0.0, "differ": []}
+    for r in stack:
+        p = by.get((r["env"], r["planner"], r["seed"]))
+        if p is None:
+            continue
+        out["missions"] += 1
+        if (r["reached"], r["status"], r.get("collisions")) == (p["reached"], p["status"], p.get("collisions")):
+            out["same_outcome"] += 1
+        a, b = r.get("_pose"), p.get("_pose")
+        if a is not None and b is not None and len(a[0]) == len(b[0]):
+            d = max(
+                (float(np.max(np.abs(np.asarray(u) - np.asarray(v)))) for u, v in zip(a, b, strict=True) if u),
+                default=0.0,
+            )
+            out["worst"] = max(out["worst"], d)
+            if d <= 1e-9:
+                out["identical"] += 1
+                continue
+        out["differ"].append((r["env"], r["planner"], r["seed"], r["status"], p["status"]))
+    return out
+
+
+def agreement(cmp: dict, process_s: float, stack_s: float) -> str:
+    """The report section: how the stack and the in-process runner agree."""
+    L = [
+        "## The Zenoh stack against the in-process runner",
+        "",
+        f"Every mission above ran twice: in process (the cores over the in-memory bus, {process_s:.0f} s "
+        f"for the suite) and through the multi-process Zenoh stack in lockstep (router, planner, DWA and "
+        f"simulator as four processes, {stack_s:.0f} s).",
+        "",
+        "| missions | identical pose traces (every step within 1e-9 m) | same outcome | largest pose difference |",
+        "|---|---|---|---|",
+        f"| {cmp['missions']} | {cmp['identical']} | {cmp['same_outcome']} | {cmp['worst']:.3g} |",
+        "",
+    ]
+    if cmp["differ"]:
+        L.append("Missions whose traces differ: " + ", ".join(
+            f"{e} {p} seed {sd} (stack {a}, in process {b})" for e, p, sd, a, b in cmp["differ"]) + ".")
+    else:
+        L.append("They agree: the two transports gave the same trace for every mission.")
+    return "\n".join(L) + "\n"
+
+
+def stack_tables(summary: dict, records: list[dict]) -> str:
+    """Tables 4 and 5 and the safety figures, as measured through the Zenoh stack."""
+    speeds = [float(r["sim_speed"]) for r in records if isinstance(r.get("sim_speed"), float)]
+    L = ["### Through the Zenoh stack: Tables 4 and 5", "",
+         "| environment | hybrid | reached | collisions | time to goal [s] | driven length [m] | "
+         "heading [rad²] | v [(m/s)²] | w [(rad/s)²] | replans (mean) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for env in ENVS:
+        for p, label in PLANNERS.items():
+            st = summary[(env, p)]
+            L.append(
+                f"| {env} | {label} | {st['reached']}/{st['solvable']} | {st['collisions']} | "
+                f"{_ms(st['time_to_goal'])} | {_ms(st['driven_length'])} | {_ms(st['var_heading'], '.4f')} | "
+                f"{_ms(st['var_v'], '.4f')} | {_ms(st['var_w'], '.4f')} | {_ms(st['replans'], '.1f')} |"
+            )
+    if speeds:
+        L += ["", f"Lockstep speed through the stack: median {np.median(speeds):.0f}x real time "
+              f"(missions {min(speeds):.0f}-{max(speeds):.0f}x, {len(speeds)} missions, two stacks at a time "
+              "on this 2-core machine)."]  # fmt: skip
+    L += ["", "The in-process tables follow; they are the same numbers wherever the traces are identical.", ""]
+    return "\n".join(L) + "\n"
+
+
 def _revision() -> str:
     """The git commit the suite ran on, and whether the code had uncommitted changes."""
     import subprocess
@@ -564,6 +688,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="write bench-paper.md and figures/*.png into this directory (e.g. docs)",
     )
+    parser.add_argument(
+        "--stack",
+        choices=("process", "zenoh"),
+        default="process",
+        help="process: the cores over the in-memory bus (default); zenoh: also every mission through the "
+        "multi-process stack in lockstep (agv-nav demo), with the tables of both and their agreement",
+    )
     parser.add_argument("--json", action="store_true", help="print every mission's metrics as JSON lines")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -635,6 +766,17 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     elapsed = time.perf_counter() - t0
+    stack_part = ""
+    if args.stack == "zenoh":
+        t1 = time.perf_counter()
+        s_records, _, _ = run_suite(
+            args.map, args.seeds, lo, hi, kind=args.obstacle_kind, size=args.obstacle_size,
+            workers=args.workers, max_time=args.max_time, figure_seed=args.figure_seed,
+            progress=not args.no_progress, stack="zenoh",
+        )  # fmt: skip
+        s_elapsed = time.perf_counter() - t1
+        cmp = compare_stacks(records, s_records)
+        stack_part = agreement(cmp, elapsed, s_elapsed) + "\n" + stack_tables(summarise(s_records), s_records)
     summary = summarise(records)
     sp = SimParams()
     lengths = [
@@ -666,12 +808,15 @@ def main(args: argparse.Namespace) -> int:
         else f"agv-nav bench paper --seeds {args.seeds} --obstacles {args.obstacles}"
     )
     text = report(summary, scen, command.strip(), args.seeds, lo, hi, bound, figures, elapsed)
+    if stack_part:
+        head, sep, tail = text.partition("## Table 4")
+        text = head + stack_part + "\n" + sep + tail
     if args.out is not None:
         (args.out / "bench-paper.md").write_text(text)
         _save_failed_scenarios(args.out / "bench-paper-scenarios", args.map, records, dict(scen))
     if args.json:
         for r in records:
-            print(msgspec.json.encode(r).decode())
+            print(msgspec.json.encode({k: v for k, v in r.items() if not k.startswith("_")}).decode())
     else:
         print(text)
     return 0
