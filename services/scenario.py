@@ -163,7 +163,7 @@ def world_from_args(
         sc = load_scenario(args.scenario) if args.scenario else None
         map_name = sc.map if sc is not None and sc.map else args.map
         grid = load_map(map_name, resolution=args.resolution)
-    except (ScenarioError, OSError) as exc:
+    except (ScenarioError, OSError, ValueError) as exc:  # ValueError: a map file the loaders refuse
         raise WorldError(str(exc)) from exc
     paper = (grid.width, grid.height) == (25, 25) and str(map_name).startswith("paper25")
     radius = args.radius if args.radius is not None else SimParams().robot_radius
