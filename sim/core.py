@@ -33,7 +33,7 @@ from messages.map import MapUpdate
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
 from sim.metrics import Metrics, Trace, compute_metrics
-from sim.obstacles import CellObstacle, Obstacle, goal_reachable
+from sim.obstacles import CellObstacle, MovingDisc, Obstacle, goal_reachable
 from sim.params import SimParams
 from sim.simulator import Simulator
 from sim.world import World
@@ -221,8 +221,15 @@ class SimCore:
         return self.sim.k
 
     def start(self) -> None:
-        """Publish step ``k`` (the initial state) for every robot."""
+        """Publish step ``k`` (the initial state) for every robot, and record it."""
         self._publish()
+        self._clear = {r: self.sim.clearance(r) for r in self.ids}
+        self._record()
+
+    @property
+    def world_moves(self) -> bool:
+        """Does the world change by itself (moving obstacles)?"""
+        return any(isinstance(o, MovingDisc) for o in self.obstacles)
 
     def republish(self) -> None:
         """Publish the current step again (lockstep between missions: the clock stands still)."""
@@ -285,8 +292,7 @@ class SimCore:
         self.sim.step(cmds)
         self._trace(act)
         t1 = self.clock()
-        if self.active() or self.realtime:  # between lockstep missions the transport republishes
-            self._publish()
+        self._publish()
         t2 = self.clock()
         self._record()
         t3 = self.clock()
@@ -352,7 +358,7 @@ class SimCore:
             clear = self._clear[r] = sim.clearance(r)
             m = self.missions.get(r)
             if r in stepped and m is not None:
-                m.trace.add(sim.t, sim.state(r), clear)
+                m.trace.add((sim.k - m.k0) * self.params.dt, sim.state(r), clear)  # mission time
                 if (sim.k - m.k0) * self.params.dt >= self.max_time - 1e-9 and m.end is None:
                     self._finish(r, m, "timeout", f"no arrival within {self.max_time:g} s")
 
@@ -410,7 +416,7 @@ class SimCore:
                 self.grid, self.obstacles, (st.x, st.y), (goal.x, goal.y), self.params.robot_radius
             )
         m = self.missions[r] = _Mission(goal=goal, k0=self.sim.k, wall0=self.clock(), trace=tr, reachable=reach)
-        tr.add(self.sim.t, self.sim.state(r), self.sim.clearance(r))
+        tr.add(0.0, self.sim.state(r), self.sim.clearance(r))
         self._event(r, f"{how} ({goal.x:.2f}, {goal.y:.2f})")
         return m
 

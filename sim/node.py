@@ -139,14 +139,21 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
     from messages.codec import MessageError
     from services.common.boundary import check_goal
     from services.common.health import HealthMonitor
-    from services.common.pubsub import LATEST, declare_latched_publisher, declare_publisher, subscribe
+    from services.common.pubsub import (
+        LATEST,
+        LOCKSTEP,
+        declare_latched_publisher,
+        declare_publisher,
+        subscribe,
+    )
     from services.common.session import Service
 
     grid, ids = world.grid, [r.robot_id for r in world.robots]
     with Service(SERVICE, args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
-        odom_pub = {r: declare_publisher(s, keys.odom(r), Odometry, LATEST) for r in ids}
-        scan_pub = {r: declare_publisher(s, keys.scan(r), Scan, LATEST) for r in ids}
+        qos = LATEST if args.realtime else LOCKSTEP
+        odom_pub = {r: declare_publisher(s, keys.odom(r), Odometry, qos) for r in ids}
+        scan_pub = {r: declare_publisher(s, keys.scan(r), Scan, qos) for r in ids}
         # latched: a client that (re)connects after the mission ended still gets its summary
         sum_pub = {r: declare_latched_publisher(s, keys.summary(r), MissionSummary) for r in ids}
         core = SimCore(
@@ -233,11 +240,18 @@ def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: An
             svc.wait(max(0.0, next_wall - time.perf_counter()))
             core.advance(core.take_commands(lockstep=False))
             continue
-        if not act:  # between missions the virtual clock stands still
+        if not act and core.world_moves:  # between missions a moving world stands still, so
+            # that the next mission starts from the same world however late its goal comes
             if time.perf_counter() - last_pub >= _IDLE_REPUBLISH:
                 core.republish()
                 last_pub = time.perf_counter()
             core.wait(0.01)
+            continue
+        if not act:  # a static world: the clock paces at real time (robots brake to rest)
+            next_wall = max(next_wall + sp.dt, time.perf_counter() - sp.dt)
+            svc.wait(max(0.0, next_wall - time.perf_counter()))
+            core.advance(core.take_commands(lockstep=False))
+            last_pub = time.perf_counter()
             continue
         waiting = [
             r

@@ -1,8 +1,9 @@
 """Typed publishers, subscribers and queryables over Zenoh, with the project's QoS.
 
 QoS (issue 4): maps, paths and status are reliable with ``CongestionControl.BLOCK`` (never
-dropped under load); odometry, scans and commands are ``DROP`` + express, and subscribers
-keep only the latest value (a ``LatestSlot``, the callback equivalent of ``RingChannel(1)``).
+dropped under load); odometry, scans and commands are ``DROP`` + express in real time
+(``LATEST``) and ``BLOCK`` + express in lockstep (``LOCKSTEP``: every sample is awaited), and
+subscribers keep only the latest value (a ``LatestSlot``, the callback equivalent of ``RingChannel(1)``).
 "Latched" keys (``agv/map``, ``agv/<robot>/plan``) reach late joiners two ways: a
 zenoh-ext AdvancedPublisher caches the last sample for AdvancedSubscribers, and a queryable
 ``<key>/latest`` answers any plain client's ``get``.
@@ -38,6 +39,7 @@ __all__ = [
     "RELIABLE",
     "LATEST",
     "BEST_EFFORT",
+    "LOCKSTEP",
     "TypedPublisher",
     "declare_publisher",
     "subscribe",
@@ -61,6 +63,9 @@ class QoS:
 RELIABLE = QoS(zenoh.CongestionControl.BLOCK, zenoh.Priority.DATA, False)  # maps, paths, status, goals
 LATEST = QoS(zenoh.CongestionControl.DROP, zenoh.Priority.REAL_TIME, True)  # odom, scan, cmd_vel
 BEST_EFFORT = QoS(zenoh.CongestionControl.DROP, zenoh.Priority.DATA_LOW, False)  # debug
+# odom, scan and cmd_vel in lockstep: one sample in flight per robot and step, and every one is
+# awaited, so a dropped sample would stall the clock (a loaded router drops DROP samples)
+LOCKSTEP = QoS(zenoh.CongestionControl.BLOCK, zenoh.Priority.REAL_TIME, True)
 
 
 class TypedPublisher(Generic[T]):

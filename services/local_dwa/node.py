@@ -24,8 +24,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
-from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -94,8 +92,9 @@ class DWACore:
     publish_debug: Callable[[DWADebug], None]
     publish_update: Callable[[MapUpdate], None]
     request_plan: Callable[[PlanRequest], None]  # asynchronous; the answer comes to on_reply
-    # lockstep: ask and wait for the answer (None: given up), so that a replan made during step
-    # k is part of step k (docs/services.md); None: lockstep replans go through request_plan too
+    # lockstep: ask and wait for the answer, so that a replan made during step k is part of step
+    # k (docs/services.md); it returns None when there is no planner to wait for: the request then
+    # stays in flight and its answer comes to on_reply. None: lockstep replans use request_plan
     ask_plan: Callable[[PlanRequest], PlanReply | None] | None = None
     robot_radius: float = 0.3  # [m] the AGV footprint (simulator default)
     params: Any = None  # DWAParams (None: the paper's defaults)
@@ -241,7 +240,8 @@ class DWACore:
             out = None
             # no plan yet, or (lockstep) no mission at the simulator: idle, and the controller's
             # own clock does not run, so that a mission replays exactly in lockstep
-            if self.ctrl is not None and self.path is not None and not (lockstep and odom.plan_seq == 0):
+            between = lockstep and odom.plan_seq == 0 and self.path is not None
+            if self.ctrl is not None and self.path is not None and not between:
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
@@ -254,7 +254,8 @@ class DWACore:
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
                 v, w = 0.0, 0.0
-            self._publish_status(odom, out)
+            if not between:  # between missions the last status (reached, failed) stands
+                self._publish_status(odom, out)
             if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
                 self._debug(odom, out, v, w, nav_state(out.state))
             req = None
@@ -262,7 +263,9 @@ class DWACore:
                 req = self._replan(odom)
         if req is not None:
             if odom.step >= 0 and self.ask_plan is not None:
-                self.on_reply(self.ask_plan(req))  # outside the lock: the answer takes it
+                reply = self.ask_plan(req)  # outside the lock: the answer takes it
+                if reply is not None:  # None: no planner to wait for; the answer comes later
+                    self.on_reply(reply)
             else:
                 self.request_plan(req)
         with self._lock:
@@ -272,7 +275,8 @@ class DWACore:
                 v=v,
                 w=w,
                 step=odom.step,
-                plan_seq=self.path.seq if self.path is not None else 0,
+                # the plan this answer leaves in force; none for an idle answer between missions
+                plan_seq=self.path.seq if self.path is not None and not between else 0,
             )
             if lockstep:
                 self._answered = (odom.step, odom.plan_seq, twist)
@@ -419,6 +423,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+@dataclass
+class _Ask:
+    """A lockstep replan request and its answer, handed from the control cycle to the requester."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    done: threading.Event = field(default_factory=threading.Event)
+    reply: PlanReply | None = None
+    abandoned: bool = False  # the cycle stopped waiting: the requester applies the answer itself
+
+
 def _load_params(path: str | None) -> Any:
     if not path:
         return None
@@ -437,6 +451,7 @@ def _main(args: argparse.Namespace) -> int:
     from services.common.pubsub import (
         BEST_EFFORT,
         LATEST,
+        LOCKSTEP,
         declare_publisher,
         query,
         subscribe,
@@ -456,32 +471,49 @@ def _main(args: argparse.Namespace) -> int:
     with Service(f"dwa.{robot}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
+        cmd_lock = declare_publisher(s, keys.cmd_vel(robot), Twist, LOCKSTEP)  # never dropped: awaited
+
+        def publish_cmd(t: Twist) -> None:
+            (cmd_lock if t.step >= 0 else cmd_pub).put(t)
+
         status_pub = declare_publisher(s, keys.status(robot), NavStatus)
         debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
         update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
         health = HealthMonitor(s, keys)
-        requests: list[tuple[PlanRequest, Future | None]] = []
+        requests: list[tuple[PlanRequest, _Ask | None]] = []
         req_cond = threading.Condition()
 
-        def request_plan(req: PlanRequest, fut: Future | None = None) -> None:
+        def request_plan(req: PlanRequest, ask: _Ask | None = None) -> None:
             with req_cond:
-                requests.append((req, fut))
+                requests.append((req, ask))
                 req_cond.notify()
 
         def ask_plan(req: PlanRequest) -> PlanReply | None:
-            """Lockstep: the request's answer, however long the planner takes (it may restart)."""
-            fut: Future = Future()
-            request_plan(req, fut)
+            """Lockstep: the request's answer, however long a live planner takes. Without a live
+            planner the step does not wait (a dead node must not freeze the clock): the request
+            stays queued and its answer comes to the core whenever a planner answers."""
+            ask = _Ask()
+            request_plan(req, ask)
             while svc.running:
-                try:
-                    return fut.result(timeout=0.1)
-                except FutureTimeout:
-                    continue
+                if ask.done.wait(0.05):
+                    return ask.reply
+                if not health.is_alive("planner"):
+                    with ask.lock:
+                        if ask.done.is_set():
+                            return ask.reply
+                        ask.abandoned = True
+                    log.warning(
+                        "%s: no planner for the replan of step %d: driving on without it; this run is no "
+                        "longer reproducible",
+                        robot,
+                        req.stamp_ns,
+                    )
+                    return None
             return None
 
         core = DWACore(
             robot,
-            cmd_pub.put,
+            publish_cmd,
             status_pub.put,
             debug_pub.put,
             update_pub.put,
@@ -502,7 +534,7 @@ def _main(args: argparse.Namespace) -> int:
                     if not requests:
                         req_cond.wait(0.1)
                         continue
-                    req, fut = requests.pop(0)
+                    req, ask = requests.pop(0)
                 reply = None
                 while svc.running:
                     if not health.is_alive("planner"):
@@ -518,9 +550,13 @@ def _main(args: argparse.Namespace) -> int:
                         time.sleep(0.05)
                         continue
                     break
-                if fut is not None:
-                    fut.set_result(reply)  # the control cycle that asked applies it
-                else:
+                late = ask is None
+                if ask is not None:
+                    with ask.lock:
+                        late = ask.abandoned
+                        ask.reply = reply
+                        ask.done.set()  # the control cycle that asked applies it, unless it gave up
+                if late:
                     core.on_reply(reply)
 
         threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
