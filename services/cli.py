@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("services.demo", "start router, planner, DWA and simulator; drive one mission"),
     "schema": ("messages.schema", "print the JSON Schema of every message"),
     "fuzz": ("services.fuzz", "send malformed messages to running services"),
+    "ros2": ("services.ros2_gateway.node", "bridge agv-nav to ROS 2 nodes over rmw_zenoh"),
 }
 
 # agv-nav bench <name>

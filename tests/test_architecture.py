@@ -73,3 +73,13 @@ def test_the_check_sees_real_imports():
     assert "zenoh" in _imports(ROOT / "services/common/pubsub.py")
     assert "rerun" in _imports(ROOT / "sim/recorder.py")
     assert len(_pure_modules()) > 20
+
+
+def test_ros2_mapping_is_pure():
+    """The ROS 2 gateway's translation module imports neither zenoh nor services.common."""
+    path = ROOT / "services/ros2_gateway/mapping.py"
+    bad = sorted(
+        m for m in _imports(path)
+        if m.split(".")[0] in ("zenoh", "rerun") or m == "services.common" or m.startswith("services.common.")
+    )  # fmt: skip
+    assert not bad, bad
