@@ -52,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lockstep runs also write a Rerun recording (readiness always uses one)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    from .e2e_ros2 import add_ros2_arguments
+
+    add_ros2_arguments(parser)
 
 
 def _demo_args(ns: argparse.Namespace, *, realtime: bool, record: str | None) -> argparse.Namespace:
@@ -146,6 +149,10 @@ def _stack(
 
 
 def main(args: argparse.Namespace) -> int:
+    if getattr(args, "ros2", False):
+        from .e2e_ros2 import main_ros2
+
+        return main_ros2(args)
     import msgspec
 
     out = sys.stderr

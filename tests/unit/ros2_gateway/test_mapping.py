@@ -30,8 +30,8 @@ COMPUTED = {
     "sensor_msgs/msg/LaserScan": "RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828",
     "nav_msgs/msg/Path": "RIHS01_1957a5bb3cee5da65c4e52e52b65a93df227efce4c20f8458b36e73066ca334b",
     "tf2_msgs/msg/TFMessage": "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
-    "geometry_msgs/msg/PoseStamped": "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
-    "diagnostic_msgs/msg/DiagnosticStatus": "RIHS01_b0e3e692ea2d54a8af2f4ef1930e81556a2db55216b771f8a7d2724ed47bf0e4",
+    "geometry_msgs/msg/PoseStamped": "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",  # noqa: E501
+    "diagnostic_msgs/msg/DiagnosticStatus": "RIHS01_b0e3e692ea2d54a8af2f4ef1930e81556a2db55216b771f8a7d2724ed47bf0e4",  # noqa: E501
 }
 
 
@@ -134,7 +134,8 @@ def test_scan_round_trip():
 
 
 def test_path_round_trip():
-    p = Path(stamp_ns=5, robot_id="agv1", algorithm="improved", waypoints=[(0.5, 0.5), (3.5, 0.5), (3.5, 2.5)],
+    wp = [(0.5, 0.5), (3.5, 0.5), (3.5, 2.5)]
+    p = Path(stamp_ns=5, robot_id="agv1", algorithm="improved", waypoints=wp,
              length=5.0, turning_points=1, planning_time_ms=1.0)  # fmt: skip
     r = _round_trip(mp.path_to_ros(p), "nav_msgs/msg/Path")
     assert [(ps.pose.position.x, ps.pose.position.y) for ps in r.poses] == [
