@@ -134,7 +134,7 @@ def run_ros2(args: argparse.Namespace) -> dict[str, Any]:
             direct.reset(True)
             ros.reset(True)
             sent = _publish(pubs, robots_all[:1], args.ros2_rate, 0.0, args.ros2_samples)
-            time.sleep(0.5)
+            time.sleep(1.5)
             with direct.lock, ros.lock:
                 d, r = list(direct.lat), list(ros.lat)
             res["latency"] = {
@@ -146,7 +146,7 @@ def run_ros2(args: argparse.Namespace) -> dict[str, Any]:
             direct.reset(True)
             ros.reset(True)
             sent = _publish(pubs, robots_all, 10.0, args.ros2_seconds, None)
-            time.sleep(0.5)
+            time.sleep(1.5)
             with direct.lock, ros.lock:
                 d, r, per = list(direct.lat), list(ros.lat), dict(ros.count)
             res["load"] = {
