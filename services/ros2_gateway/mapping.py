@@ -412,14 +412,15 @@ def goal_from_ros(
     return Goal(stamp_ns=stamp_ns, robot_id=robot, x=x, y=y, mission_id=mission_id)
 
 
-def twist_from_ros(data: bytes, robot: str, *, key: str = "", stamp_ns: int = 0) -> Twist:
-    """A geometry_msgs/Twist as an agv-nav ``Twist`` (linear.x, angular.z)."""
+def twist_from_ros(data: bytes, robot: str, *, key: str = "", stamp_ns: int = 0, step: int = -1) -> Twist:
+    """A geometry_msgs/Twist as an agv-nav ``Twist`` (linear.x, angular.z); ``step``: the odometry
+    step it answers (lockstep: the robot's latest), -1 in real time."""
     name = ROS_TYPES["cmd_vel"]
     msg = deserialize(data, name, key)
     v, w = float(msg.linear.x), float(msg.angular.z)
     if not _finite(v, w):
         raise MessageError("not_finite", f"command ({v}, {w}) is not finite", name, key)
-    return Twist(stamp_ns=stamp_ns, robot_id=robot, v=v, w=w)
+    return Twist(stamp_ns=stamp_ns, robot_id=robot, v=v, w=w, step=step)
 
 
 def check_goal_on_map(goal: Goal, grid: OccupancyGrid | None, key: str = "") -> None:

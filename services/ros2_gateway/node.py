@@ -110,6 +110,8 @@ class Gateway:
         self._tokens: list[Any] = []
         self._subs: list[Any] = []
         self.map: OccupancyGrid | None = None
+        self._steps: dict[str, int] = {}  # latest odometry step per robot (lockstep)
+        self._health: Any = None
         self.goals_sent = 0
 
     def next_id(self) -> int:
@@ -134,6 +136,9 @@ class Gateway:
         self._subs.append(s.declare_subscriber(self.wire.topic_pattern("/*/goal_pose"), self._on_goal))
         self._sub_token("/goal_pose", mp.ROS_TYPES["goal_pose"], GOAL_QOS)
         if self.manual:
+            from services.common.health import HealthMonitor
+
+            self._health = HealthMonitor(s, k)  # a running DWA would be a second source of commands
             self._subs.append(s.declare_subscriber(self.wire.topic_pattern("/*/cmd_vel"), self._on_cmd_vel))
         # agv-nav side
         self._subs.append(subscribe_latched(s, k.map(), OccupancyGrid, self._on_map, rej))
@@ -172,6 +177,7 @@ class Gateway:
         log.info("map %s (%d x %d) on /map", m.name or "(unnamed)", m.width, m.height)
 
     def _on_odom(self, o: Odometry) -> None:
+        self._steps[o.robot_id] = o.step
         pubs = self.robot(o.robot_id)
         pubs["odom"].put(mp.odom_to_ros(o, self.frame_id))
         self.tf_pub.put(mp.tf_to_ros(o, self.frame_id))
@@ -236,7 +242,16 @@ class Gateway:
             key, robot, _, data = self._ros_sample(sample, "cmd_vel")
             if robot not in self._robots:
                 raise MessageError("unknown_robot", f"no robot {robot!r} here", "Twist", key)
-            cmd = mp.twist_from_ros(data, robot, key=key, stamp_ns=time.time_ns())
+            if self._health is not None and self._health.is_alive(f"dwa.{robot}"):
+                raise MessageError(
+                    "dwa_running",
+                    f"a DWA drives {robot}: manual commands would be a second source",
+                    "Twist",
+                    key,
+                )
+            cmd = mp.twist_from_ros(
+                data, robot, key=key, stamp_ns=time.time_ns(), step=self._steps.get(robot, -1)
+            )
         except MessageError as err:
             self.rej.reject_error(err)
             return
@@ -249,6 +264,8 @@ class Gateway:
         pub.put(cmd)
 
     def close(self) -> None:
+        if self._health is not None:
+            self._health.undeclare()
         for sub in self._subs:
             try:
                 sub.undeclare()

@@ -7,7 +7,8 @@ parsed on every sample and written on every sample it publishes, CDR decoded by 
 
 Protocol: JSON lines on stdout (``{"ready": true}``, ``{"map": ...}``, ``{"final": ...}``);
 commands on stdin: ``bad`` (publish four goals that must be rejected), ``goal X Y`` (a valid
-PoseStamped on ``/goal_pose``), ``report`` (print what was seen and exit).
+PoseStamped on ``/goal_pose``), ``cmd V W`` (a Twist on ``/agv1/cmd_vel``), ``report`` (print
+what was seen and exit).
 """
 
 import hashlib
@@ -139,6 +140,18 @@ def main() -> int:
                 data = bytes(TS.serialize_cdr(pose_stamped(float(cmd[1]), float(cmd[2])), goal_type))
                 pub.put(data, attachment=attachment())
                 print(json.dumps({"sent": "goal"}), flush=True)
+            elif cmd[0] == "cmd":
+                tw = T["geometry_msgs/msg/Twist"](
+                    linear=T["geometry_msgs/msg/Vector3"](x=float(cmd[1]), y=0.0, z=0.0),
+                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=float(cmd[2])),
+                )
+                cmd_pub = s.declare_publisher(key("/agv1/cmd_vel", "geometry_msgs/msg/Twist"))
+                deadline = time.monotonic() + 10
+                while not cmd_pub.matching_status.matching and time.monotonic() < deadline:
+                    time.sleep(0.02)
+                cmd_pub.put(bytes(TS.serialize_cdr(tw, "geometry_msgs/msg/Twist")), attachment=attachment())
+                cmd_pub.undeclare()
+                print(json.dumps({"sent": "cmd"}), flush=True)
             elif cmd[0] == "report":
                 break
         time.sleep(0.1)

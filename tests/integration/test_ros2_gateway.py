@@ -136,3 +136,40 @@ def test_a_ros2_node_sees_the_stack_and_drives_a_mission(stack) -> None:
     )
     assert any(t.endswith("%map/nav_msgs::msg::dds_::OccupancyGrid_/" + t.split("/")[-2] + "/:1:,1:,:,:,,")
                for t in tokens)  # fmt: skip
+
+
+def test_manual_mode_forwards_cmd_vel_unless_a_dwa_drives_the_robot(launcher, router, client) -> None:
+    from messages import Odometry, Twist
+    from messages.keys import Keys
+    from services.common.health import declare_health_token
+    from services.common.pubsub import LATEST, declare_publisher, subscribe
+    from services.common.rejections import Rejections
+
+    keys = Keys()
+    gw = launcher.start("ros2", "ros2", "--manual", "--connect", router)
+    got: list = []
+    sub = subscribe(client, keys.cmd_vel("agv1"), Twist, got.append, Rejections("test"))
+    odom = declare_publisher(client, keys.odom("agv1"), Odometry, LATEST)
+    ros = _Client(router)
+    try:
+        ros.expect("ready", timeout=60)
+        odom.put(Odometry(stamp_ns=1, robot_id="agv1", x=1.0, y=1.0, theta=0.0, v=0.0, w=0.0, step=41))
+        time.sleep(0.3)
+        ros.send("cmd 0.5 0.1")
+        ros.expect("sent")
+        deadline = time.monotonic() + 10
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert got and (got[0].v, got[0].w, got[0].step, got[0].robot_id) == (0.5, 0.1, 41, "agv1")
+        token = declare_health_token(client, keys, "dwa.agv1")  # now a DWA drives agv1
+        time.sleep(0.5)
+        ros.send("cmd 0.2 0.0")
+        ros.expect("sent")
+        time.sleep(1.0)
+        assert len(got) == 1  # refused: the ROS 2 side must be the only source of commands
+        token.undeclare()
+        assert gw.alive()
+        assert "dwa_running" in gw.output()
+    finally:
+        ros.stop()
+        sub.undeclare()

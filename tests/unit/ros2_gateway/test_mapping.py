@@ -16,14 +16,17 @@ from services.ros2_gateway import mapping as mp
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 
-# Published values. rmw_zenoh docs/design.md: String (the `chatter` key examples); the Twist hash
-# is the one of the rmw_zenoh issue / ROS 2 docs' `ros2 topic info -v /turtle1/cmd_vel` output.
+# Published values. rmw_zenoh's docs/design.md: String (its `chatter` key and token examples); the
+# Twist hash is the one the ROS 2 documentation's `ros2 topic info -v /turtle1/cmd_vel` prints
+# (and the one issue 13 quotes).
 PUBLISHED = {
     "std_msgs/msg/String": "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
     "geometry_msgs/msg/Twist": "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a",
 }
-# The types the gateway speaks, as computed by rosbags for Jazzy (ROS 2's rosidl generates the
-# same; cross-checked against third-party rmw_zenoh keys where found, see docs/ros2.md).
+# The other types the gateway speaks, as rosbags computes them for Jazzy. Each value was also
+# found in public material written by others (docs/ros2.md says where): LaserScan, OccupancyGrid
+# and TFMessage in `ros2 topic info -v` outputs of real installations, the others in independent
+# ROS 2 client libraries.
 COMPUTED = {
     "nav_msgs/msg/Odometry": "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
     "nav_msgs/msg/OccupancyGrid": "RIHS01_8d348150c12913a31ee0ec170fbf25089e4745d17035792a1ba94d6f0bc0cfc7",
