@@ -20,7 +20,6 @@ type store); nothing here serialises CDR by hand. Every decoding failure is one
 
 from __future__ import annotations
 
-import hashlib
 import math
 import struct
 from dataclasses import dataclass
@@ -206,12 +205,11 @@ class Wire:
 
 
 def entity_gid(token: str) -> bytes:
-    """A 16-byte GID derived from an entity's liveliness token (unique per endpoint).
+    """The 16-byte GID of an entity, derived from its liveliness token as rmw_zenoh does
+    (``liveliness_utils.cpp``): XXH3-128 of the token, the low 64 bits first, each little endian."""
+    import xxhash
 
-    rmw_zenoh derives its GIDs the same way from the token, with XXH3-128 instead of BLAKE2b;
-    a receiver only uses a GID to tell publishers apart.
-    """
-    return hashlib.blake2b(token.encode(), digest_size=GID_SIZE).digest()
+    return xxhash.xxh3_128_intdigest(token.encode()).to_bytes(GID_SIZE, "little")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import struct
 
-import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
@@ -239,7 +238,10 @@ def test_wrong_type_or_hash_in_the_key():
         assert e.value.kind == kind
 
 
-def test_gids_are_16_bytes_and_differ_per_token():
+def test_gids_are_xxh3_128_of_the_token_low_half_first():
     a, b = mp.entity_gid("@ros2_lv/0/x/0/1/MP/a"), mp.entity_gid("@ros2_lv/0/x/0/2/MP/a")
     assert len(a) == len(b) == 16 and a != b
-    assert np.frombuffer(a, np.uint8).size == 16
+    # XXH3-128 of "" is 99aa06d3014798d8 (high) 6001c324468d497f (low); rmw_zenoh copies low then high
+    assert (
+        mp.entity_gid("") == bytes.fromhex("6001c324468d497f")[::-1] + bytes.fromhex("99aa06d3014798d8")[::-1]
+    )
