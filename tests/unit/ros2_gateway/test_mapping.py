@@ -245,3 +245,14 @@ def test_gids_are_xxh3_128_of_the_token_low_half_first():
     assert (
         mp.entity_gid("") == bytes.fromhex("6001c324468d497f")[::-1] + bytes.fromhex("99aa06d3014798d8")[::-1]
     )
+
+
+def test_humble_tokens_carry_no_type_hash():
+    tok = mp.Wire(distro="humble").entity_token("z", 3, "MS", "/goal_pose", "geometry_msgs/msg/PoseStamped",
+                                                mp.RosQoS(depth=10))  # fmt: skip
+    assert tok == (
+        "@ros2_lv/0/z/0/3/MS/%/%/agv_nav_gateway/%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/"
+        "TypeHashNotSupported/::,10:,:,:,,"
+    )
+    with pytest.raises(ValueError, match="not one of"):
+        mp.Wire(distro="iron")
