@@ -59,7 +59,7 @@ class _RosPublisher:
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 cache=zx.CacheConfig(max_samples=qos.depth),
                 publisher_detection=True,
-                sample_miss_detection=zx.MissDetectionConfig(sporadic_heartbeat=0.5),
+                sample_miss_detection=zx.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=0.5),
             )
         else:
             self._pub = gw.session.declare_publisher(

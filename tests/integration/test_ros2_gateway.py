@@ -153,6 +153,8 @@ def test_manual_mode_forwards_cmd_vel_unless_a_dwa_drives_the_robot(launcher, ro
     ros = _Client(router)
     try:
         ros.expect("ready", timeout=60)
+        assert odom.wait_for_subscribers(30.0)  # the gateway's odometry subscription
+        time.sleep(0.2)
         odom.put(Odometry(stamp_ns=1, robot_id="agv1", x=1.0, y=1.0, theta=0.0, v=0.0, w=0.0, step=41))
         time.sleep(0.3)
         ros.send("cmd 0.5 0.1")
