@@ -224,11 +224,13 @@ class Gateway:
 
         with self._lock:
             pub = self._goal_pubs.get(goal.robot_id)
+            fresh = pub is None
             if pub is None:
                 pub = self._goal_pubs[goal.robot_id] = declare_publisher(
                     self.session, self.keys.goal(goal.robot_id), Goal, RELIABLE
                 )
-                pub.wait_for_subscribers(2.0, self.svc.stop)
+        if fresh:  # a plain put reaches only current subscribers: let the planner's route settle
+            pub.wait_for_subscribers(2.0, self.svc.stop)
         pub.put(goal)
         self.goals_sent += 1
         log.info(
