@@ -256,3 +256,17 @@ def test_humble_tokens_carry_no_type_hash():
     )
     with pytest.raises(ValueError, match="not one of"):
         mp.Wire(distro="iron")
+
+
+def test_attachment_equals_zenohs_own_serializer():
+    """rmw_zenoh writes the attachment with zenoh's ext serializer (C++); zenoh-python's z_serialize
+    is the same format: int64, int64, then the GID as a length-prefixed byte sequence."""
+    import zenoh
+    import zenoh.ext as zx
+
+    gid = bytes(range(100, 116))
+    ours = mp.encode_attachment(12, 1_765_000_000_000_000_001, gid)
+    theirs = zx.z_serialize((zx.Int64(12), zx.Int64(1_765_000_000_000_000_001), gid)).to_bytes()
+    assert ours == theirs
+    back = zx.z_deserialize(tuple[zx.Int64, zx.Int64, bytes], zenoh.ZBytes(ours))
+    assert (int(back[0]), int(back[1]), bytes(back[2])) == (12, 1_765_000_000_000_000_001, gid)
