@@ -124,8 +124,10 @@ class DWAController:
         self.reason = ""
 
     # -- the control cycle ---------------------------------------------------------------------
-    def step(self, s: RobotState, obstacles_xy: np.ndarray | None = None) -> DWAOutput:
-        """One control cycle of ``dt``: the command for state ``s`` given this cycle's sensed points."""
+    def step(self, s: RobotState, obstacles_xy: np.ndarray | None = None,
+             movers: np.ndarray | None = None) -> DWAOutput:
+        """One control cycle of ``dt``: the command for state ``s`` given this cycle's sensed points
+        and the moving discs ``movers`` ``(N, 5)`` (x, y, vx, vy, r) predicted in the rollouts."""
         self.t += self.p.dt
         cells = self._sense(s, obstacles_xy)
         win = dynamic_window(s.v, s.w, self.p)
@@ -158,7 +160,7 @@ class DWAController:
 
         cap = sub.speed_cap(s.x, s.y)
         ev = evaluate(s.x, s.y, s.theta, s.v, s.w, dynamic_window(s.v, s.w, self.p, cap), sub.leg(),
-                      self.obstacles, self.radius, self.p, s.vy)
+                      self.obstacles, self.radius, self.p, s.vy, movers)
         self.last_eval = ev
         vy = 0.0
         if ev.best >= 0 and abs(s.v) <= self.p.dec_v * self.p.dt and ev.v[ev.best] <= 0.0 \

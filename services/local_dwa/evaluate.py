@@ -13,6 +13,7 @@ import numpy as np
 from .critics import Leg, make_context, score
 from .motion import rollout
 from .params import DWAParams
+from .prediction import as_movers, clearance_now, moving_clearance
 from .rollout import ObstacleModel, clearance_along
 from .window import Window, braking_admissible, sample_window
 
@@ -55,20 +56,28 @@ def collision_limit(c0: float, radius: float, p: DWAParams) -> float:
 
 
 def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window,
-             leg: Leg, obstacles: ObstacleModel, radius: float, p: DWAParams, vy0: float = 0.0) -> Evaluation:
+             leg: Leg, obstacles: ObstacleModel, radius: float, p: DWAParams, vy0: float = 0.0,
+             movers: np.ndarray | None = None) -> Evaluation:
     """Sample ``win`` at the Table 2 resolutions, roll each candidate out, keep the admissible, score.
 
     Admissible (eqs. 5-7): inside the window (by construction), can brake before the first
     collision on its rollout (eq. 7), and with ``strict_horizon`` no collision within the
-    horizon at all. Scores by eq. 8 (``critics.score``); picks the best.
+    horizon at all. Scores by eq. 8 (``critics.score``); picks the best. ``movers`` ``(N, 5)``
+    (x, y, vx, vy, r): moving discs, checked where they will be at each rollout step
+    (``prediction.moving_clearance``), so the first contact is the first *predicted* one.
     """
     T = p.steps
     v, w, vy = sample_window(win, v0, w0, p, vy0)
     xs, ys, ths = rollout(x, y, theta, v, w, p.dt, T, vy)
     cap = radius + p.safety_margin + p.clearance_cap
     c0 = float(obstacles.clearance(np.array([x]), np.array([y]), cap)[0])
+    mv = as_movers(movers)
+    if len(mv):
+        c0 = min(c0, clearance_now(x, y, mv, cap))
     limit = collision_limit(c0, radius, p)
     clear = obstacles.clearance(xs, ys, cap)
+    if len(mv):
+        clear = np.minimum(clear, moving_clearance(xs, ys, p.dt, mv, cap))
     min_clear, first_hit = clearance_along(clear, limit)
     collides = first_hit < T
     speed = np.hypot(v, vy)

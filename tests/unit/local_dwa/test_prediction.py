@@ -1,0 +1,100 @@
+"""Moving discs in the rollouts: checked where they will be, not where they were seen."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.global_planner.grid import Grid
+from services.local_dwa import DWAController, DWAParams, RobotState
+from services.local_dwa.motion import rollout
+from services.local_dwa.prediction import as_movers, moving_clearance, moving_clearance_numpy
+
+
+def test_kernel_matches_the_numpy_reading() -> None:
+    rng = np.random.default_rng(0)
+    xs, ys = rng.uniform(0, 10, (40, 30)), rng.uniform(0, 10, (40, 30))
+    mv = np.column_stack([rng.uniform(0, 10, (7, 2)), rng.uniform(-1, 1, (7, 2)), rng.uniform(0.2, 0.5, 7)])
+    a = moving_clearance(xs, ys, 0.1, mv, 3.0)
+    assert a == pytest.approx(moving_clearance_numpy(xs, ys, 0.1, mv, 3.0), abs=1e-12)
+    assert (a <= 3.0).all() and moving_clearance(xs, ys, 0.1, None, 3.0).min() == 3.0
+
+
+def test_a_mover_is_where_it_will_be_at_each_step() -> None:
+    # one rollout standing still at (5, 5) for 20 steps; a disc passing through it at t = 1.0 s
+    xs, ys = np.full((1, 20), 5.0), np.full((1, 20), 5.0)
+    mv = [[5.0, 4.0, 0.0, 1.0, 0.3]]  # from (5, 4) at 1 m/s toward +y
+    c = moving_clearance(xs, ys, 0.1, mv, 5.0)[0]
+    k = int(np.argmin(c))
+    assert k == 9 and c[k] == pytest.approx(-0.3)  # column 9 = after 10 steps = 1.0 s
+    assert c[0] == pytest.approx(0.9 - 0.3) and c[-1] == pytest.approx(1.0 - 0.3)
+
+
+def test_bad_movers_are_refused() -> None:
+    with pytest.raises(ValueError, match="x, y, vx, vy, r"):
+        as_movers(np.zeros((3, 4)))
+    with pytest.raises(ValueError, match="finite"):
+        as_movers([[0.0, 0.0, math.nan, 0.0, 0.3]])
+
+
+def _open(n: int = 30, res: float = 0.5) -> Grid:
+    b = np.zeros((n, n), dtype=bool)
+    b[0, :] = b[-1, :] = b[:, 0] = b[:, -1] = True
+    return Grid(b, res)
+
+
+def test_a_walker_crossing_ahead_makes_the_fast_candidates_inadmissible() -> None:
+    p = DWAParams()
+    ctrl = DWAController(_open(), p, robot_radius=0.3)
+    ctrl.set_path(np.array([[2.0, 7.5], [13.0, 7.5]]))
+    s = RobotState(3.0, 7.5, 0.0, 0.8, 0.0)
+    free = ctrl.step(s, None)
+    # a walker that reaches the AGV's line 1.6 m ahead in 2 s, when the AGV at 0.8 m/s would be there
+    crossing = np.array([[4.6, 5.5, 0.0, 1.0, 0.3]])
+    ctrl2 = DWAController(_open(), p, robot_radius=0.3)
+    ctrl2.set_path(np.array([[2.0, 7.5], [13.0, 7.5]]))
+    ev_free = ctrl.last_eval
+    out = ctrl2.step(s, None, crossing)
+    ev = ctrl2.last_eval
+    assert ev is not None and ev_free is not None
+    assert ev.admissible.sum() < ev_free.admissible.sum()  # the walker's predicted path rules some out
+    assert out.v < free.v or out.w != free.w  # and the AGV does something else than in free space
+    # the walker seen where it is now, frozen there, would not be in the way at all
+    frozen = crossing.copy()
+    frozen[:, 2:4] = 0.0
+    ctrl3 = DWAController(_open(), p, robot_radius=0.3)
+    ctrl3.set_path(np.array([[2.0, 7.5], [13.0, 7.5]]))
+    ctrl3.step(s, None, frozen)
+    assert ctrl3.last_eval.admissible.sum() == ev_free.admissible.sum()
+
+
+def _drive(predict: bool) -> tuple[str, float, float]:
+    """Closed loop with the motion model on an open map: the AGV from rest along y = 10 to x = 16,
+    a walker crossing that line at x = 9 at 0.8 m/s just when the AGV gets there. Returns the
+    final state, the time [s] and the smallest gap [m] between the two footprints."""
+    p = DWAParams()
+    ctrl = DWAController(_open(40), p, robot_radius=0.3)
+    ctrl.set_path(np.array([[2.0, 10.0], [16.0, 10.0]]))
+    x, y, th, v, w = 2.0, 10.0, 0.0, 0.0, 0.0
+    walker = np.array([9.0, 2.5, 0.0, 0.8, 0.3])
+    closest, out, k = math.inf, None, 0
+    for k in range(600):
+        out = ctrl.step(RobotState(x, y, th, v, w), None, walker[None] if predict else None)
+        if out.state == "reached":
+            break
+        v, w = out.v, out.w
+        xs, ys, ths = rollout(x, y, th, np.array([v]), np.array([w]), p.dt, 1)
+        x, y, th = float(xs[0, 0]), float(ys[0, 0]), float(ths[0, 0])
+        walker[:2] += walker[2:4] * p.dt
+        closest = min(closest, math.hypot(x - walker[0], y - walker[1]) - 0.3 - 0.3)
+    return out.state, k * p.dt, closest
+
+
+def test_the_agv_yields_to_a_walker_crossing_in_front_and_reaches() -> None:
+    blind_state, blind_t, blind_gap = _drive(predict=False)
+    assert blind_gap < 0.0  # not knowing the walker, the AGV drives into it
+    state, t, gap = _drive(predict=True)
+    assert state == "reached" and gap > 0.0  # predicting it, the AGV yields and still arrives
+    assert t >= blind_t  # yielding costs time, never saves it
