@@ -33,6 +33,7 @@ class Odometry(msgspec.Struct, frozen=True, kw_only=True):
     # lockstep: the plan (``Path.seq``) this step runs under, as the simulator knows it; a DWA
     # answers the step only once it holds that plan (docs/services.md, the virtual clock)
     plan_seq: Count = 0
+    radius: NonNegative = 0.0  # [m] the robot's disc footprint (0 = not announced)
 
 
 class Twist(msgspec.Struct, frozen=True, kw_only=True):

@@ -145,6 +145,7 @@ def run_mission(
     bus.subscribe(keys.goal(robot), Goal, dcore.on_goal)
     bus.subscribe(keys.status(robot), NavStatus, dcore.on_planner_status)
     bus.subscribe(keys.scan(robot), Scan, lambda s: scan_slot.__setitem__(s.robot_id, s))
+    bus.subscribe(keys.odom("*"), Odometry, dcore.on_peer_odom)  # before its own: as the node does
     bus.subscribe(keys.odom(robot), Odometry, on_odom)
     bus.subscribe(keys.map(), OccupancyGrid, pcore.on_map, latched=True)
     bus.subscribe(keys.map_updates(), MapUpdate, pcore.on_update)

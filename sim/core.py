@@ -347,6 +347,7 @@ class SimCore:
                     step=step,
                     collided=bool(last is not None and last.robot == r and last.k == sim.k),
                     plan_seq=seq,
+                    radius=float(sp.robot_radius),
                 )
             )
 

@@ -44,8 +44,11 @@ _SWITCH_INTERVAL = 0.0005
 # [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
 # (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
 _LOCKSTEP_SCAN_WAIT = 10.0
+# [m] a sensed point this close to an announced robot's footprint is that robot: one step of
+# its motion (1 m/s x 0.1 s) plus the sensor's half-cell tolerance
+_PEER_MATCH = 0.15
 
-__all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
+__all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
 # DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
 _STATES = {
@@ -66,6 +69,14 @@ _CYCLE_FIELDS = {"cycle_ms_median", "cycle_ms_p95"} <= set(NavStatus.__struct_fi
 def nav_state(state: str) -> str:
     """The NavStatus state of a controller state."""
     return _STATES.get(state, "recovering")
+
+
+def drop_near(points: np.ndarray, movers: np.ndarray, margin: float) -> np.ndarray:
+    """``points`` (K, 2) without those within ``r + margin`` of a mover's centre (rows x, y, vx, vy, r)."""
+    if len(points) == 0 or len(movers) == 0:
+        return points
+    d = np.hypot(points[:, None, 0] - movers[None, :, 0], points[:, None, 1] - movers[None, :, 1])
+    return points[~(d <= movers[None, :, 4] + margin).any(axis=1)]
 
 
 def scan_points(scan: Scan) -> np.ndarray:
@@ -119,6 +130,7 @@ class DWACore:
     pending_cells: list[np.ndarray] = field(default_factory=list)
     guard: ReplanGuard = field(default_factory=ReplanGuard)
     _answered: tuple | None = None  # lockstep: (step, plan_seq, Twist) of the last cycle run
+    peers: dict[str, list[Odometry]] = field(default_factory=dict)  # other robots' recent odometry
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -180,6 +192,38 @@ class DWACore:
                 return  # its plan came first (another key, another callback thread): nothing to await
             self.awaiting_since = self.clock()
             self.plan_arrived.clear()
+
+    def on_peer_odom(self, odom: Odometry) -> None:
+        """Another robot's announced state: a predicted moving disc, never a map obstacle."""
+        if odom.robot_id != self.robot:
+            with self._lock:
+                hist = self.peers.setdefault(odom.robot_id, [])
+                hist.append(odom)
+                if len(hist) > 4:
+                    del hist[0]
+
+    def _peer_movers(self, odom: Odometry) -> np.ndarray:
+        """``(N, 5)`` x, y, vx, vy, r of the other robots (their announced radius, else ours).
+
+        Lockstep: each robot's state of the step before ``odom.step``, moved on by one step at
+        its velocity. The simulator publishes the robots of a step one after the other, so
+        which of them are here when a cycle starts depends on timing; the previous step's are
+        always here (in process too), which keeps a fleet run a pure function of its scenario.
+        """
+        rows = []
+        dt = self.params.dt if self.params is not None else 0.1
+        for hist in self.peers.values():
+            if odom.step >= 0:
+                past = [o for o in hist if 0 <= o.step < odom.step]
+                if not past:
+                    continue
+                p = max(past, key=lambda o: o.step)
+                lead = (odom.step - p.step) * dt
+            else:
+                p, lead = hist[-1], 0.0
+            vx, vy = p.v * math.cos(p.theta), p.v * math.sin(p.theta)
+            rows.append([p.x + vx * lead, p.y + vy * lead, vx, vy, p.radius or self.robot_radius])
+        return np.array(rows, dtype=float).reshape(-1, 5)
 
     def on_planner_status(self, st: NavStatus) -> None:
         """The planner's ``failed`` (no path, goal occupied, ...) ends the mission: stop."""
@@ -243,10 +287,15 @@ class DWACore:
             between = lockstep and odom.plan_seq == 0 and self.path is not None
             if self.ctrl is not None and self.path is not None and not between:
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
+                movers = self._peer_movers(odom)
+                if len(movers):  # a robot seen by the sensor is the announced robot, not a wall
+                    obstacles = drop_near(obstacles, movers, _PEER_MATCH)
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
                 t0 = time.perf_counter()
-                out = self.ctrl.step(RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles)
+                out = self.ctrl.step(
+                    RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles, movers if len(movers) else None
+                )
                 self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
                 if len(self.cycle_ms) > 10_000:
                     del self.cycle_ms[:5_000]
@@ -590,6 +639,7 @@ def _main(args: argparse.Namespace) -> int:
         subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
         subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
         subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
+        subscribe(s, keys.odom("*"), Odometry, core.on_peer_odom, rej, keys=keys, direct=True)
         log.info("dwa for %s ready", robot)
         svc.wait()
         health.undeclare()

@@ -243,3 +243,34 @@ def test_sensed_cells_of_every_cycle_go_with_the_next_replan_and_a_lockstep_repl
     assert {tuple(c) for c in core.bus.updates[-1].blocked} == {tuple(c) for c in req.blocked}
     assert order == ["ask", "cmd"]  # the answer is in force before the step's command goes out
     assert tw.plan_seq == 2 and core.path.seq == 2 and not core.pending_cells
+
+
+# -- other robots (issue #12's first step): announced states, not sensed obstacles ------------
+def _scan_ahead(k: int, dist: float) -> Scan:
+    """A scan from (1.5, 1.5) heading +x whose three middle rays hit something ``dist`` ahead."""
+    ranges = [6.0] * 9
+    for i in (3, 4, 5):
+        ranges[i] = dist
+    return Scan(stamp_ns=k, robot_id="r1", angle_min=-0.4, angle_increment=0.1, range_max=6.0,
+                ranges=ranges, x=1.5, y=1.5, theta=0.0, step=k)  # fmt: skip
+
+
+def test_a_sensed_robot_is_a_predicted_mover_not_a_map_obstacle(core) -> None:
+    core.on_map(_open_grid())
+    core.on_plan(_path())
+    core.step(_odom(1), _scan_ahead(1, 1.2))  # an unknown thing 1.2 m ahead: a new obstacle
+    assert core.pending_cells or (core.bus.requests and core.bus.requests[-1].blocked)
+
+    sent: list = []
+    other = DWACore("r1", *(lambda m: None,) * 4, sent.append, debug_every=0)
+    other.on_map(_open_grid())
+    other.on_plan(_path())
+    peer = Odometry(stamp_ns=0, robot_id="r2", x=3.0, y=1.5, theta=math.pi, v=0.5, w=0.0, step=0, radius=0.3)
+    other.on_peer_odom(peer)
+    other.on_peer_odom(Odometry(stamp_ns=0, robot_id="r1", x=9.0, y=9.0, theta=0.0, v=0.0, w=0.0, step=0))
+    other.step(_odom(1), _scan_ahead(1, 1.2))  # the same hits, on the announced robot r2
+    assert not other.pending_cells and not any(r.blocked for r in sent)  # never reported to the planner
+    movers = other._peer_movers(_odom(1))
+    assert movers.shape == (1, 5)  # our own odometry is not a peer
+    assert movers[0, 0] == pytest.approx(3.0 - 0.5 * 0.1)  # its state of step 0, moved on one step
+    assert movers[0, 4] == 0.3
