@@ -5,8 +5,8 @@ processes, exactly as ``agv-nav demo`` starts them):
 
 * lockstep speed: simulated seconds per wall second of a paper25 mission, from the goal's
   arrival at the simulator to the mission's end (process start-up excluded). Reference in
-  the same run: the in-process runner (``sim.runner.run_mission``, same libraries, same
-  scenario), whose speed bounds what any transport can reach.
+  the same run: the in-process runner (``services.runner.run_mission``, the same cores over an
+  in-memory bus, same scenario), whose speed bounds what any transport can reach.
 * real-time latency: wall time from the simulator publishing an odometry sample to it
   receiving the command that answers it (transport both ways + one DWA cycle), median and
   p99, over ``--realtime-seconds`` of a real-time mission. Reference: the in-process DWA
@@ -58,46 +58,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _demo_args(ns: argparse.Namespace, *, realtime: bool, record: str | None) -> argparse.Namespace:
-    return argparse.Namespace(
-        map=ns.map,
-        random_obstacles=ns.random_obstacles,
-        seed=ns.seed,
-        start=(1.5, 1.5),
-        goal=(23.5, 23.5),
-        planner=ns.planner,
-        record=record,
-        realtime=realtime,
-        timeout=240.0,
-        max_time=ns.realtime_seconds if realtime else 300.0,
-        logs=None,
-        json=False,
-    )
+    """The options of ``agv-nav demo`` for this run (its own parser: every default as the demo's)."""
+    from services import demo
+
+    p = argparse.ArgumentParser()
+    demo.add_arguments(p)
+    argv = ["--map", ns.map, "--random-obstacles", str(ns.random_obstacles), "--seed", str(ns.seed),
+            "--planner", ns.planner, "--timeout", "240",
+            "--max-time", str(ns.realtime_seconds if realtime else 300.0)]  # fmt: skip
+    if record:
+        argv += ["--record", record]
+    if realtime:
+        argv.append("--realtime")
+    return p.parse_args(argv)
 
 
 def _inprocess(ns: argparse.Namespace) -> Any:
-    """The same mission in one process (the reference)."""
-    from services.global_planner import GlobalPlanner, load_map
-    from sim.obstacles import random_obstacles
-    from sim.params import SimParams
+    """The same mission in one process (the reference): the same world builder as the demo's."""
+    from services.cli import build_parser
     from services.runner import run_mission
+    from services.scenario import world_from_args
 
-    grid = load_map(ns.map)
-    r = SimParams().robot_radius
-    obstacles = []
-    if ns.random_obstacles > 0:
-        route = (
-            GlobalPlanner(grid, algorithm=ns.planner, robot_radius=r).plan((1.5, 1.5), (23.5, 23.5)).waypoints
-        )
-        obstacles = random_obstacles(
-            grid,
-            route,
-            ns.random_obstacles,
-            seed=ns.seed,
-            start_xy=(1.5, 1.5),
-            goal_xy=(23.5, 23.5),
-            robot_radius=r,
-        )
-    return run_mission(grid, (1.5, 1.5), (23.5, 23.5), obstacles=obstacles, planner=ns.planner, seed=ns.seed)
+    args = build_parser().parse_args(
+        ["run", "--map", ns.map, "--random-obstacles", str(ns.random_obstacles), "--seed", str(ns.seed),
+         "--planner", ns.planner]
+    )  # fmt: skip
+    w = world_from_args(args, [("agv1", 1.5, 1.5, None)])
+    r0 = w.robots[0]
+    return run_mission(
+        w.grid, (r0.x, r0.y), w.goal or (23.5, 23.5), obstacles=w.obstacles, planner=ns.planner, seed=w.seed,
+        theta0=r0.theta, max_time=300.0,
+    )  # fmt: skip
 
 
 def _readiness(tmp: Path, record: bool) -> dict[str, float]:
