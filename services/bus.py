@@ -44,6 +44,7 @@ class InMemoryBus:
         self._subs: list[tuple[str, type, Callable[[Any], None]]] = []
         self._services: dict[str, tuple[type, Callable[[Any], Any], type]] = {}
         self._latched: dict[str, Any] = {}
+        self._routes: dict[str, list[tuple[type, Callable[[Any], None]]]] = {}  # key -> matching subs
         self.published = 0
 
     def _wire(self, msg: Any, cls: type[T]) -> T:
@@ -52,6 +53,7 @@ class InMemoryBus:
     def subscribe(self, expr: str, cls: type[T], handler: Callable[[T], None], latched: bool = False) -> None:
         """Deliver messages on keys matching ``expr``; ``latched``: also the newest one already sent."""
         self._subs.append((expr, cls, handler))
+        self._routes.clear()
         if latched:
             for key, msg in list(self._latched.items()):
                 if key_matches(expr, key):
@@ -62,9 +64,11 @@ class InMemoryBus:
         self.published += 1
         if latched:
             self._latched[key] = msg
-        for expr, cls, handler in list(self._subs):
-            if key_matches(expr, key):
-                handler(self._wire(msg, cls))
+        route = self._routes.get(key)
+        if route is None:
+            route = self._routes[key] = [(c, h) for e, c, h in self._subs if key_matches(e, key)]
+        for cls, handler in route:
+            handler(self._wire(msg, cls))
 
     def publisher(self, key: str, latched: bool = False) -> Callable[[Any], None]:
         """A ``put`` for one key."""
