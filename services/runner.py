@@ -30,13 +30,129 @@ from sim.metrics import Metrics, Trace
 from sim.obstacles import Obstacle
 from sim.params import SimParams
 
-__all__ = ["DEFAULT_START", "DEFAULT_GOAL", "ROBOT", "run_mission", "add_arguments", "main"]
+__all__ = ["DEFAULT_START", "DEFAULT_GOAL", "ROBOT", "InProcessStack", "run_mission", "add_arguments", "main"]
 
 ROBOT = "agv1"
 
 
 class StackError(RuntimeError):
     """A core did not answer a step in process, where every answer is synchronous: a bug."""
+
+
+class InProcessStack:
+    """The planner, one DWA per robot and the simulator, as cores on one in-memory bus.
+
+    The wiring is the nodes' own: the same keys, the same subscriptions, in the order a message
+    reaches them over Zenoh. ``goal`` sends a goal as any client would; ``drive`` runs the
+    lockstep clock until no mission runs.
+    """
+
+    def __init__(
+        self,
+        grid,
+        robots: Sequence[RobotSpec],
+        *,
+        obstacles: Sequence[Obstacle] = (),
+        planner: str = "improved",
+        heuristic: str | None = "manhattan",
+        keypoints: str | None = None,
+        tolerance: float | None = None,
+        sim_params: SimParams | None = None,
+        dwa_params=None,
+        seed: int = 0,
+        max_time: float = 200.0,
+        check_reachable: bool = True,
+    ) -> None:
+        from services.global_planner.node import PlannerCore
+        from services.local_dwa.node import DWACore
+
+        sp = sim_params or SimParams()
+        r = sp.robot_radius
+        self.keys = keys = Keys()
+        self.bus = bus = InMemoryBus()
+        pkw = {} if keypoints is None else {"keypoints": keypoints}
+        self.planner = pcore = PlannerCore(
+            lambda p: bus.publish(keys.plan(p.robot_id), p, True),
+            lambda st: bus.publish(keys.status(st.robot_id), st),
+            algorithm=planner,
+            heuristic=heuristic,
+            tolerance=tolerance,
+            robot_radius=r,
+            **pkw,
+        )
+        self.sim = score = SimCore(
+            grid,
+            obstacles,
+            list(robots),
+            sp,
+            seed=seed,
+            max_time=max_time,
+            publish_odom=lambda o: bus.publish(keys.odom(o.robot_id), o),
+            publish_scan=lambda m: bus.publish(keys.scan(m.robot_id), m),
+            publish_summary=lambda m: bus.publish(keys.summary(m.robot_id), m, True),
+            check_reachable=check_reachable,
+        )
+        # the subscriptions of the nodes, in the order a goal reaches them over Zenoh
+        bus.subscribe(keys.cmd_vel("*"), Twist, score.on_twist)
+        bus.subscribe(keys.goal("*"), Goal, score.on_goal)
+        bus.subscribe(keys.status("*"), NavStatus, score.on_status)
+        bus.subscribe(keys.plan("*"), Path, score.on_plan)
+        bus.subscribe(keys.map_updates(), MapUpdate, score.on_update)
+        self.dwa: dict[str, DWACore] = {}
+        for spec in robots:
+            self.dwa[spec.robot_id] = self._dwa(DWACore, spec.robot_id, r, dwa_params)
+        bus.subscribe(keys.map(), OccupancyGrid, pcore.on_map, latched=True)
+        bus.subscribe(keys.map_updates(), MapUpdate, pcore.on_update)
+        bus.subscribe(keys.odom("*"), Odometry, pcore.on_odom)
+        bus.subscribe(keys.goal("*"), Goal, pcore.on_goal)
+        bus.serve(keys.planner_plan(), PlanRequest, pcore.on_request, PlanReply)
+        bus.publish(keys.map(), score.map_message(), latched=True)
+        score.start()
+
+    def _dwa(self, cls, robot: str, radius: float, params):
+        bus, keys = self.bus, self.keys
+        scans: dict[str, Scan] = {}
+
+        def ask(req: PlanRequest) -> PlanReply | None:
+            return bus.query(keys.planner_plan(), req)
+
+        core = cls(
+            robot,
+            bus.publisher(keys.cmd_vel(robot)),
+            bus.publisher(keys.status(robot)),
+            bus.publisher(keys.dwa_debug(robot)),
+            bus.publisher(keys.map_updates()),
+            lambda req: core.on_reply(ask(req)),
+            robot_radius=radius,
+            params=params,
+            debug_every=0,
+            ask_plan=ask,
+        )
+
+        def on_odom(odom: Odometry) -> None:
+            if core.holding(odom):
+                raise StackError(f"step {odom.step} runs under plan #{odom.plan_seq}, which {robot} never got")
+            core.step(odom, scans.get(robot))
+
+        bus.subscribe(keys.map(), OccupancyGrid, core.on_map, latched=True)
+        bus.subscribe(keys.plan(robot), Path, core.on_plan, latched=True)
+        bus.subscribe(keys.goal(robot), Goal, core.on_goal)
+        bus.subscribe(keys.status(robot), NavStatus, core.on_planner_status)
+        bus.subscribe(keys.scan(robot), Scan, lambda m: scans.__setitem__(robot, m))
+        bus.subscribe(keys.odom("*"), Odometry, core.on_peer_odom)  # before its own: as the node does
+        bus.subscribe(keys.odom(robot), Odometry, on_odom)
+        return core
+
+    def goal(self, robot: str, xy: Sequence[float], mission_id: str = "run") -> None:
+        """Send a goal, as ``agv-nav goal`` does."""
+        self.bus.publish(
+            self.keys.goal(robot),
+            Goal(stamp_ns=0, robot_id=robot, x=float(xy[0]), y=float(xy[1]), mission_id=mission_id),
+        )
+
+    def drive(self) -> None:
+        """Run the lockstep clock until no mission runs."""
+        drive(self.sim)
 
 
 def run_mission(
@@ -68,8 +184,6 @@ def run_mission(
     per-step samples.
     """
     from services.global_planner import PlanningError
-    from services.global_planner.node import PlannerCore
-    from services.local_dwa.node import DWACore
     from services.scenario import heading_along, route
 
     wall0 = time.perf_counter()
@@ -78,98 +192,31 @@ def run_mission(
         sp = msgspec.structs.replace(sp, robot_radius=float(radius))
     r = sp.robot_radius
     base = {"planner": planner, "seed": seed, "obstacles": len(obstacles)}
+    kp = {} if keypoints is None else {"keypoints": keypoints}
     try:  # the route on the static map: the start heading, and a start or goal the planner refuses
         # (the stack rejects such a goal at its boundary and starts no mission; here it is an outcome)
-        first = route(grid, start, goal, r, algorithm=planner, heuristic=heuristic, tolerance=tolerance, **(
-            {} if keypoints is None else {"keypoints": keypoints}))
+        first = route(grid, start, goal, r, algorithm=planner, heuristic=heuristic, tolerance=tolerance, **kp)
     except PlanningError as exc:
         return Metrics(reached=False, status="failed", reason=exc.code, wall_time_s=time.perf_counter() - wall0,
                        **base)  # fmt: skip
     if theta0 is None:
         theta0 = heading_along(first)
-    keys = Keys()
-    bus = InMemoryBus()
-    pkw = {} if keypoints is None else {"keypoints": keypoints}
-    pcore = PlannerCore(
-        lambda p: bus.publish(keys.plan(p.robot_id), p, True),
-        lambda st: bus.publish(keys.status(st.robot_id), st),
-        algorithm=planner,
-        heuristic=heuristic,
-        tolerance=tolerance,
-        robot_radius=r,
-        **pkw,
-    )
-    scan_slot: dict[str, Scan] = {}
-
-    def ask(req: PlanRequest) -> PlanReply | None:
-        return bus.query(keys.planner_plan(), req)
-
-    dcore = DWACore(
-        robot,
-        bus.publisher(keys.cmd_vel(robot)),
-        bus.publisher(keys.status(robot)),
-        bus.publisher(keys.dwa_debug(robot)),
-        bus.publisher(keys.map_updates()),
-        lambda req: dcore.on_reply(ask(req)),
-        robot_radius=r,
-        params=dwa_params,
-        debug_every=0,
-        ask_plan=ask,
-    )
-    score = SimCore(
-        grid,
-        obstacles,
-        [RobotSpec(robot, float(start[0]), float(start[1]), float(theta0))],
-        sp,
-        seed=seed,
-        max_time=max_time,
-        publish_odom=lambda o: bus.publish(keys.odom(o.robot_id), o),
-        publish_scan=lambda s: bus.publish(keys.scan(s.robot_id), s),
-        publish_summary=lambda m: bus.publish(keys.summary(m.robot_id), m, True),
-        check_reachable=check_reachable,
-    )
-
-    def on_odom(odom: Odometry) -> None:
-        if dcore.holding(odom):
-            raise StackError(f"step {odom.step} runs under plan #{odom.plan_seq}, which the DWA never got")
-        dcore.step(odom, scan_slot.get(odom.robot_id))
-
-    # the subscriptions of the three nodes, in the order a goal reaches them over Zenoh
-    bus.subscribe(keys.cmd_vel("*"), Twist, score.on_twist)
-    bus.subscribe(keys.goal("*"), Goal, score.on_goal)
-    bus.subscribe(keys.status("*"), NavStatus, score.on_status)
-    bus.subscribe(keys.plan("*"), Path, score.on_plan)
-    bus.subscribe(keys.map_updates(), MapUpdate, score.on_update)
-    bus.subscribe(keys.map(), OccupancyGrid, dcore.on_map, latched=True)
-    bus.subscribe(keys.plan(robot), Path, dcore.on_plan, latched=True)
-    bus.subscribe(keys.goal(robot), Goal, dcore.on_goal)
-    bus.subscribe(keys.status(robot), NavStatus, dcore.on_planner_status)
-    bus.subscribe(keys.scan(robot), Scan, lambda s: scan_slot.__setitem__(s.robot_id, s))
-    bus.subscribe(keys.odom("*"), Odometry, dcore.on_peer_odom)  # before its own: as the node does
-    bus.subscribe(keys.odom(robot), Odometry, on_odom)
-    bus.subscribe(keys.map(), OccupancyGrid, pcore.on_map, latched=True)
-    bus.subscribe(keys.map_updates(), MapUpdate, pcore.on_update)
-    bus.subscribe(keys.odom("*"), Odometry, pcore.on_odom)
-    bus.subscribe(keys.goal("*"), Goal, pcore.on_goal)
-    bus.serve(keys.planner_plan(), PlanRequest, pcore.on_request, PlanReply)
-
-    bus.publish(keys.map(), score.map_message(), latched=True)
-    score.start()
-    bus.publish(
-        keys.goal(robot), Goal(stamp_ns=0, robot_id=robot, x=float(goal[0]), y=float(goal[1]), mission_id="run")
-    )
-    drive(score)
-    if not score.results:
+    stack = InProcessStack(
+        grid, [RobotSpec(robot, float(start[0]), float(start[1]), float(theta0))], obstacles=obstacles,
+        planner=planner, heuristic=heuristic, keypoints=keypoints, tolerance=tolerance, sim_params=sp,
+        dwa_params=dwa_params, seed=seed, max_time=max_time, check_reachable=check_reachable,
+    )  # fmt: skip
+    stack.goal(robot, goal)
+    stack.drive()
+    if not stack.sim.results:
         raise StackError("the mission never started")
-    res = score.results[-1]
+    res = stack.sim.results[-1]
     tr = res.trace
-    tr.cycle_ms[:] = dcore.cycle_ms
+    tr.cycle_ms[:] = stack.dwa[robot].cycle_ms
     if trace is not None:
         for name in ("t", "x", "y", "theta", "v", "w", "clearance", "cycle_ms", "paths"):
             getattr(trace, name)[:] = getattr(tr, name)
-    return msgspec.structs.replace(
-        res.metrics, wall_time_s=time.perf_counter() - wall0, planner=planner
-    )
+    return msgspec.structs.replace(res.metrics, wall_time_s=time.perf_counter() - wall0, planner=planner)
 
 
 def drive(core: SimCore) -> None:

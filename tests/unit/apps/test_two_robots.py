@@ -1,0 +1,35 @@
+"""Two AGVs on one map, in process (the cores of the stack): they see each other as movers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from services.global_planner import load_map
+from services.runner import InProcessStack
+from sim.core import RobotSpec
+
+
+def test_two_agvs_swap_corners_of_paper25_without_touching_or_blocking_the_map() -> None:
+    grid = load_map("paper25")
+    stack = InProcessStack(
+        grid,
+        [RobotSpec("agv1", 1.5, 1.5, math.pi / 4), RobotSpec("agv2", 23.5, 23.5, -3 * math.pi / 4)],
+        max_time=200.0,
+    )
+    stack.goal("agv1", (23.5, 23.5), "m1")
+    stack.goal("agv2", (1.5, 1.5), "m2")
+    stack.drive()
+    res = {r.robot_id: r for r in stack.sim.results}
+    assert set(res) == {"agv1", "agv2"}
+    for r in res.values():
+        assert r.metrics.reached, (r.robot_id, r.metrics.status, r.metrics.reason)
+        assert r.metrics.collisions == 0
+    # the two never came closer than their footprints
+    a, b = res["agv1"].trace, res["agv2"].trace
+    n = min(len(a.x), len(b.x))
+    gap = np.hypot(np.subtract(a.x[:n], b.x[:n]), np.subtract(a.y[:n], b.y[:n])) - 0.6
+    assert gap.min() > 0.0
+    # and neither reported the other as an obstacle: the planner's map is the static map
+    assert np.array_equal(stack.planner.planner.grid.blocked, grid.blocked)
