@@ -21,6 +21,7 @@ from .navigation import (
     PlanReply,
     PlanRequest,
 )
+from .perception import Track, Tracks
 from .service import ServiceStats
 
 # Every message type, in the order of docs/messages.md.
@@ -38,6 +39,7 @@ MESSAGE_TYPES: tuple[type, ...] = (
     DWADebug,
     MissionSummary,
     ServiceStats,
+    Tracks,
 )
 MESSAGE_BY_NAME: dict[str, type] = {t.__name__: t for t in MESSAGE_TYPES}
 
@@ -55,6 +57,8 @@ __all__ = [
     "DWADebug",
     "MissionSummary",
     "ServiceStats",
+    "Tracks",
+    "Track",
     "NavState",
     "ErrorCode",
     "NAV_STATES",

@@ -13,6 +13,7 @@
 | ``agv/<robot>/status``    | NavStatus          | DWA, planner             |
 | ``agv/<robot>/dwa/debug`` | DWADebug           | DWA                      |
 | ``agv/<robot>/summary``   | MissionSummary     | simulator                |
+| ``agv/<robot>/tracks``    | Tracks             | DWA                      |
 | ``agv/planner/plan``      | queryable          | planner                  |
 | ``agv/health/<service>``  | liveliness token   | every service            |
 | ``agv/stats/<service>``   | queryable: stats   | every service            |
@@ -92,6 +93,9 @@ class Keys:
 
     def summary(self, robot: str) -> str:
         return self._robot(robot, "summary")
+
+    def tracks(self, robot: str) -> str:
+        return self._robot(robot, "tracks")
 
     # -- services ------------------------------------------------------------------------------
     def planner_plan(self) -> str:

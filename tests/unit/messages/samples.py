@@ -17,6 +17,8 @@ from messages import (
     PlanRequest,
     Scan,
     ServiceStats,
+    Track,
+    Tracks,
     Twist,
 )
 
@@ -86,6 +88,15 @@ SAMPLES = {
     ServiceStats: ServiceStats(
         stamp_ns=11, service="dwa", pid=42, uptime_s=3.5, rejected={"malformed": 3}, rejected_total=3
     ),
+    Tracks: Tracks(
+        stamp_ns=12,
+        robot_id="agv1",
+        step=40,
+        tracks=[
+            Track(id=3, x=4.5, y=2.0, vx=0.6, vy=-0.1, radius=0.3, static=False, confidence=0.9),
+            Track(id=7, x=1.0, y=8.0, radius=0.25, static=True, confidence=1.0),
+        ],
+    ),
 }
 
 # The field names issue 4 lists: a plain msgpack map with exactly these must decode.
@@ -133,4 +144,13 @@ CONTRACT = {
     },
     MissionSummary: {"stamp_ns": 0, "robot_id": "agv1", "reached": False},
     ServiceStats: {"stamp_ns": 0, "service": "planner"},
+    Tracks: {
+        "stamp_ns": 0,
+        "robot_id": "agv1",
+        "step": 3,
+        "tracks": [
+            {"id": 1, "x": 1.0, "y": 2.0, "vx": 0.5, "vy": 0.0, "radius": 0.3, "static": False,
+             "confidence": 0.8}
+        ],
+    },
 }

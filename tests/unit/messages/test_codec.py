@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import msgpack
+import msgspec
 import pytest
 
 import messages
@@ -38,6 +39,13 @@ def test_wire_is_a_plain_msgpack_map_with_field_names(cls):
             assert plain[name] == value
 
 
+def _plain(v):
+    """A decoded list item as the plain msgpack sender wrote it (nested Structs as maps)."""
+    if isinstance(v, msgspec.Struct):
+        return msgspec.structs.asdict(v)
+    return list(v) if isinstance(v, tuple) else v
+
+
 @pytest.mark.parametrize("cls", MESSAGE_TYPES, ids=lambda c: c.__name__)
 def test_plain_msgpack_with_exactly_the_contract_fields_decodes(cls):
     payload = msgpack.packb(CONTRACT[cls], use_bin_type=True)
@@ -45,7 +53,7 @@ def test_plain_msgpack_with_exactly_the_contract_fields_decodes(cls):
     for name, value in CONTRACT[cls].items():
         got = getattr(msg, name)
         if isinstance(value, list):
-            assert [list(v) if isinstance(v, tuple) else v for v in got] == value
+            assert [_plain(v) for v in got] == value
         elif isinstance(got, tuple):
             assert list(got) == value
         else:

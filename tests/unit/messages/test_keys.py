@@ -16,6 +16,7 @@ def test_default_keys_match_the_issue_table():
         k.cmd_vel("agv1"),
         k.status("agv1"),
         k.dwa_debug("agv1"),
+        k.tracks("agv1"),
     ] == [
         "agv/agv1/goal",
         "agv/agv1/plan",
@@ -24,6 +25,7 @@ def test_default_keys_match_the_issue_table():
         "agv/agv1/cmd_vel",
         "agv/agv1/status",
         "agv/agv1/dwa/debug",
+        "agv/agv1/tracks",
     ]
     assert k.health("planner") == "agv/health/planner"
     assert k.odom("*") == "agv/*/odom"
