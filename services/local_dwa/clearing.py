@@ -106,6 +106,14 @@ def _pack(ij: np.ndarray) -> np.ndarray:
     return (ij[:, 0] + _OFFSET) * (2 * _OFFSET) + (ij[:, 1] + _OFFSET)
 
 
+def _minus(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The codes of sorted ``a`` not in sorted ``b`` (``np.setdiff1d`` without its sort)."""
+    if len(a) == 0 or len(b) == 0:
+        return a
+    pos = np.minimum(np.searchsorted(b, a), len(b) - 1)
+    return a[b[pos] != a]
+
+
 def _unpack(code: np.ndarray) -> np.ndarray:
     i, j = code // (2 * _OFFSET) - _OFFSET, code % (2 * _OFFSET) - _OFFSET
     return np.stack([i, j], axis=1).astype(np.int64)
@@ -185,9 +193,7 @@ class SensedMemory:
             self._flag_moving(np.asarray(moving_discs, dtype=float).reshape(-1, 3))
         before = self._blocked
         self._blocked = np.unique(_pack(self._cells[~self._moving]))
-        added = np.setdiff1d(self._blocked, before, assume_unique=True)
-        freed = np.setdiff1d(before, self._blocked, assume_unique=True)
-        return _unpack(added), _unpack(freed)
+        return _unpack(_minus(self._blocked, before)), _unpack(_minus(before, self._blocked))
 
     def clear(self) -> np.ndarray:
         """Forget everything; returns the cells that were blocked (now freed)."""
