@@ -32,9 +32,12 @@ _OFFSET = 1 << 30  # cell / lattice index -> non-negative, to pack (i, j) in one
 class GridGeometry(Protocol):
     """What the memory needs of a grid (``services.global_planner.grid.Grid`` has it)."""
 
-    resolution: float
-    origin_x: float
-    origin_y: float
+    @property
+    def resolution(self) -> float: ...  # [m/cell]
+    @property
+    def origin_x(self) -> float: ...  # [m]
+    @property
+    def origin_y(self) -> float: ...  # [m]
 
 
 class ClearingParams(msgspec.Struct, frozen=True, kw_only=True):
