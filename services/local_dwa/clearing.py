@@ -5,10 +5,11 @@ bracket its bearing reach farther than the point's range (by more than ``hit_tol
 miss counting as reaching ``max_range`` (the range-image form of free-space ray tracing).
 Asking both neighbours, not only the nearest, keeps a wall seen at a grazing angle: between
 two beams that hit such a wall, the nearer beam stops before the point and so vetoes the
-clearing, while a walker that has gone leaves both beams
-free. A point is **expired** when no hit has refreshed it for ``decay`` seconds. Points are
-merged on a ``spacing`` lattice exactly as ``rollout.ObstacleModel.add_points`` does
-(``round(xy / spacing)``), so a memory can feed the same points to the rollouts.
+clearing, while a walker that has gone leaves both beams free (the nearest beam alone frees
+the cells of a wall the sensor drives along: the test of the walls shows it). A point is
+**expired** when no hit has refreshed it for ``decay`` seconds. Points are merged on a
+``spacing`` lattice exactly as ``rollout.ObstacleModel.add_points`` does (``round(xy /
+spacing)``, first hit wins), so a memory can feed the same points to the rollouts.
 
 Each point belongs to one grid cell; a cell is *blocked* while it holds at least one
 remembered static point. ``SensedMemory.observe`` returns the cells that became blocked and

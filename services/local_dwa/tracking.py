@@ -264,7 +264,11 @@ class Tracker:
 
     def update(self, points_xy: np.ndarray, t: float, sensor_xy: tuple[float, float] = (0.0, 0.0),
                confirmed_only: bool = True) -> list[Track]:
-        """Take one scan's hits (N, 2) [m] seen from ``sensor_xy`` at ``t`` [s]; the tracks after it."""
+        """Take one scan's hits (N, 2) [m] seen from ``sensor_xy`` at ``t`` [s]; the tracks after it.
+
+        Pass every hit, the static map's walls too (they become structure). ``sensor_xy`` [m]
+        matters: the disc fits push short arcs away from it.
+        """
         p = self.p
         dt = 0.0 if self._t is None else max(float(t) - self._t, 0.0)
         self._t = float(t)

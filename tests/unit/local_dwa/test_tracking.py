@@ -142,3 +142,23 @@ def test_params_defaults_and_checks():
         TrackerParams(static_speed=0.3, moving_speed=0.2)
     with pytest.raises(msgspec.ValidationError):
         msgspec.convert({"gate": -1.0}, TrackerParams)
+
+
+def _arc(cx, cy, r=0.3, sensor=(0.0, 0.0), n=7):
+    """Hits on the near side of a disc seen from ``sensor``."""
+    a0 = math.atan2(sensor[1] - cy, sensor[0] - cx)
+    a = a0 + np.linspace(-1.0, 1.0, n)
+    return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+
+def test_static_needs_a_sustained_low_speed_and_moving_clears_it():
+    tracker = Tracker()
+    flags = []
+    for k in range(25):  # still for 1.2 s, then walking at 0.6 m/s along +y
+        t = 0.1 * k
+        y = 0.0 if k <= 12 else 0.6 * (t - 1.2)
+        (track,) = tracker.update(_arc(3.0, y), t) or (None,)
+        flags.append(None if track is None else track.static)
+    assert flags[2] is False and flags[4] is False  # confirmed at the 3rd scan, not yet static
+    assert flags[12] is True  # 0.5 s below 0.1 m/s
+    assert flags[-1] is False and tracker.tracks()[0].speed == pytest.approx(0.6, abs=0.1)
