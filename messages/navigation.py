@@ -129,6 +129,7 @@ class PlanRequest(msgspec.Struct, frozen=True, kw_only=True):
     stamp_ns: StampNs = 0
     reason: Text = ""  # why: "blocked by an obstacle", ...
     mission_id: Text = ""
+    freed: Cells = []  # raw cells (i, j) the requester saw free again; applied before planning
 
 
 class PlanReply(msgspec.Struct, frozen=True, kw_only=True):

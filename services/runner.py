@@ -127,6 +127,7 @@ class InProcessStack:
             params=params,
             debug_every=0,
             ask_plan=ask,
+            publish_tracks=bus.publisher(keys.tracks(robot)),
         )
 
         def on_odom(odom: Odometry) -> None:

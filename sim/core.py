@@ -198,6 +198,9 @@ class SimCore:
     def on_update(self, msg: MapUpdate) -> None:
         self._put("update", msg)
 
+    def on_tracks(self, msg: Any) -> None:
+        self._put("tracks", msg)
+
     def _put(self, kind: str, msg: Any) -> None:
         with self.cond:
             self._events.append((kind, msg))
@@ -473,6 +476,10 @@ class SimCore:
     def _handle_debug(self, msg: Any) -> None:
         if self.rec is not None:
             self.rec.log_debug(self.sim.k, self.sim.t, msg.robot_id, list(msg.candidates_array()), msg.chosen)
+
+    def _handle_tracks(self, msg: Any) -> None:
+        if self.rec is not None:
+            self.rec.log_tracks(self.sim.k, self.sim.t, msg.robot_id, msg.tracks)
 
     def _handle_update(self, msg: MapUpdate) -> None:
         new = {tuple(c) for c in msg.blocked} - self._sensed

@@ -35,6 +35,7 @@ from messages.debug import DWADebug
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
+from messages.perception import Tracks
 from sim.core import RobotSpec, SimCore, log_world, metrics_dict
 
 log = logging.getLogger("agv_nav.sim")
@@ -203,6 +204,7 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         subscribe(s, keys.plan("*"), Path, mine(core.on_plan), rej, keys=keys)
         if rec is not None:
             subscribe(s, keys.dwa_debug("*"), DWADebug, mine(core.on_debug), rej, keys=keys)
+            subscribe(s, keys.tracks("*"), Tracks, mine(core.on_tracks), rej, keys=keys)
         subscribe(s, keys.map_updates(), MapUpdate, core.on_update, rej)
         log.info(
             "simulator ready: %s, %d obstacles, robots %s, %s",

@@ -44,6 +44,8 @@ _CHOSEN = (0, 170, 0)
 _OBST = (150, 150, 150)
 _SENSED = (220, 40, 40)
 _SCAN = (250, 60, 160)
+_TRACK_MOVING = (255, 140, 0)  # tracked movers (orange), their velocity and predicted path
+_TRACK_STATIC = (120, 120, 120)  # tracks judged still
 
 _LEVELS = {"INFO": rr.TextLogLevel.INFO, "WARN": rr.TextLogLevel.WARN, "ERROR": rr.TextLogLevel.ERROR}
 
@@ -255,6 +257,21 @@ class Recorder:
         ch = np.asarray(chosen, dtype=float).reshape(-1, 2)
         if len(ch) >= 2:
             self._log(entity(robot, "dwa/chosen"), rr.LineStrips2D([ch], colors=[_CHOSEN], radii=0.04))
+
+    def log_tracks(self, k: int, t: float, robot: str, tracks: Sequence, horizon: float = 3.0) -> None:
+        """The DWA's obstacle tracks (``agv/<robot>/tracks``): discs, velocity arrows, and the
+        predicted paths over ``horizon`` [s] of the moving ones (what its rollouts avoid)."""
+        self._time(k, t)
+        xy = np.array([[tr.x, tr.y] for tr in tracks], dtype=float).reshape(-1, 2)
+        vel = np.array([[tr.vx, tr.vy] for tr in tracks], dtype=float).reshape(-1, 2)
+        rad = np.array([tr.radius for tr in tracks], dtype=float)
+        colors = [_TRACK_STATIC if tr.static else _TRACK_MOVING for tr in tracks]
+        labels = [f"#{tr.id} {math.hypot(tr.vx, tr.vy):.2f} m/s" for tr in tracks]
+        self._log(entity(robot, "tracks"), rr.Points2D(xy, radii=rad, colors=colors, labels=labels))
+        self._log(entity(robot, "tracks/velocity"), rr.Arrows2D(origins=xy, vectors=vel, colors=colors))
+        moving = [i for i, tr in enumerate(tracks) if not tr.static]
+        strips = [np.array([xy[i], xy[i] + vel[i] * horizon]) for i in moving]
+        self._log(entity(robot, "tracks/predicted"), rr.LineStrips2D(strips, colors=[_TRACK_MOVING], radii=0.02))
 
     def log_event(self, k: int, t: float, text: str, level: str = "INFO") -> None:
         """A text event (plan received, sub-target switched, replan, reached, ...)."""

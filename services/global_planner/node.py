@@ -161,9 +161,12 @@ class PlannerCore:
             return PlanReply(
                 ok=False, code="no_map", reason="the planner has no map yet", stamp_ns=time.time_ns()
             )
-        if req.blocked:  # what the requester sensed, applied before planning (no race with map/updates)
-            cells = np.asarray(req.blocked, dtype=np.int64).reshape(-1, 2)
-            self.planner.update(blocked=_inside(cells, self.planner.grid))
+        if req.blocked or req.freed:  # what the requester sensed, applied before planning (no race
+            # with map/updates)
+            self.planner.update(
+                blocked=_inside(np.asarray(req.blocked, dtype=np.int64).reshape(-1, 2), self.planner.grid),
+                freed=_inside(np.asarray(req.freed, dtype=np.int64).reshape(-1, 2), self.planner.grid),
+            )
         try:
             res = self._plan(
                 (float(req.start[0]), float(req.start[1])),

@@ -139,6 +139,8 @@ class SensedMemory:
         self._seen = np.zeros(0)  # [s] last time a hit refreshed the point
         self._moving = np.zeros(0, dtype=bool)
         self._blocked = np.zeros(0, dtype=np.int64)  # packed cells holding a static point, sorted
+        # of the last observe's freed cells, those a beam proved empty (not just unseen for decay)
+        self.freed_by_beams = np.zeros((0, 2), dtype=np.int64)
 
     # -- views ---------------------------------------------------------------------------------
     @property
@@ -187,17 +189,26 @@ class SensedMemory:
         ``moving_margin``) are flagged moving and their cells are not reported blocked.
         ``t`` [s] is the scan's time. Returns two ``(K, 2)`` int64 ``(i, j)`` arrays.
         """
-        keep = ~cleared_by_scan(self._points, beams, self.p.hit_tolerance)
-        keep &= (t - self._seen) <= self.p.decay
+        cleared = cleared_by_scan(self._points, beams, self.p.hit_tolerance)
+        keep = ~cleared & ((t - self._seen) <= self.p.decay)
+        before_all = self._blocked
         if not keep.all():
+            # the cells a beam proved empty (every static point of the cell cleared), apart from
+            # those that only aged out: a planner may unblock the first, not the second
+            gone = np.unique(_pack(self._cells[cleared & ~self._moving]))
+            left = np.unique(_pack(self._cells[~cleared & ~self._moving]))
             self._take(keep)
+        else:
+            gone = left = np.zeros(0, dtype=np.int64)
         if points is not None:
             self._remember(np.asarray(points, dtype=float).reshape(-1, 2), cells, float(t))
         if moving_discs is not None:
             self._flag_moving(np.asarray(moving_discs, dtype=float).reshape(-1, 3))
-        before = self._blocked
+        before = before_all
         self._blocked = np.unique(_pack(self._cells[~self._moving]))
-        return _unpack(_minus(self._blocked, before)), _unpack(_minus(before, self._blocked))
+        freed = _minus(before, self._blocked)
+        self.freed_by_beams = _unpack(np.intersect1d(_minus(gone, left), freed))
+        return _unpack(_minus(self._blocked, before)), _unpack(freed)
 
     def clear(self) -> np.ndarray:
         """Forget everything; returns the cells that were blocked (now freed)."""

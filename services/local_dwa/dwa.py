@@ -22,7 +22,9 @@ from .params import DWAParams
 from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
 from .repair import repair_path
 from .rollout import ObstacleModel
+from .clearing import Beams, ClearingParams, SensedMemory
 from .sensing import classify_hits
+from .tracking import Tracker, TrackerParams
 from .subtargets import SubTargets
 from .window import dynamic_window
 
@@ -56,6 +58,8 @@ class DWAOutput(NamedTuple):
     candidate_scores: np.ndarray | None = None  # (M,) totals (-inf = not admissible), when debug
     chosen: np.ndarray | None = None  # (T, 2), when debug
     vy: float = 0.0  # [m/s] lateral command (holonomic option only)
+    freed_cells: np.ndarray = _NO_CELLS  # (K, 2) int raw cells a beam proved free again
+    tracks: tuple = ()  # the confirmed tracks of this cycle (tracking.Track), moving and static
 
 
 class DWAController:
@@ -70,6 +74,10 @@ class DWAController:
         self.debug = debug
         self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
         self._reported: set[tuple[int, int]] = set()
+        self.memory = SensedMemory(grid, ClearingParams(spacing=self.p.sensed_spacing, decay=self.p.sensed_decay))
+        self.tracker = Tracker(TrackerParams()) if self.p.track_movers else None
+        self._freed = _NO_CELLS
+        self._tracks: tuple = ()
         self.sub: SubTargets | None = None
         self.monitor = ProgressMonitor(self.p)
         self.t = 0.0  # [s] controller clock: cycles * dt
@@ -92,6 +100,8 @@ class DWAController:
         pts = self.obstacles.points
         self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
         self.obstacles.add_points(pts)
+        if grid.resolution != self.memory._res or (grid.origin_x, grid.origin_y) != tuple(self.memory._origin):
+            self.memory = SensedMemory(grid, self.memory.p)  # other cells: start the memory anew
 
     def set_path(self, waypoints: np.ndarray) -> None:
         """A new key-point path ``(N, 2)`` [m]: start, turning points, goal. Resets progress."""
@@ -125,17 +135,29 @@ class DWAController:
 
     # -- the control cycle ---------------------------------------------------------------------
     def step(self, s: RobotState, obstacles_xy: np.ndarray | None = None,
-             movers: np.ndarray | None = None) -> DWAOutput:
+             movers: np.ndarray | None = None, beams: Beams | None = None) -> DWAOutput:
         """One control cycle of ``dt``: the command for state ``s`` given this cycle's sensed points
-        and the moving discs ``movers`` ``(N, 5)`` (x, y, vx, vy, r) predicted in the rollouts."""
+        and the moving discs ``movers`` ``(N, 5)`` (x, y, vx, vy, r) predicted in the rollouts.
+
+        ``beams``: the scan the points came from. With it, what is sensed is also forgotten (a
+        beam passing through a remembered point clears it, an unseen one expires after
+        ``sensed_decay``) and the new points are tracked: moving tracks join ``movers``, their
+        points never become map obstacles. Without it every sensed point is kept for good.
+        """
         self.t += self.p.dt
-        cells = self._sense(s, obstacles_xy)
+        if beams is not None:
+            cells, tracked = self._perceive(s, obstacles_xy, beams)
+            if len(tracked):
+                movers = tracked if movers is None or len(movers) == 0 else np.vstack([movers, tracked])
+        else:
+            cells = self._sense(s, obstacles_xy)
+            self._freed, self._tracks = _NO_CELLS, ()
         win = dynamic_window(s.v, s.w, self.p)
         if self.sub is None or self.state in ("idle", "failed", "reached"):
             v, w = _stop(s, win)
             reason = self.reason if self.state == "failed" else ""
             return DWAOutput(v, w, self.state, reason, self.sub.index if self.sub else 0,
-                             obstacle_cells=cells)
+                             obstacle_cells=cells, freed_cells=self._freed, tracks=self._tracks)
         sub = self.sub
         sub.update(s.x, s.y)
         gx, gy = sub.goal
@@ -144,8 +166,10 @@ class DWAController:
             v, w = _stop(s, win)
             if abs(s.v) <= self.p.stop_speed:
                 self.state = "reached"
-                return DWAOutput(v, w, "reached", "", sub.index, obstacle_cells=cells)
-            return DWAOutput(v, w, "following", "stopping at the goal", sub.index, obstacle_cells=cells)
+                return DWAOutput(v, w, "reached", "", sub.index, obstacle_cells=cells,
+                                 freed_cells=self._freed, tracks=self._tracks)
+            return DWAOutput(v, w, "following", "stopping at the goal", sub.index, obstacle_cells=cells,
+                             freed_cells=self._freed, tracks=self._tracks)
 
         replan, reason = False, ""
         if len(cells) and self._path_blocked(s, cells):
@@ -251,12 +275,47 @@ class DWAController:
         if b >= 0:
             scores = {k: float(a[b]) for k, a in ev.terms.items()}
             scores["total"] = float(ev.total[b])
-        out = DWAOutput(v, w, state, reason, self.sub.index if self.sub else 0, scores, replan, cells, vy=vy)
+        out = DWAOutput(v, w, state, reason, self.sub.index if self.sub else 0, scores, replan, cells, vy=vy,
+                        freed_cells=self._freed, tracks=self._tracks)
         if self.debug:
             cand = np.stack([ev.xs, ev.ys], axis=-1)
             chosen = cand[b] if b >= 0 else None
             out = out._replace(candidates=cand, candidate_scores=ev.total.copy(), chosen=chosen)
         return out
+
+    def _perceive(self, s: RobotState, obstacles_xy: np.ndarray | None, beams: Beams) -> tuple[np.ndarray, np.ndarray]:
+        """Clearing and tracking (issue 11): ``(new blocked cells, moving discs (N, 5))``.
+
+        Only the hits off the static map are tracked and remembered: the map's walls are known.
+        A hit on a moving track is the track's, never a map obstacle; the memory the rollouts
+        see is its static points; cells a beam proved empty are handed on as freed.
+        """
+        xy = np.zeros((0, 2)) if obstacles_xy is None else np.asarray(obstacles_xy, dtype=float).reshape(-1, 2)
+        g = self.grid
+        if len(xy):
+            keep, ij = classify_hits(xy, s.x, s.y, self.p.sensed_range, g.blocked, g.origin_x, g.origin_y,
+                                     g.resolution)
+            new_xy = xy[keep]
+        else:
+            new_xy, ij = xy, _NO_CELLS
+        moving = np.zeros((0, 5))
+        discs = None
+        if self.tracker is not None:
+            tracks = self.tracker.update(new_xy, self.t, (s.x, s.y))
+            self._tracks = tuple(tracks)
+            mv = [k for k in tracks if not k.static]
+            if mv:
+                moving = np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv])
+                discs = moving[:, [0, 1, 4]]
+        else:
+            self._tracks = ()
+        added, _ = self.memory.observe(beams, self.t, points=new_xy, cells=ij, moving_discs=discs)
+        self._freed = self.memory.freed_by_beams
+        self.obstacles.set_points(self.memory.static_points)
+        own = g.world_to_cell(s.x, s.y)
+        if len(added):
+            added = added[~((added[:, 0] == own[0]) & (added[:, 1] == own[1]))]
+        return added.reshape(-1, 2), moving
 
     def _sense(self, s: RobotState, obstacles_xy: np.ndarray | None) -> np.ndarray:
         """Remember this cycle's sensed points; return the raw cells newly believed blocked.

@@ -33,6 +33,8 @@ from messages.debug import DWADebug
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from messages.perception import MAX_TRACKS, Tracks
+from messages.perception import Track as WireTrack
 from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
 
 log = logging.getLogger("agv_nav.dwa")
@@ -77,6 +79,16 @@ def drop_near(points: np.ndarray, movers: np.ndarray, margin: float) -> np.ndarr
         return points
     d = np.hypot(points[:, None, 0] - movers[None, :, 0], points[:, None, 1] - movers[None, :, 1])
     return points[~(d <= movers[None, :, 4] + margin).any(axis=1)]
+
+
+def scan_beams(scan: Scan) -> Any:
+    """The beams of ``scan`` (world angles, ranges, hit flags) for clearing (``clearing.Beams``)."""
+    from services.local_dwa.clearing import Beams
+
+    r = np.minimum(np.asarray(scan.ranges, dtype=float), scan.range_max)
+    a = scan.theta + scan.angle_min + scan.angle_increment * np.arange(len(r))
+    hit = (r < scan.range_max) & (r >= scan.range_min) & np.isfinite(r)
+    return Beams(scan.x, scan.y, a, r, hit, float(scan.range_max))
 
 
 def scan_points(scan: Scan) -> np.ndarray:
@@ -128,6 +140,9 @@ class DWACore:
     # sensed cells (i, j) not yet handed to the planner: the controller reports each cell once,
     # in the cycle it first sees it; all of them go with the next replan
     pending_cells: list[np.ndarray] = field(default_factory=list)
+    pending_freed: list[np.ndarray] = field(default_factory=list)  # cells seen free again, likewise
+    publish_tracks: Callable[[Tracks], None] = lambda msg: None
+    _tracks_sent: bool = False
     guard: ReplanGuard = field(default_factory=ReplanGuard)
     _answered: tuple | None = None  # lockstep: (step, plan_seq, Twist) of the last cycle run
     peers: dict[str, list[Odometry]] = field(default_factory=dict)  # other robots' recent odometry
@@ -287,6 +302,7 @@ class DWACore:
             between = lockstep and odom.plan_seq == 0 and self.path is not None
             if self.ctrl is not None and self.path is not None and not between:
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
+                beams = scan_beams(scan) if scan is not None else None
                 movers = self._peer_movers(odom)
                 if len(movers):  # a robot seen by the sensor is the announced robot, not a wall
                     obstacles = drop_near(obstacles, movers, _PEER_MATCH)
@@ -294,12 +310,15 @@ class DWACore:
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
                 t0 = time.perf_counter()
                 out = self.ctrl.step(
-                    RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles, movers if len(movers) else None
-                )
+                    RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles,
+                    movers if len(movers) else None, beams,
+                )  # fmt: skip
                 self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
                 if len(self.cycle_ms) > 10_000:
                     del self.cycle_ms[:5_000]
                 self._keep_cells(out.obstacle_cells)
+                self._keep_cells(out.freed_cells, self.pending_freed)
+                self._send_tracks(odom, out.tracks)
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
                 v, w = 0.0, 0.0
@@ -332,14 +351,32 @@ class DWACore:
         self.publish_cmd(twist)
         return twist
 
-    def _keep_cells(self, cells: Any) -> None:
-        """Keep this cycle's newly sensed cells (on the map) for the next replan."""
+    def _keep_cells(self, cells: Any, into: list | None = None) -> None:
+        """Keep this cycle's newly sensed (or freed) cells on the map for the next replan."""
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
         if len(c) and self.ctrl is not None:
             g = self.ctrl.grid
             c = c[(c[:, 0] >= 0) & (c[:, 0] < g.width) & (c[:, 1] >= 0) & (c[:, 1] < g.height)]
             if len(c):  # the map edge is a wall the planner knows already
-                self.pending_cells.append(c)
+                (self.pending_cells if into is None else into).append(c)
+
+    def _send_tracks(self, odom: Odometry, tracks: tuple) -> None:
+        """The cycle's confirmed tracks on ``agv/<robot>/tracks`` (an empty list once, when they go)."""
+        if not tracks and not self._tracks_sent:
+            return
+        self._tracks_sent = bool(tracks)
+        self.publish_tracks(
+            Tracks(
+                stamp_ns=odom.stamp_ns,
+                robot_id=self.robot,
+                step=odom.step,
+                tracks=[
+                    WireTrack(id=int(k.id), x=float(k.x), y=float(k.y), vx=float(k.vx), vy=float(k.vy),
+                              radius=float(k.radius), static=bool(k.static), confidence=float(k.confidence))
+                    for k in tracks[:MAX_TRACKS]
+                ],
+            )
+        )  # fmt: skip
 
     def _publish_status(self, odom: Odometry, out: Any) -> None:
         if out is None:
@@ -422,11 +459,24 @@ class DWACore:
         else:
             return None
         self.pending_cells.clear()
+        freed_c = np.unique(np.concatenate(self.pending_freed), axis=0) if self.pending_freed else cells[:0]
+        self.pending_freed.clear()
+        if len(freed_c) and len(cells):  # blocked again since: the newer word counts
+            again = (freed_c[:, None, :] == cells[None, :, :]).all(axis=2).any(axis=1)
+            freed_c = freed_c[~again]
         blocked = [(int(i), int(j)) for i, j in cells]
-        if blocked:
+        freed = [(int(i), int(j)) for i, j in freed_c]
+        own = self.ctrl.grid.world_to_cell(odom.x, odom.y) if self.ctrl is not None else None
+        if own is not None and self.ctrl.grid.in_bounds(*own) and not self.ctrl.grid.blocked[own[1], own[0]]:
+            # the AGV stands there: whatever a passing walker left in that cell is gone
+            blocked = [c for c in blocked if c != own]
+            if own not in freed:
+                freed.append(own)
+        if blocked or freed:
             self.publish_update(
-                MapUpdate(stamp_ns=odom.stamp_ns, blocked=blocked, source=f"dwa:{self.robot}", robot_id=self.robot)
-            )
+                MapUpdate(stamp_ns=odom.stamp_ns, blocked=blocked, freed=freed, source=f"dwa:{self.robot}",
+                          robot_id=self.robot)
+            )  # fmt: skip
         self.replan_inflight = True
         self.awaiting_since = self.clock()
         self.plan_arrived.clear()
@@ -439,6 +489,7 @@ class DWACore:
             goal=goal,
             algorithm=self.path.algorithm if self.path else "",
             blocked=blocked,
+            freed=freed,
             replan=True,
             stamp_ns=odom.stamp_ns,
             reason="replan: blocked",
@@ -528,6 +579,7 @@ def _main(args: argparse.Namespace) -> int:
         status_pub = declare_publisher(s, keys.status(robot), NavStatus)
         debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
         update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
+        tracks_pub = declare_publisher(s, keys.tracks(robot), Tracks, BEST_EFFORT)
         health = HealthMonitor(s, keys)
         requests: list[tuple[PlanRequest, _Ask | None]] = []
         req_cond = threading.Condition()
@@ -574,6 +626,7 @@ def _main(args: argparse.Namespace) -> int:
             rejected=rej.counts,
             reject_error=rej.reject_error,
             ask_plan=ask_plan,
+            publish_tracks=tracks_pub.put,
         )
 
         def requester() -> None:

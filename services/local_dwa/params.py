@@ -89,6 +89,10 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     replan_period: Pos = 1.0  # [s] at most one path-blocked replan request per period (Nav2: 1 Hz)
     sensed_spacing: Pos = 0.05  # [m] sensed points closer than this are merged in the obstacle memory
     sensed_range: Pos = 8.0  # [m] sensed points farther than this from the robot are ignored
+    # issue 11, a world that moves (docs/dwa.md, "Clearing and tracking"); both need the scan's
+    # beams, so they apply where the controller is given them (the DWA service, agv-nav run)
+    sensed_decay: Pos = 5.0  # [s] a sensed point no beam hit again for this long is forgotten
+    track_movers: bool = True  # cluster and track the new sensed points; moving tracks are predicted
 
     def __post_init__(self) -> None:
         _check_ranges(self)

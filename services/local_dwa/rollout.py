@@ -154,6 +154,12 @@ class ObstacleModel:
         self._points = np.vstack([self._points, fresh])
         return fresh
 
+    def set_points(self, xy: np.ndarray) -> None:
+        """Replace the remembered points by ``xy`` (K, 2) [m] (a memory that also forgets)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        self._points = np.ascontiguousarray(xy[np.isfinite(xy).all(axis=1)])
+        self._keys = set(map(tuple, np.round(self._points / self.spacing).astype(np.int64).tolist()))
+
     def clear_points(self) -> None:
         """Forget every sensed point."""
         self._keys.clear()

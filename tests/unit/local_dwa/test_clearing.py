@@ -150,3 +150,15 @@ def test_params_are_checked(bad):
 
     with pytest.raises(msgspec.ValidationError):
         msgspec.convert(bad, ClearingParams)
+
+
+def test_cells_a_beam_proved_empty_are_told_apart_from_cells_that_aged_out():
+    mem = SensedMemory(_open_grid(), ClearingParams(decay=2.0))
+    blind = _beams(np.full(8, 0.01), np.ones(8, dtype=bool), x=10.0, y=10.0)  # clears nothing
+    through = _beams(np.full(8, 5.0), np.zeros(8, dtype=bool), x=10.0, y=10.0)  # passes everything
+    mem.observe(blind, 0.0, points=np.array([[12.1, 10.2], [14.0, 12.0]]))
+    _, freed = mem.observe(blind, 2.5)  # unseen for 2.5 s: both age out, no beam proved anything
+    assert len(freed) == 2 and len(mem.freed_by_beams) == 0
+    mem.observe(blind, 3.0, points=np.array([[12.1, 10.2]]))
+    _, freed = mem.observe(through, 3.1)  # every beam passes through it now
+    assert freed.tolist() == mem.freed_by_beams.tolist() == [[24, 20]]
