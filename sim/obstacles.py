@@ -23,9 +23,11 @@ __all__ = [
     "CellObstacle",
     "DiscObstacle",
     "MovingDisc",
+    "Walker",
     "Obstacle",
     "Scenario",
     "random_obstacles",
+    "random_walkers",
     "goal_reachable",
     "blocked_with",
     "save_scenario",
@@ -61,7 +63,32 @@ class MovingDisc(msgspec.Struct, frozen=True, kw_only=True, tag="moving", tag_fi
     vy: float = 0.0
 
 
-Obstacle = CellObstacle | DiscObstacle | MovingDisc
+WALKER_MODES = ("wander", "cross")
+
+
+class Walker(msgspec.Struct, frozen=True, kw_only=True, tag="walker", tag_field="kind"):
+    """A person-like disc of radius ``r`` [m] starting at ``(x, y)`` [m], walking at ``speed``
+    [m/s] along routes that avoid the static world (``sim.walkers``).
+
+    ``mode="wander"``: to random waypoints drawn from ``seed`` (or, when ``waypoints`` is given,
+    to those in turn). ``mode="cross"``: back and forth between the two ``waypoints``, the ends
+    of a segment across the AGV's route, the first one first. It stands still while its next
+    position would overlap a robot or another obstacle, and gives the waypoint up after
+    ``patience`` [s] of waiting.
+    """
+
+    x: float
+    y: float
+    r: float = 0.3  # [m] a person's shoulder half-width, about
+    speed: float = 0.8  # [m/s] walking pace (issue #11: 0.3-1.2)
+    mode: str = "wander"
+    seed: int = 0
+    waypoints: list[tuple[float, float]] = msgspec.field(default_factory=list)  # [m]
+    patience: float = 3.0  # [s] waiting before the waypoint is given up
+
+
+Obstacle = CellObstacle | DiscObstacle | MovingDisc | Walker
+MOVING = (MovingDisc, Walker)  # the obstacles that move by themselves
 
 
 class Scenario(msgspec.Struct, frozen=True, kw_only=True):
@@ -89,6 +116,15 @@ def _check_obstacle(o: Obstacle, where: str) -> None:
         raise ScenarioError(f"{where}: disc obstacle needs finite x, y and r > 0, got {o}")
     elif isinstance(o, MovingDisc) and not (math.isfinite(o.vx) and math.isfinite(o.vy)):
         raise ScenarioError(f"{where}: moving disc needs a finite velocity, got {o}")
+    elif isinstance(o, Walker):
+        if o.mode not in WALKER_MODES:
+            raise ScenarioError(f"{where}: walker mode must be 'wander' or 'cross', got {o.mode!r}")
+        if not (math.isfinite(o.speed) and o.speed > 0 and math.isfinite(o.patience) and o.patience >= 0):
+            raise ScenarioError(f"{where}: walker needs a finite speed > 0 and patience >= 0, got {o}")
+        if o.mode == "cross" and len(o.waypoints) != 2:
+            raise ScenarioError(f"{where}: a crossing walker needs 2 waypoints, got {len(o.waypoints)}")
+        if not all(math.isfinite(v) for p in o.waypoints for v in p):
+            raise ScenarioError(f"{where}: walker waypoints must be finite, got {o.waypoints}")
 
 
 def blocked_with(grid: Grid, obstacles: Sequence[Obstacle]) -> np.ndarray:
@@ -109,7 +145,7 @@ def _rasterise_discs(
     b = blocked.copy()
     res = grid.resolution
     for o in obstacles:
-        if not (isinstance(o, DiscObstacle) or (moving and isinstance(o, MovingDisc))):
+        if not (isinstance(o, DiscObstacle) or (moving and isinstance(o, MOVING))):
             continue
         i0, j0 = grid.world_to_cell(o.x - o.r, o.y - o.r)
         i1, j1 = grid.world_to_cell(o.x + o.r, o.y + o.r)
@@ -256,6 +292,109 @@ def random_obstacles(
         placed.append(cand)
         occupied |= mask
         taken |= mask
+    return placed
+
+
+def _segment_gap(a: np.ndarray, b: np.ndarray, q: np.ndarray) -> float:
+    """[m] distance from point ``q`` to the segment ``a``-``b``."""
+    ab = b - a
+    t = float(np.clip(np.dot(q - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    return float(np.hypot(*(a + t * ab - q)))
+
+
+def random_walkers(
+    grid: Grid,
+    route,
+    count: int,
+    *,
+    seed: int,
+    start_xy,
+    goal_xy,
+    mode: str = "wander",
+    speed_range: tuple[float, float] = (0.3, 1.2),
+    radius: float = 0.3,
+    keep_out: float = 2.0,
+    obstacles: Sequence[Obstacle] = (),
+    cross_length: tuple[float, float] = (3.0, 6.0),
+    robot_radius: float = 0.3,
+    max_tries: int = 2000,
+) -> list[Walker]:
+    """Place ``count`` walkers (issue #11), each with its own seed and a speed drawn uniformly
+    from ``speed_range`` [m/s].
+
+    ``mode="wander"``: start on a free cell centre anywhere on the map (``route`` unused).
+    ``mode="cross"``: a segment of ``cross_length`` [m] (drawn, then cut where the static world
+    begins) perpendicular to ``route`` at a point drawn along it; it must reach at least
+    ``robot_radius + radius + 0.2`` m to either side so the walker really leaves the AGV's lane;
+    the walker starts somewhere on it. Rejected: anything within ``keep_out`` [m] (plus the
+    radius) of the start or goal, overlap with ``obstacles`` (static ones are walls, moving ones
+    are where they start) or with an earlier walker. Fewer than ``count`` come back only when
+    ``max_tries`` candidates were not enough.
+    """
+    from sim.walkers import WalkGraph
+    from sim.world import World
+
+    if mode not in WALKER_MODES:
+        raise ValueError(f"walker mode must be 'wander' or 'cross', got {mode!r}")
+    lo, hi = (float(v) for v in speed_range)
+    if count < 0 or radius <= 0 or not 0 < lo <= hi:
+        raise ValueError(f"need count >= 0, radius > 0 and 0 < speed lo <= hi, got {count}, {radius}, {speed_range}")
+    rng = np.random.default_rng(seed)
+    static = [o for o in obstacles if not isinstance(o, MOVING)]
+    world = World(grid, static)
+    graph = WalkGraph(grid, _rasterise_discs(grid, world.truth, static), radius)
+    cells = graph.ids
+    pts = _route_points(route, 0.25 * grid.resolution) if mode == "cross" else np.zeros((0, 2))
+    if mode == "cross" and len(pts) < 3:
+        raise ValueError("crossing walkers need a route of some length")
+    if mode == "wander" and len(cells) == 0:
+        return []
+    ends = [np.asarray(start_xy, float), np.asarray(goal_xy, float)]
+    taken = [(o.x, o.y, o.r) for o in obstacles if isinstance(o, MOVING)]
+    side_min = robot_radius + radius + 0.2
+    placed: list[Walker] = []
+
+    def clear(p: np.ndarray) -> bool:
+        return bool(world.distance(p[None, :], reach=radius + 1e-6)[0] >= radius)
+
+    for _ in range(max_tries):
+        if len(placed) >= count:
+            break
+        wps: list[tuple[float, float]] = []
+        if mode == "wander":
+            p = np.array(graph.centre(int(cells[rng.integers(len(cells))])))
+            if min(np.hypot(*(p - q)) for q in ends) < keep_out + radius:
+                continue
+        else:
+            k = int(rng.integers(1, len(pts) - 1))
+            t = pts[k + 1] - pts[k - 1]
+            if np.hypot(*t) < 1e-9:
+                continue
+            n = np.array([-t[1], t[0]]) / np.hypot(*t)
+            half = rng.uniform(*cross_length) / 2
+            sides = []
+            for sgn in (1.0, -1.0):
+                s, step = 0.0, 0.05
+                while s + step <= half and clear(pts[k] + sgn * (s + step) * n):
+                    s += step
+                sides.append(pts[k] + sgn * s * n if s >= side_min else None)
+            if sides[0] is None or sides[1] is None or not clear(pts[k]):
+                continue
+            a, b = sides
+            if min(_segment_gap(a, b, q) for q in ends) < keep_out + radius:
+                continue
+            p = a + rng.uniform() * (b - a)
+            first, second = (a, b) if rng.uniform() < 0.5 else (b, a)
+            wps = [(float(first[0]), float(first[1])), (float(second[0]), float(second[1]))]
+        if any(np.hypot(p[0] - x, p[1] - y) < radius + r + 0.1 for x, y, r in taken):
+            continue
+        speed = float(rng.uniform(lo, hi)) if hi > lo else lo
+        w = Walker(
+            x=float(p[0]), y=float(p[1]), r=float(radius), speed=speed, mode=mode,
+            seed=int(rng.integers(2**31)), waypoints=wps,
+        )  # fmt: skip
+        placed.append(w)
+        taken.append((w.x, w.y, w.r))
     return placed
 
 

@@ -1,8 +1,9 @@
 """The AGV simulator: fixed-step kinematics, limits, collisions, watchdog, sensing.
 
 One ``step`` first moves the world's moving discs (they bounce off everything, robots
-included), then advances every robot by ``dt``: the command (or the watchdog's braking) is
-clamped to the Table 2 limits (eqs. 5 and 6), the pose advances by eq. 4, and the disc
+included) and walkers (they wait rather than touch anything), then advances every robot by
+``dt``: the command (or the watchdog's braking) is clamped to the Table 2 limits (eqs. 5 and
+6), the pose advances by eq. 4, and the disc
 footprint is checked along the straight displacement every ``collision_step`` metres against
 the static map, the random obstacles and the other robots. On contact the robot stays at the
 last free sub-step, its velocities drop to zero, and one collision is counted per contact
@@ -135,7 +136,7 @@ class Simulator:
             raise KeyError(f"commands for unknown robot(s): {sorted(unknown)}")
         parsed = {rid: _command(rid, c) for rid, c in commands.items()}  # all checked before any move
         t_end = (self.k + 1) * p.dt
-        if len(self.world.movers):
+        if self.world.moves:
             self.world.move_obstacles(p.dt, self._discs(exclude=None))
         for rid, rob in self._robots.items():
             if rid in parsed:

@@ -15,7 +15,8 @@ import numba
 import numpy as np
 
 from services.global_planner.grid import Grid
-from sim.obstacles import DiscObstacle, MovingDisc, Obstacle, blocked_with
+from sim.obstacles import DiscObstacle, MovingDisc, Obstacle, Walker, _rasterise_discs, blocked_with
+from sim.walkers import WalkerMotion, WalkGraph
 
 __all__ = ["World"]
 
@@ -34,24 +35,60 @@ class World:
         res = grid.resolution
         self._lo = np.array([grid.origin_x, grid.origin_y])
         self._hi = self._lo + np.array([grid.width, grid.height]) * res
+        graphs: dict[float, WalkGraph] = {}  # one per walker radius
+        self.walkers: list[WalkerMotion] = []
+        for o in self.obstacles:
+            if isinstance(o, Walker):
+                if o.r not in graphs:
+                    graphs[o.r] = WalkGraph(grid, _rasterise_discs(grid, self.truth, self.obstacles), o.r)
+                self.walkers.append(WalkerMotion(o, graphs[o.r], self.segment_clear))
+        self._walker_discs = np.array([(*m.pos, m.w.r) for m in self.walkers], dtype=float).reshape(-1, 3)
+
+    @property
+    def moves(self) -> bool:
+        """Does anything in this world move by itself (moving discs, walkers)?"""
+        return len(self.movers) > 0 or len(self.walkers) > 0
+
+    def movers_state(self) -> np.ndarray:
+        """Ground truth of everything that moves, where it is now: (M, 5) x, y, r [m], vx, vy
+        [m/s]; the moving discs first, then the walkers, each in scenario order. A walker's
+        velocity is its last step's displacement over dt (0 while it waits)."""
+        walkers = np.array([(*m.pos, m.w.r, *m.vel) for m in self.walkers], dtype=float).reshape(-1, 5)
+        return np.vstack([self.movers, walkers])
+
+    def segment_clear(self, x0: float, y0: float, x1: float, y1: float, r: float) -> bool:
+        """True when a disc of radius ``r`` [m] swept from ``(x0, y0)`` to ``(x1, y1)`` touches no
+        static obstacle (the map, cell obstacles, static discs; sampled every 5 cm, 3 cm to spare)."""
+        n = max(int(math.ceil(math.hypot(x1 - x0, y1 - y0) / 0.05)), 1)
+        f = np.arange(n + 1) / n
+        pts = np.empty((n + 1, 2))
+        pts[:, 0], pts[:, 1] = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+        g = self.grid
+        d = _distance(pts, self.truth, g.origin_x, g.origin_y, g.resolution, self._lo[0], self._lo[1],
+                      self._hi[0], self._hi[1], r + 1e-6, self._static_discs)
+        return bool((d >= r + 0.03).all())  # 3 cm over the sampling gap: no point between fails
 
     @property
     def discs(self) -> np.ndarray:
         """All disc obstacles where they are now, static and moving: (D + M, 3) x, y, r [m]."""
-        if len(self.movers) == 0:
+        if len(self.movers) == 0 and len(self.walkers) == 0:
             return self._static_discs
-        return np.vstack([self._static_discs, self.movers[:, :3]])
+        return np.vstack([self._static_discs, self.movers[:, :3], self._walker_discs])
 
     def move_obstacles(self, dt: float, robot_discs: np.ndarray) -> None:
-        """Advance the moving discs by ``dt`` at constant velocity, bouncing.
+        """Advance the moving discs, then the walkers, by ``dt``; robots are never run into.
 
-        A disc whose next position would overlap the map, another obstacle or a robot
-        (``robot_discs`` (K, 3)) stays put this step and reverses the velocity component(s)
-        whose move alone would overlap (both if neither alone does): robots are never run into.
+        A moving disc goes at constant velocity; one whose next position would overlap the map,
+        another obstacle or a robot (``robot_discs`` (K, 3)) stays put this step and reverses the
+        velocity component(s) whose move alone would overlap (both if neither alone does). A
+        walker steps along its route and stands still while its next position would overlap a
+        static obstacle, a robot or another mover (each sees the others where they are now).
         """
+        robots = np.reshape(robot_discs, (-1, 3))
+        nw = len(self.walkers)
         for m in range(len(self.movers)):
             x, y, r, vx, vy = self.movers[m]
-            others = np.vstack([np.delete(self.movers, m, axis=0)[:, :3], np.reshape(robot_discs, (-1, 3))])
+            others = np.vstack([np.delete(self.movers, m, axis=0)[:, :3], self._walker_discs, robots])
             nx, ny = x + vx * dt, y + vy * dt
             if self._free(nx, ny, r, others):
                 self.movers[m, :2] = nx, ny
@@ -61,6 +98,23 @@ class World:
                 self.movers[m, 3] = -vx
             if by or not bx:
                 self.movers[m, 4] = -vy
+        if nw == 0:
+            return
+        # one discs array for every check: moving discs, walkers (updated as they move), robots
+        others = np.vstack([self.movers[:, :3], self._walker_discs, robots])
+        base = len(self.movers)
+        props = [w.proposal(dt) for w in self.walkers]
+        xy = np.array([(x, y) for x, y, _ in props], dtype=float).reshape(-1, 2)
+        stay = np.array([(x, y) == w.pos for (x, y, _), w in zip(props, self.walkers, strict=True)])
+        g = self.grid
+        ok = _walker_moves(xy, stay, others, base, self.truth, g.origin_x, g.origin_y, g.resolution,
+                           self._lo[0], self._lo[1], self._hi[0], self._hi[1], self._static_discs)
+        for k, w in enumerate(self.walkers):
+            if ok[k]:
+                w.commit(props[k][0], props[k][1], props[k][2], dt)
+            else:
+                w.wait(dt)
+        self._walker_discs = others[base : base + nw].copy()
 
     def _free(self, x: float, y: float, r: float, others: np.ndarray) -> bool:
         d = self.distance([[x, y]], extra_discs=others, reach=r + 1e-6, movers=False)[0]
@@ -171,3 +225,32 @@ def _distance(p, truth, ox, oy, res, lox, loy, hix, hiy, reach, discs):  # pragm
                 best = min(best, math.hypot(p[k, 0] - discs[q, 0], p[k, 1] - discs[q, 1]) - discs[q, 2])
             d[k] = min(d[k], max(best, 0.0))
     return d
+
+
+@numba.njit(cache=True)
+def _walker_moves(xy, stay, others, base, truth, ox, oy, res, lox, loy, hix, hiy, static_discs):  # pragma: no cover
+    """Which walkers may take their proposed step ``xy`` (W, 2), in order: the new position must
+    keep its radius from the static world (``_distance``) and from every other disc in
+    ``others`` (walker k is row ``base + k``; a walker that moves is updated there at once)."""
+    n = xy.shape[0]
+    ok = np.zeros(n, dtype=np.bool_)
+    p = np.empty((1, 2))
+    for k in range(n):
+        if stay[k]:
+            continue
+        me = base + k
+        x, y = xy[k, 0], xy[k, 1]
+        r = others[me, 2]
+        free = True
+        for q in range(others.shape[0]):
+            if q != me and math.hypot(others[q, 0] - x, others[q, 1] - y) - others[q, 2] < r:
+                free = False
+                break
+        if not free:
+            continue
+        p[0, 0], p[0, 1] = x, y
+        if _distance(p, truth, ox, oy, res, lox, loy, hix, hiy, r + 1e-6, static_discs)[0] < r:
+            continue
+        ok[k] = True
+        others[me, 0], others[me, 1] = x, y
+    return ok
