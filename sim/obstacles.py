@@ -338,7 +338,9 @@ def random_walkers(
         raise ValueError(f"walker mode must be 'wander' or 'cross', got {mode!r}")
     lo, hi = (float(v) for v in speed_range)
     if count < 0 or radius <= 0 or not 0 < lo <= hi:
-        raise ValueError(f"need count >= 0, radius > 0 and 0 < speed lo <= hi, got {count}, {radius}, {speed_range}")
+        raise ValueError(
+            f"need count >= 0, radius > 0 and 0 < speed lo <= hi, got {count}, {radius}, {speed_range}"
+        )
     rng = np.random.default_rng(seed)
     static = [o for o in obstacles if not isinstance(o, MOVING)]
     world = World(grid, static)

@@ -44,7 +44,8 @@ class WalkGraph:
         rows, cols, wts = [], [], []
         f = self.free
         res = grid.resolution
-        for di, dj, cost in ((1, 0, res), (0, 1, res), (1, 1, res * math.sqrt(2)), (-1, 1, res * math.sqrt(2))):
+        diag = res * math.sqrt(2)
+        for di, dj, cost in ((1, 0, res), (0, 1, res), (1, 1, diag), (-1, 1, diag)):
             a = np.zeros_like(f)
             # a[j, i]: the move (i, j) -> (i + di, j + dj) stays on free cells, corners included
             jj, ii = np.nonzero(f)

@@ -228,10 +228,11 @@ def _distance(p, truth, ox, oy, res, lox, loy, hix, hiy, reach, discs):  # pragm
 
 
 @numba.njit(cache=True)
-def _walker_moves(xy, stay, others, base, truth, ox, oy, res, lox, loy, hix, hiy, static_discs):  # pragma: no cover
-    """Which walkers may take their proposed step ``xy`` (W, 2), in order: the new position must
-    keep its radius from the static world (``_distance``) and from every other disc in
-    ``others`` (walker k is row ``base + k``; a walker that moves is updated there at once)."""
+def _walker_moves(xy, stay, others, base, truth, ox, oy, res, lox, loy, hix, hiy, discs):  # pragma: no cover
+    """Which walkers may take their proposed step ``xy`` (W, 2), in order: the new position
+    must keep its radius from the static world (``_distance`` with the static ``discs``) and
+    from every other disc in ``others`` (walker k is row ``base + k``; a walker that moves is
+    updated there at once)."""
     n = xy.shape[0]
     ok = np.zeros(n, dtype=np.bool_)
     p = np.empty((1, 2))
@@ -249,7 +250,7 @@ def _walker_moves(xy, stay, others, base, truth, ox, oy, res, lox, loy, hix, hiy
         if not free:
             continue
         p[0, 0], p[0, 1] = x, y
-        if _distance(p, truth, ox, oy, res, lox, loy, hix, hiy, r + 1e-6, static_discs)[0] < r:
+        if _distance(p, truth, ox, oy, res, lox, loy, hix, hiy, r + 1e-6, discs)[0] < r:
             continue
         ok[k] = True
         others[me, 0], others[me, 1] = x, y
