@@ -9,9 +9,11 @@ from sim.obstacles import (
     Obstacle,
     Scenario,
     ScenarioError,
+    Walker,
     goal_reachable,
     load_scenario,
     random_obstacles,
+    random_walkers,
     save_scenario,
 )
 from sim.params import SensorParams, SimParams
@@ -35,10 +37,12 @@ __all__ = [
     "Simulator",
     "State",
     "Trace",
+    "Walker",
     "World",
     "compute_metrics",
     "goal_reachable",
     "load_scenario",
     "random_obstacles",
+    "random_walkers",
     "save_scenario",
 ]

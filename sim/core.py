@@ -33,7 +33,7 @@ from messages.map import MapUpdate
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
 from sim.metrics import Metrics, Trace, compute_metrics
-from sim.obstacles import CellObstacle, MovingDisc, Obstacle, goal_reachable
+from sim.obstacles import MOVING, CellObstacle, Obstacle, goal_reachable
 from sim.params import SimParams
 from sim.simulator import Simulator
 from sim.world import World
@@ -229,7 +229,7 @@ class SimCore:
     @property
     def world_moves(self) -> bool:
         """Does the world change by itself (moving obstacles)?"""
-        return any(isinstance(o, MovingDisc) for o in self.obstacles)
+        return any(isinstance(o, MOVING) for o in self.obstacles)
 
     def republish(self) -> None:
         """Publish the current step again (lockstep between missions: the clock stands still)."""
@@ -366,6 +366,8 @@ class SimCore:
         """Collision events and the recording of the new state (after it went out)."""
         sim = self.sim
         if self.rec is not None:
+            if sim.world.moves:
+                self.rec.log_movers(sim.k, sim.t, sim.world.movers_state())
             for r in self.ids:
                 st = sim.state(r)
                 scan = self._scans.get(r)
@@ -557,7 +559,7 @@ def log_world(rec: Any, grid: Any, obstacles: Sequence[Obstacle]) -> None:
     """The static map and the true obstacles, into a recording."""
     rec.log_map(grid.blocked, grid.resolution, grid.origin_x, grid.origin_y)
     cells = [o for o in obstacles if isinstance(o, CellObstacle)]
-    discs = [o for o in obstacles if not isinstance(o, CellObstacle)]
+    discs = [o for o in obstacles if not isinstance(o, (CellObstacle, *MOVING))]  # movers: per step
     res = grid.resolution
     if cells:
         rec.log_obstacles(

@@ -23,6 +23,7 @@ import rerun.blueprint as rrb
 __all__ = [
     "ENTITY_EVENTS",
     "ENTITY_MAP",
+    "ENTITY_MOVERS",
     "ENTITY_OBSTACLES",
     "ENTITY_SENSED",
     "Recorder",
@@ -32,6 +33,7 @@ __all__ = [
 
 ENTITY_MAP = "/world/map"
 ENTITY_OBSTACLES = "/world/obstacles"  # true random obstacles (unknown to the planner)
+ENTITY_MOVERS = "/world/movers"  # moving discs and walkers, where they are at each step
 ENTITY_SENSED = "/world/sensed"  # obstacle cells reported by the DWA on agv/map/updates
 ENTITY_EVENTS = "/events"
 
@@ -42,6 +44,7 @@ _AGV = (230, 120, 20)
 _CAND = (160, 160, 160, 90)
 _CHOSEN = (0, 170, 0)
 _OBST = (150, 150, 150)
+_MOVER = (90, 90, 90)
 _SENSED = (220, 40, 40)
 _SCAN = (250, 60, 160)
 
@@ -175,6 +178,15 @@ class Recorder:
         )
 
     # -- time-varying data -----------------------------------------------------------------
+    def log_movers(self, k: int, t: float, state: np.ndarray) -> None:
+        """Moving obstacles at one step: ``(M, 5)`` x, y, r [m], vx, vy [m/s]
+        (``World.movers_state``); discs where they are, arrows of one second's travel."""
+        st = np.asarray(state, dtype=float).reshape(-1, 5)
+        self._time(k, t)
+        self._log(ENTITY_MOVERS, rr.Points2D(st[:, :2], radii=st[:, 2], colors=[_OBST], draw_order=-4.0))
+        arrows = rr.Arrows2D(origins=st[:, :2], vectors=st[:, 3:5], colors=[_MOVER])
+        self._log(f"{ENTITY_MOVERS}/velocity", arrows)
+
     def log_sensed(self, k: int, t: float, centers: np.ndarray, size: float) -> None:
         """All obstacle cells sensed so far (cell centres [m], cell size [m])."""
         c = np.asarray(centers, dtype=float).reshape(-1, 2)
