@@ -21,13 +21,24 @@ from typing import Any
 import numpy as np
 
 from sim.core import RobotSpec
-from sim.obstacles import Obstacle, Scenario, goal_reachable, load_scenario, random_obstacles, save_scenario
+from sim.obstacles import (
+    Obstacle,
+    Scenario,
+    goal_reachable,
+    load_scenario,
+    random_obstacles,
+    random_walkers,
+    save_scenario,
+)
 from sim.params import SimParams
 
 __all__ = [
     "DEFAULT_START",
     "DEFAULT_GOAL",
     "PLACEMENT",
+    "OBSTACLE_KINDS",
+    "WALKER_SPEEDS",
+    "parse_speed",
     "WorldSpec",
     "route",
     "place_obstacles",
@@ -40,6 +51,12 @@ DEFAULT_GOAL = (23.5, 23.5)  # [m] paper25, upper-right
 # the planner settings the placement route is planned with: those of the planner service and
 # of agv-nav run (the improved A* with the paper's Manhattan H, eq. 3)
 PLACEMENT = {"algorithm": "improved", "heuristic": "manhattan"}
+# --obstacle-kind: random_obstacles' kinds, then walkers (wandering, crossing the route)
+OBSTACLE_KINDS = ("cell", "disc", "moving", "walker", "walker-cross")
+WALKER_KINDS = {"walker": "wander", "walker-cross": "cross"}
+WALKER_SPEEDS = (0.3, 1.2)  # [m/s] walkers' default speed range (issue #11)
+WALKER_RADIUS = 0.3  # [m] walkers' default radius
+DISC_SPEED = 0.3  # [m/s] moving discs' default speed
 
 
 @dataclass(frozen=True)
@@ -93,16 +110,45 @@ def place_obstacles(
     start: Sequence[float],
     goal: Sequence[float],
     kind: str = "cell",
-    size: float = 1.0,
-    speed: float = 0.3,
+    size: float | None = None,
+    speed: float | tuple[float, float] | None = None,
     robot_radius: float | None = None,
 ) -> list[Obstacle]:
-    """``count`` random obstacles on or near ``routes`` (``sim.obstacles.random_obstacles``)."""
+    """``count`` random obstacles on or near ``routes`` (``sim.obstacles.random_obstacles``), or
+    walkers (``random_walkers``: ``kind`` "walker" wanders, "walker-cross" crosses the routes).
+
+    ``size``: cells per side, disc or walker radius [m] (default 1 for cells and discs, 0.3 m
+    for walkers). ``speed`` [m/s]: one value, or for walkers a range ``(lo, hi)`` drawn per walker
+    (default 0.3 for moving discs, 0.3-1.2 for walkers).
+    """
     r = SimParams().robot_radius if robot_radius is None else robot_radius
+    lo, hi = (speed, speed) if isinstance(speed, int | float) else (speed or (None, None))
+    if kind in WALKER_KINDS:
+        return list(
+            random_walkers(
+                grid, list(routes), count, seed=seed, start_xy=tuple(start), goal_xy=tuple(goal),
+                mode=WALKER_KINDS[kind], speed_range=(lo, hi) if lo is not None else WALKER_SPEEDS,
+                radius=WALKER_RADIUS if size is None else size, robot_radius=r,
+            )
+        )  # fmt: skip
+    if lo != hi:
+        raise ValueError(f"{kind} obstacles take one speed, not a range {lo}-{hi}")
     return random_obstacles(
         grid, list(routes), count, seed=seed, start_xy=tuple(start), goal_xy=tuple(goal),
-        kind=kind, size=size, speed=speed, robot_radius=r,
+        kind=kind, size=1.0 if size is None else size, speed=DISC_SPEED if lo is None else lo, robot_radius=r,
     )  # fmt: skip
+
+
+def parse_speed(text: str) -> tuple[float, float]:
+    """``--obstacle-speed``: ``V`` or ``LO-HI`` [m/s], positive, ``LO <= HI``."""
+    parts = text.split("-")
+    try:
+        lo, hi = (float(parts[0]), float(parts[-1])) if len(parts) <= 2 else (math.nan, math.nan)
+    except ValueError:
+        lo = hi = math.nan
+    if not (0 < lo <= hi < math.inf):
+        raise argparse.ArgumentTypeError(f"speed must be V or LO-HI in m/s with 0 < LO <= HI, got {text!r}")
+    return lo, hi
 
 
 # -- command line ------------------------------------------------------------------------------
@@ -120,9 +166,28 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="N random obstacles on or near the planned route, unknown to the planner",
     )
-    parser.add_argument("--obstacle-kind", choices=("cell", "disc", "moving"), default="cell")
-    parser.add_argument("--obstacle-speed", type=float, default=0.3, help="[m/s] of moving discs")
-    parser.add_argument("--obstacle-size", type=float, default=1.0, help="cells per side, or disc radius [m]")
+    parser.add_argument(
+        "--obstacle-kind",
+        choices=OBSTACLE_KINDS,
+        default="cell",
+        help="cell blocks, discs, moving discs, walkers wandering the free space, or walkers crossing "
+        "the planned route (default cell)",
+    )
+    parser.add_argument(
+        "--obstacle-speed",
+        type=parse_speed,
+        default=None,
+        metavar="V|LO-HI",
+        help=f"[m/s] of moving discs (default {DISC_SPEED:g}) or walkers, a range drawn per walker "
+        f"(default {WALKER_SPEEDS[0]:g}-{WALKER_SPEEDS[1]:g})",
+    )
+    parser.add_argument(
+        "--obstacle-size",
+        type=float,
+        default=None,
+        help=f"cells per side, or disc radius [m] (default 1), or walker radius [m] "
+        f"(default {WALKER_RADIUS:g})",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the obstacles and of any noise")
     parser.add_argument(
         "--scenario", type=Path, default=None, help="replay a scenario JSON (map, start, goal, obstacles)"
@@ -189,10 +254,14 @@ def world_from_args(
     if args.random_obstacles > 0:
         if not routes:
             raise WorldError("--random-obstacles needs a reachable --goal X,Y to place them near")
-        obstacles += place_obstacles(
-            grid, routes, args.random_obstacles, seed=args.seed, start=starts[0][1:3], goal=goal,
-            kind=args.obstacle_kind, size=args.obstacle_size, speed=args.obstacle_speed, robot_radius=radius,
-        )  # fmt: skip
+        try:
+            obstacles += place_obstacles(
+                grid, routes, args.random_obstacles, seed=args.seed, start=starts[0][1:3], goal=goal,
+                kind=args.obstacle_kind, size=args.obstacle_size, speed=args.obstacle_speed,
+                robot_radius=radius,
+            )  # fmt: skip
+        except ValueError as exc:
+            raise WorldError(str(exc)) from exc
     fixed = [
         RobotSpec(rid, x, y, th if th is not None else (heading_along(routes[k]) if routes else 0.0))
         for k, (rid, x, y, th) in enumerate(starts)
