@@ -63,9 +63,7 @@ class World:
         f = np.arange(n + 1) / n
         pts = np.empty((n + 1, 2))
         pts[:, 0], pts[:, 1] = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
-        g = self.grid
-        d = _distance(pts, self.truth, g.origin_x, g.origin_y, g.resolution, self._lo[0], self._lo[1],
-                      self._hi[0], self._hi[1], r + 1e-6, self._static_discs)
+        d = _distance(pts, *self._static_args(), r + 0.04, self._static_discs)
         return bool((d >= r + 0.03).all())  # 3 cm over the sampling gap: no point between fails
 
     @property
@@ -106,15 +104,19 @@ class World:
         props = [w.proposal(dt) for w in self.walkers]
         xy = np.array([(x, y) for x, y, _ in props], dtype=float).reshape(-1, 2)
         stay = np.array([(x, y) == w.pos for (x, y, _), w in zip(props, self.walkers, strict=True)])
-        g = self.grid
-        ok = _walker_moves(xy, stay, others, base, self.truth, g.origin_x, g.origin_y, g.resolution,
-                           self._lo[0], self._lo[1], self._hi[0], self._hi[1], self._static_discs)
+        ok = _walker_moves(xy, stay, others, base, *self._static_args(), self._static_discs)
         for k, w in enumerate(self.walkers):
             if ok[k]:
                 w.commit(props[k][0], props[k][1], props[k][2], dt)
             else:
                 w.wait(dt)
         self._walker_discs = others[base : base + nw].copy()
+
+    def _static_args(self) -> tuple:
+        """The compiled kernels' view of the static world: occupancy, geometry, map bounds."""
+        g = self.grid
+        lo, hi = self._lo, self._hi
+        return (self.truth, g.origin_x, g.origin_y, g.resolution, lo[0], lo[1], hi[0], hi[1])
 
     def _free(self, x: float, y: float, r: float, others: np.ndarray) -> bool:
         d = self.distance([[x, y]], extra_discs=others, reach=r + 1e-6, movers=False)[0]
