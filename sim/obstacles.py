@@ -323,8 +323,8 @@ def random_walkers(
     from ``speed_range`` [m/s].
 
     ``mode="wander"``: start on a free cell centre anywhere on the map (``route`` unused).
-    ``mode="cross"``: a segment of ``cross_length`` [m] (drawn, then cut where the static world
-    begins) perpendicular to ``route`` at a point drawn along it; it must reach at least
+    ``mode="cross"``: a segment of ``cross_length`` [m] (drawn, then cut 5 cm before the static
+    world) perpendicular to ``route`` at a point drawn along it; it must reach at least
     ``robot_radius + radius + 0.2`` m to either side so the walker really leaves the AGV's lane;
     the walker starts somewhere on it. Rejected: anything within ``keep_out`` [m] (plus the
     radius) of the start or goal, overlap with ``obstacles`` (static ones are walls, moving ones
@@ -356,8 +356,8 @@ def random_walkers(
     side_min = robot_radius + radius + 0.2
     placed: list[Walker] = []
 
-    def clear(p: np.ndarray) -> bool:
-        return bool(world.distance(p[None, :], reach=radius + 1e-6)[0] >= radius)
+    def clear(p: np.ndarray) -> bool:  # 5 cm to spare, so the segment passes World.segment_clear
+        return bool(world.distance(p[None, :], reach=radius + 0.1)[0] >= radius + 0.05)
 
     for _ in range(max_tries):
         if len(placed) >= count:

@@ -137,7 +137,7 @@ def test_crossing_segments_are_cut_where_the_static_world_begins() -> None:
     world = World(grid, walkers)
     for w in walkers:
         top = max(y for _, y in w.waypoints)
-        assert 12.0 - w.r - 0.05 - 1e-9 <= top <= 12.0 - w.r + 1e-9
+        assert 12.0 - w.r - 0.1 - 1e-9 <= top <= 12.0 - w.r - 0.05 + 1e-9
         assert world.segment_clear(*w.waypoints[0], *w.waypoints[1], w.r)
 
 
