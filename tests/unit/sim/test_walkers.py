@@ -251,3 +251,34 @@ def test_moving_obstacles_are_recorded_per_step(tmp_path: Path) -> None:
             rec.log_movers(k, k * DT, world.movers_state())
     rows = [c for c in RrdReader(path).stream() if c.entity_path == ENTITY_MOVERS]
     assert sum(c.num_rows for c in rows) == 7
+
+
+def test_the_simulator_core_records_walkers_at_every_step_and_not_as_static_discs() -> None:
+    from sim.core import RobotSpec, SimCore, log_world
+
+    class Rec:
+        def __init__(self) -> None:
+            self.movers: list[tuple[int, np.ndarray]] = []
+            self.static_discs: list[np.ndarray] = []
+
+        def log_movers(self, k, t, state) -> None:
+            self.movers.append((k, np.array(state)))
+
+        def log_obstacle_discs(self, centers, radii) -> None:
+            self.static_discs.append(np.array(centers))
+
+        def __getattr__(self, name):
+            return lambda *a, **kw: None
+
+    grid = open_grid()
+    obstacles = [Walker(x=3.0, y=5.0, speed=1.0, waypoints=[(15.0, 5.0)])]
+    rec = Rec()
+    core = SimCore(grid, obstacles, [RobotSpec("agv1", 1.0, 1.0, 0.0)], recorder=rec)
+    assert core.world_moves
+    log_world(rec, grid, obstacles)
+    core.start()
+    for _ in range(3):
+        core.advance({})
+    assert rec.static_discs == []
+    assert [k for k, _ in rec.movers] == [0, 1, 2, 3]
+    assert [float(s[0, 0]) for _, s in rec.movers] == pytest.approx([3.0, 3.1, 3.2, 3.3])
