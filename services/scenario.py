@@ -122,20 +122,26 @@ def place_obstacles(
     (default 0.3 for moving discs, 0.3-1.2 for walkers).
     """
     r = SimParams().robot_radius if robot_radius is None else robot_radius
-    lo, hi = (speed, speed) if isinstance(speed, int | float) else (speed or (None, None))
     if kind in WALKER_KINDS:
+        speeds = speed if isinstance(speed, tuple) else WALKER_SPEEDS if speed is None else (speed, speed)
         return list(
             random_walkers(
                 grid, list(routes), count, seed=seed, start_xy=tuple(start), goal_xy=tuple(goal),
-                mode=WALKER_KINDS[kind], speed_range=(lo, hi) if lo is not None else WALKER_SPEEDS,
+                mode=WALKER_KINDS[kind], speed_range=(float(speeds[0]), float(speeds[1])),
                 radius=WALKER_RADIUS if size is None else size, robot_radius=r,
             )
         )  # fmt: skip
-    if lo != hi:
-        raise ValueError(f"{kind} obstacles take one speed, not a range {lo}-{hi}")
+    if speed is None:
+        v = DISC_SPEED
+    elif isinstance(speed, int | float):
+        v = float(speed)
+    elif speed[0] == speed[1]:
+        v = float(speed[0])
+    else:
+        raise ValueError(f"{kind} obstacles take one speed, not a range {speed[0]:g}-{speed[1]:g}")
     return random_obstacles(
         grid, list(routes), count, seed=seed, start_xy=tuple(start), goal_xy=tuple(goal),
-        kind=kind, size=1.0 if size is None else size, speed=DISC_SPEED if lo is None else lo, robot_radius=r,
+        kind=kind, size=1.0 if size is None else size, speed=v, robot_radius=r,
     )  # fmt: skip
 
 

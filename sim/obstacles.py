@@ -374,15 +374,15 @@ def random_walkers(
                 continue
             n = np.array([-t[1], t[0]]) / np.hypot(*t)
             half = rng.uniform(*cross_length) / 2
-            sides = []
+            reach = []  # [m] how far the segment goes to either side of the route
             for sgn in (1.0, -1.0):
                 s, step = 0.0, 0.05
                 while s + step <= half and clear(pts[k] + sgn * (s + step) * n):
                     s += step
-                sides.append(pts[k] + sgn * s * n if s >= side_min else None)
-            if sides[0] is None or sides[1] is None or not clear(pts[k]):
+                reach.append(s)
+            if min(reach) < side_min or not clear(pts[k]):
                 continue
-            a, b = sides
+            a, b = pts[k] + reach[0] * n, pts[k] - reach[1] * n
             if min(_segment_gap(a, b, q) for q in ends) < keep_out + radius:
                 continue
             p = a + rng.uniform() * (b - a)
