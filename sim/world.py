@@ -3,7 +3,8 @@
 Geometry is exact: blocked cells are squares of the grid resolution, random obstacles are
 cell blocks (merged into the true occupancy) or discs, and the map's outer edge is a wall.
 Distances are measured from a point to the nearest obstacle surface, so a disc footprint
-of radius ``r`` at ``p`` is in collision exactly when ``distance(p) < r``.
+of radius ``r`` at ``p`` is in collision exactly when ``distance(p) < r``. Moving discs and
+walkers (``sim.walkers``) are discs where they are now; ``movers_state`` is their ground truth.
 """
 
 from __future__ import annotations
