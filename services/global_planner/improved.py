@@ -17,7 +17,7 @@ Reading of the paper (details and figures in ``docs/improved-astar.md``):
   tangentially, so this prunes without losing the optimum; symmetrically a node only looks
   in the directions tangent to its own obstacle. The edges are the "taut" (bitangent) edges
   of a sparse visibility graph, computed once per map by a ring-by-ring shadow scan
-  (``_keypoint_kernels.scan_visible``) whose cost is the visible area, not the number of
+  (``_kp.scan.scan_visible``) whose cost is the visible area, not the number of
   key points squared. The edge rule is symmetric (tangent at both ends), so the build scans
   only the forward half of each node's directions and mirrors (``scan_forward``,
   ``mirror_edges``), on several threads.
@@ -54,8 +54,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from . import _keypoint_kernels as _kk
 from ._kernels import HEURISTICS, segment_free
+from ._kp import build as kp_build
+from ._kp import landmarks as kp_landmarks
+from ._kp import path as kp_path
+from ._kp import scan as kp_scan
+from ._kp import search as kp_search
+from ._kp import shadows as kp_shadows
+from ._kp import update as kp_update
 from .errors import NoPath
 from .keypoints import MODES, keypoint_coords, keypoint_roles, update_roles
 
@@ -144,7 +150,7 @@ class KeyPointGraph:
     cell units (cell ``(i, j)`` spans ``[i, i+1) x [j, j+1)``). ``mode`` in ``MODES``.
     ``landmarks``: graph distances from that many far-apart key points are kept to sharpen
     the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
-    Default: none when the free space forces almost no detour (``_kk.grid_detour`` below
+    Default: none when the free space forces almost no detour (``kp_landmarks.grid_detour`` below
     ``_DETOUR_MIN``: graph distances are then straight-line distances and cannot sharpen H),
     else 32 (fewer on grids of more than 262 144 nodes, keeping the table near 64 MB; at least
     4), or 4 on graphs of more than a million edges.
@@ -186,7 +192,7 @@ class KeyPointGraph:
         self._hk = np.empty(max(1 << 16, n), dtype=np.float64)  # grown (and the query rerun) if full
         self._hv = np.empty(self._hk.shape[0], dtype=np.int64)
         self._out = np.full(n, 0, dtype=np.int64)
-        self._lo, self._hi, self._gl, self._gh = _kk.scan_scratch()
+        self._lo, self._hi, self._gl, self._gh = kp_shadows.scan_scratch()
         self._lm = np.empty((n, 0), dtype=np.float64)  # (N, L): one node's distances together
         self._lm_ids = np.empty(0, dtype=np.int64)
         detour = self._detour(nodes) if len(nodes) else 1.0
@@ -231,7 +237,7 @@ class KeyPointGraph:
         for i in (int(x), int(x) - 1):
             for j in (int(y), int(y) - 1):
                 if 0 <= i < w and 0 <= j < h and not self._b[j, i]:
-                    return float(_kk.grid_detour(self._b, i, j))
+                    return float(kp_landmarks.grid_detour(self._b, i, j))
         return 1.0
 
     def _build_landmarks(self, nodes: np.ndarray, count: int) -> None:
@@ -252,7 +258,7 @@ class KeyPointGraph:
         rflat = self._roles.ravel()
 
         def one(k: int) -> np.ndarray:  # one Dijkstra; the kernel releases the GIL
-            return _kk.landmark_distances(self._ptr, self._cnt, self._pool_nb, self._pool_len,
+            return kp_landmarks.landmark_distances(self._ptr, self._cnt, self._pool_nb, self._pool_len,
                                           rflat, self._lm_ids[k : k + 1])[0]
 
         with ThreadPoolExecutor(min(self._workers, len(picks))) as ex:
@@ -268,9 +274,9 @@ class KeyPointGraph:
     def _build(self, nodes: np.ndarray) -> None:
         """Scan every key point into a fresh edge pool.
 
-        Each edge is found once, from its lower end (``_kk.scan_forward``: the forward half of
+        Each edge is found once, from its lower end (``kp_build.scan_forward``: the forward half of
         the directions, the other half followed for the scan reach only) and mirrored
-        (``_kk.mirror_edges``): the same pool as a full scan of every node (``_kk.scan_nodes``,
+        (``kp_build.mirror_edges``): the same pool as a full scan of every node (``kp_build.scan_nodes``,
         which updates use), for about half the work. Slices of ``nodes`` are scanned on
         ``workers`` threads, each into its own arrays, and joined in node order.
         """
@@ -289,7 +295,7 @@ class KeyPointGraph:
             cnt = np.zeros(n, dtype=np.int64)
             reach = np.full(n, -1, dtype=np.int64)
             cap = max(1024, 8 * len(chunk))
-            nb, d, m, _ = _kk.scan_forward(
+            nb, d, m, _ = kp_build.scan_forward(
                 self._b, self._roles, self._lattice, chunk, np.zeros(n, dtype=np.int32), 0,
                 np.empty(cap, dtype=np.int32), np.empty((cap, 2), dtype=self._ddt), 0, ptr, cnt, reach,
             )
@@ -312,13 +318,13 @@ class KeyPointGraph:
         fd = np.concatenate([r[4] for r in done]) if done else np.empty((0, 2), dtype=self._ddt)
         total = 2 * len(fnb)
         self._new_pool(max(1024, total + total // 8))
-        _kk.mirror_edges(nodes, fptr, fcnt, fnb, np.ascontiguousarray(fd), self._ptr, self._cnt,
+        kp_build.mirror_edges(nodes, fptr, fcnt, fnb, np.ascontiguousarray(fd), self._ptr, self._cnt,
                          self._pool_nb, self._pool_len, self._pool_d)
         self._pool_n = total
 
     def _scan(self, nodes: np.ndarray) -> None:
         nodes = np.ascontiguousarray(nodes, dtype=np.int64)
-        self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.scan_nodes(
+        self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = kp_build.scan_nodes(
             self._b, self._roles, self._lattice, nodes, self._stamp, self._sv,
             self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._ptr, self._cnt, self._reach,
         )
@@ -392,7 +398,7 @@ class KeyPointGraph:
         (cells and paper modes: also those seen from the point's cell centre)."""
         centre = self._cell_centre(p)
         cx, cy = centre or p
-        ids, cost, via, self._sv = _kk.side_points(
+        ids, cost, via, self._sv = kp_scan.side_points(
             self._b, self._roles, self._lattice, p[0], p[1], cx, cy, centre is not None, self._out,
             self._stamp, self._sv, self._lo, self._hi, self._gl, self._gh, self._nxy,
         )
@@ -404,7 +410,7 @@ class KeyPointGraph:
 
         ``weight`` >= 1 inflates H (weighted A*): with the Euclidean heuristic the path is at
         most ``weight`` times the shortest one through the key points, for far fewer
-        expansions where the bound is tight (``_kk.search``).
+        expansions where the bound is tight (``kp_search.search``).
 
         Returns ``(points, expanded)``: (N, 2) float start, turning points, goal; nodes
         expanded. Raises ``NoPath`` when the goal cannot be reached.
@@ -425,7 +431,7 @@ class KeyPointGraph:
         use_lm = hkind == HEURISTICS["euclidean"] and self._lm.shape[1] > 0
         if use_lm:  # the landmarks' goal distances need the goal's visible key points
             g_ids, g_cost, g_via, gc = self._side(g)
-        else:  # expanded nodes test their line to the goal themselves (``_kk.search``)
+        else:  # expanded nodes test their line to the goal themselves (``kp_search.search``)
             g_ids, g_cost, g_via = _NO_IDS, _NO_COST, _NO_VIA
             gc = self._cell_centre(g)
         # direct connections through the start / goal cell centres (cells and paper modes)
@@ -442,12 +448,12 @@ class KeyPointGraph:
             lm = self._lm
             # landmark -> goal via the goal's key points; the active landmarks: the best lower
             # bounds on the start-goal distance (d(L, start) bounded via the start's key points)
-            lmg, sel = _kk.landmark_bounds(lm, g_ids, g_cost, s_ids, s_cost, self._lm_active)
+            lmg, sel = kp_landmarks.landmark_bounds(lm, g_ids, g_cost, s_ids, s_cost, self._lm_active)
         prune = True
         total = 0
         while True:
             self._qsv += 1
-            status, expanded, n, gvia, svia = _kk.search(
+            status, expanded, n, gvia, svia = kp_search.search(
                 self._roles.ravel(), b.shape[1], self._lattice, self._ptr, self._cnt,
                 self._pool_nb, self._pool_len, self._pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
                 direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
@@ -476,14 +482,14 @@ class KeyPointGraph:
         if n == 0:
             pts = np.array(direct_pts, dtype=float)
             if self.mode == "cells":
-                pts = _kk.refine_centres(b, pts)
-            pts = _kk.drop_collinear(pts)
+                pts = kp_path.refine_centres(b, pts)
+            pts = kp_path.drop_collinear(pts)
             if len(pts) == 1:  # start and goal closer than the tolerance
                 pts = np.vstack([pts, pts])
             pts[0], pts[-1] = s, g
         else:  # start, [its centre], key points, [goal centre], goal; refined (cells), compressed
             sc_, gc_ = sc or s, gc or g
-            pts = _kk.assemble_path(b, self._out, n, self._nxy, s[0], s[1], bool(svia), sc_[0], sc_[1],
+            pts = kp_path.assemble_path(b, self._out, n, self._nxy, s[0], s[1], bool(svia), sc_[0], sc_[1],
                                     bool(gvia), gc_[0], gc_[1], g[0], g[1], self.mode == "cells")
         return pts, int(expanded)
 
@@ -516,7 +522,7 @@ class KeyPointGraph:
         # role lies in the 3 x 3 block around a changed cell (whoever sees it sees its cell)
         rects = _probe_blocks(ch, 0 if self._lattice else 1, w, h)
         keys = np.flatnonzero(self._roles.ravel())
-        hit = _kk.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach, rects,
+        hit = kp_update.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach, rects,
                                float(_REACH_PAD))
         # key points that appeared or changed role get a full scan; nodes that merely see a
         # changed cell keep their edges in the other directions and rescan only toward it
@@ -525,13 +531,13 @@ class KeyPointGraph:
         freed = bool(np.any(old[ch[:, 1], ch[:, 0]] & ~nb[ch[:, 1], ch[:, 0]]))
         if len(rest) and not freed:  # only blocking: re-check the edges toward the changes
             fresh = touched[self._roles.ravel()[touched] != 0].astype(np.int64)
-            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.prune_blocked(
+            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = kp_update.prune_blocked(
                 nb, self._roles, self._lattice, rest.astype(np.int64), rects, fresh,
                 self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_d, self._pool_n,
                 self._ptr, self._cnt,
             )
         elif len(rest):
-            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = _kk.rescan_windowed(
+            self._pool_nb, self._pool_len, self._pool_d, self._pool_n, self._sv = kp_update.rescan_windowed(
                 nb, self._roles, self._lattice, rest.astype(np.int64), rects,
                 self._stamp, self._sv, self._pool_nb, self._pool_len, self._pool_d, self._pool_n,
                 self._ptr, self._cnt, self._reach,

@@ -244,7 +244,7 @@ def test_landmarks_skipped_where_the_free_space_forces_no_detour() -> None:
 def test_half_scan_build_equals_full_scans(mode: str, seed: int) -> None:
     """The build scans half the directions and mirrors; updates scan every direction of a
     node: both must give the same lists (same order), lengths and scan reaches."""
-    from services.global_planner import _keypoint_kernels as kk
+    from services.global_planner._kp import build as kp_build
 
     rng = np.random.default_rng(seed)
     b = rng.random((30 + 5 * seed, 41 - 4 * seed)) < 0.1 + 0.08 * seed
@@ -253,7 +253,7 @@ def test_half_scan_build_equals_full_scans(mode: str, seed: int) -> None:
     nodes = np.flatnonzero(g._roles.ravel()).astype(np.int64)
     ptr, cnt, reach = np.zeros(n, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64)
     cap = 16 * len(nodes) + 1024
-    nb, ln, d, _, _ = kk.scan_nodes(
+    nb, ln, d, _, _ = kp_build.scan_nodes(
         g._b, g._roles, g._lattice, nodes, np.zeros(n, np.int32), 0, np.empty(cap, np.int32),
         np.empty(cap), np.empty((cap, 2), g._ddt), 0, ptr, cnt, reach,
     )

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from services.global_planner import _keypoint_kernels as kk
+from services.global_planner._kp import path as kp_path
 from services.global_planner.astar import astar, compress_path, path_length
 from services.global_planner.los import path_free, segment_free
 
@@ -72,7 +72,7 @@ def test_refine_matches_the_plain_reading(seed: int) -> None:
         pts = centre_path(b, rng)
         if pts is None or len(pts) < 3:
             continue
-        got = kk.refine_centres(b, np.ascontiguousarray(pts))
+        got = kp_path.refine_centres(b, np.ascontiguousarray(pts))
         want = refine_reference(b, pts)
         np.testing.assert_array_equal(got, want)
         assert path_free(b, got)
