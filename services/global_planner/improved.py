@@ -449,19 +449,21 @@ class KeyPointGraph:
             # landmark -> goal via the goal's key points; the active landmarks: the best lower
             # bounds on the start-goal distance (d(L, start) bounded via the start's key points)
             lmg, sel = kp_landmarks.landmark_bounds(lm, g_ids, g_cost, s_ids, s_cost, self._lm_active)
+        # the argument groups of ``kp_search.search`` (its module doc)
+        graph = (b, self._roles, self._lattice, self._roles.ravel(), self._nxy, self._ptr, self._cnt,
+                 self._pool_nb, self._pool_len, self._pool_d)
+        start_side, goal_side, marks = (s_ids, s_cost, s_via), (g_ids, g_cost, g_via), (lm, lmg, sel)
+        gcx, gcy = gc or (0.0, 0.0)
+        gcd = math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0
+        query = (g[0], g[1], gcx, gcy, gcd, direct, hkind, hw, not use_lm, _LAZY_CAP)
         prune = True
         total = 0
         while True:
             self._qsv += 1
+            state = (self._g, self._parent, self._via, self._seen, self._closed, self._gstamp,
+                     self._gcost, self._gvia, self._hk, self._hv, self._out, self._stamp)
             status, expanded, n, gvia, svia = kp_search.search(
-                self._roles.ravel(), b.shape[1], self._lattice, self._ptr, self._cnt,
-                self._pool_nb, self._pool_len, self._pool_d, s_ids, s_cost, s_via, g_ids, g_cost, g_via,
-                direct, 0, g[0], g[1], hkind, self._g, self._parent, self._via, self._seen,
-                self._closed, self._gstamp, self._gcost, self._gvia, self._qsv, self._hk, self._hv,
-                self._out, prune, lm, lmg, sel, self._nxy, b, not use_lm,
-                gc[0] if gc else 0.0, gc[1] if gc else 0.0,
-                math.hypot(gc[0] - g[0], gc[1] - g[1]) if gc else -1.0, hw, _LAZY_CAP,
-                self._roles, self._stamp, self._sv,
+                graph, state, start_side, goal_side, query, marks, prune, self._qsv, self._sv
             )
             self._sv += 2  # the scan stamps the kernel may have used
             if status == -1:
