@@ -150,8 +150,8 @@ class KeyPointGraph:
     cell units (cell ``(i, j)`` spans ``[i, i+1) x [j, j+1)``). ``mode`` in ``MODES``.
     ``landmarks``: graph distances from that many far-apart key points are kept to sharpen
     the Euclidean heuristic (triangle inequality; 0 disables; dropped after a map update).
-    Default: none when the free space forces almost no detour (``kp_landmarks.grid_detour`` below
-    ``_DETOUR_MIN``: graph distances are then straight-line distances and cannot sharpen H),
+    Default: none when the free space forces almost no detour (``kp_landmarks.grid_detour``
+    below ``_DETOUR_MIN``: graph distances are then straight-line distances and cannot sharpen H),
     else 32 (fewer on grids of more than 262 144 nodes, keeping the table near 64 MB; at least
     4), or 4 on graphs of more than a million edges.
     ``workers``: threads of the build (default ``default_workers()``); the graph is the same
@@ -259,7 +259,7 @@ class KeyPointGraph:
 
         def one(k: int) -> np.ndarray:  # one Dijkstra; the kernel releases the GIL
             return kp_landmarks.landmark_distances(self._ptr, self._cnt, self._pool_nb, self._pool_len,
-                                          rflat, self._lm_ids[k : k + 1])[0]
+                                                   rflat, self._lm_ids[k : k + 1])[0]
 
         with ThreadPoolExecutor(min(self._workers, len(picks))) as ex:
             self._lm = np.ascontiguousarray(np.stack(list(ex.map(one, range(len(picks)))), axis=1))
@@ -274,11 +274,12 @@ class KeyPointGraph:
     def _build(self, nodes: np.ndarray) -> None:
         """Scan every key point into a fresh edge pool.
 
-        Each edge is found once, from its lower end (``kp_build.scan_forward``: the forward half of
-        the directions, the other half followed for the scan reach only) and mirrored
-        (``kp_build.mirror_edges``): the same pool as a full scan of every node (``kp_build.scan_nodes``,
-        which updates use), for about half the work. Slices of ``nodes`` are scanned on
-        ``workers`` threads, each into its own arrays, and joined in node order.
+        Each edge is found once, from its lower end (``kp_build.scan_forward``: the forward half
+        of the directions, the other half followed for the scan reach only) and mirrored
+        (``kp_build.mirror_edges``): the same pool as a full scan of every node
+        (``kp_build.scan_nodes``, which updates use), for about half the work. Slices of
+        ``nodes`` are scanned on ``workers`` threads, each into its own arrays, and joined in
+        node order.
         """
         nodes = np.ascontiguousarray(nodes, dtype=np.int64)
         n = self._roles.size
@@ -319,7 +320,7 @@ class KeyPointGraph:
         total = 2 * len(fnb)
         self._new_pool(max(1024, total + total // 8))
         kp_build.mirror_edges(nodes, fptr, fcnt, fnb, np.ascontiguousarray(fd), self._ptr, self._cnt,
-                         self._pool_nb, self._pool_len, self._pool_d)
+                              self._pool_nb, self._pool_len, self._pool_d)
         self._pool_n = total
 
     def _scan(self, nodes: np.ndarray) -> None:
@@ -492,7 +493,7 @@ class KeyPointGraph:
         else:  # start, [its centre], key points, [goal centre], goal; refined (cells), compressed
             sc_, gc_ = sc or s, gc or g
             pts = kp_path.assemble_path(b, self._out, n, self._nxy, s[0], s[1], bool(svia), sc_[0], sc_[1],
-                                    bool(gvia), gc_[0], gc_[1], g[0], g[1], self.mode == "cells")
+                                        bool(gvia), gc_[0], gc_[1], g[0], g[1], self.mode == "cells")
         return pts, int(expanded)
 
     # -- map updates -------------------------------------------------------------------------
@@ -525,7 +526,7 @@ class KeyPointGraph:
         rects = _probe_blocks(ch, 0 if self._lattice else 1, w, h)
         keys = np.flatnonzero(self._roles.ravel())
         hit = kp_update.nodes_seeing(either, self._nxy, keys.astype(np.int64), self._reach, rects,
-                               float(_REACH_PAD))
+                                     float(_REACH_PAD))
         # key points that appeared or changed role get a full scan; nodes that merely see a
         # changed cell keep their edges in the other directions and rescan only toward it
         self._scan(touched)
