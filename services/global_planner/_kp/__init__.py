@@ -12,5 +12,8 @@ Node ids: lattice point ``(X, Y)`` -> ``Y * (W + 1) + X`` ("corners"), cell ``(i
 * ``path``: the search's node list as a path (cell-centre refinement, collinear points).
 * ``update``: the incremental map update (which nodes see a change, their edges again).
 
-Every kernel is compiled with ``cache=True``: a process loads it from numba's cache.
+Every kernel is compiled with ``cache=True``: a process loads it from numba's cache. numba
+checks only the source file of the kernel it loads, not those of the kernels it calls, which
+are compiled into it: after editing one module, delete the cache (``__pycache__/*.nb*``) so
+that kernels in the other modules that call into it are compiled again.
 """

@@ -12,8 +12,8 @@ import numpy as np
 
 from .._kernels import EPS
 
-QSX = np.array([1, -1, -1, 1], dtype=np.int64)
-QSY = np.array([1, 1, -1, -1], dtype=np.int64)
+QSX = np.array([1, -1, -1, 1], dtype=np.int64)  # quadrant k's x sign
+QSY = np.array([1, 1, -1, -1], dtype=np.int64)  # and y sign
 
 
 @numba.njit(cache=True, inline="always")
@@ -33,6 +33,8 @@ def first_crossing(o: float, s: int) -> tuple[int, float]:
 
 @numba.njit(cache=True, inline="always")
 def pa(x: float, y: float) -> float:
+    """Pseudo-angle ``y / (x + y)`` in [0, 1] of a direction in a quadrant's own coordinates
+    (x, y >= 0, not both 0): monotone in the angle and cheaper than ``atan2``."""
     return y / (x + y)
 
 
@@ -53,6 +55,7 @@ def pangle(dx: float, dy: float) -> float:
 
 @numba.njit(cache=True)
 def node_pos(node, w, lattice):
+    """Position (x, y) [cells] of node id ``node`` on a grid ``w`` cells wide (the ids of the package doc)."""
     if lattice:
         return float(node % (w + 1)), float(node // (w + 1))
     return node % w + 0.5, node // w + 0.5

@@ -174,6 +174,8 @@ def _cell_windows(ox, oy, rects, wl, wh, nw):
 
 @numba.njit(cache=True)
 def _in_windows(dx, dy, wl, wh, nw):
+    """The direction (dx, dy) lies in one of the windows of ``_cell_windows``: its edge may
+    have changed, so ``rescan_windowed`` drops it and scans that direction again."""
     for q in range(4):
         sx = QSX[q]
         sy = QSY[q]
