@@ -4,12 +4,13 @@ One ``search`` call plans one query on the graph ``build.py`` made: the start an
 to it (``scan.side_points``, or lazily by the expanded nodes), H optionally raised by
 landmarks (``landmarks.py``), taut turns only (``prune``).
 
-The steps that run once per query (goal side, start push, lazy goal scan, path trace) are
-their own kernels and take the argument tuples whole. Those that run per expansion (lazy goal
-link, taut edge ranges) take single arrays and scalars and are inlined (``inline="always"``),
-and the relaxation stays in the loop: passing the tuples to a kernel called per expansion
-made the search up to twice as slow on random 256 x 256 grids (every array handed over is
-reference counted), while unpacking them once at the top costs nothing measurable.
+The steps that run once per query (goal side, start push, lazy goal scan, path trace) take
+the argument tuples whole; those that run per expansion (lazy goal link, taut edge ranges)
+take single arrays and scalars. All are inlined (``inline="always"``: one compile instead of
+one per helper), and the relaxation stays in the loop: passing the tuples to a kernel called
+per expansion made the search up to twice as slow on random 256 x 256 grids (every array
+handed over is reference counted), while unpacking them once at the top costs nothing
+measurable.
 
 The arguments come grouped in plain tuples: numba's dispatcher types plain tuples of arrays
 on its fast path, named tuples on a slower one (a call with five arrays: 1.7 against 4.4 us).
@@ -77,7 +78,7 @@ def _first_angle_at(pool_d, a, b, t):
     return a
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _mark_goal_side(ids, cost, vias, gstamp, gcost, gvia, sv):
     """Store the goal's key points ``ids`` with their costs to the goal, stamped ``sv``."""
     for k in range(ids.shape[0]):
@@ -87,7 +88,7 @@ def _mark_goal_side(ids, cost, vias, gstamp, gcost, gvia, sv):
         gvia[v] = vias[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _trace(best_par, parent, via, path):
     """The path's nodes from ``best_par`` back to the start into ``path`` (goal side first):
     (count, start-side via flag of the first node)."""
@@ -102,14 +103,13 @@ def _trace(best_par, parent, via, path):
     return n, sv_first
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _push_start(graph, state, start, query, marks, sv):
     """Open the start's key points (the virtual start's successors): the heap size, or HEAP_FULL."""
-    nxy = graph[4]
-    g, parent, via, seen = state[0], state[1], state[2], state[3]
-    hk, hv = state[8], state[9]
+    _, _, _, _, nxy, _, _, _, _, _ = graph
+    g, parent, via, seen, _, _, _, _, hk, hv, _, _ = state
     ids, cost, vias = start
-    gx, gy, hkind, hw = query[0], query[1], query[6], query[7]
+    gx, gy, _, _, _, _, hkind, hw, _, _ = query
     lm, lmg, sel = marks
     size = 0
     for k in range(ids.shape[0]):
@@ -126,13 +126,13 @@ def _push_start(graph, state, start, query, marks, sv):
     return size
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _scan_goal(graph, state, query, sv, scan_sv):
     """The lazy search's switch: scan the goal once and store its key points' goal costs
     (``side_points`` with scan stamps ``scan_sv + 1``, ``+ 2``; ``path`` is its scratch)."""
-    b, roles, lattice, nxy = graph[0], graph[1], graph[2], graph[4]
-    gstamp, gcost, gvia, path, stamp = state[5], state[6], state[7], state[10], state[11]
-    gx, gy, gcx, gcy, gcd = query[0], query[1], query[2], query[3], query[4]
+    b, roles, lattice, _, nxy, _, _, _, _, _ = graph
+    _, _, _, _, _, gstamp, gcost, gvia, _, _, path, stamp = state
+    gx, gy, gcx, gcy, gcd, _, _, _, _, _ = query
     lo, hi, gl, gh = scan_scratch()
     gi, gk, gv, _ = side_points(b, roles, lattice, gx, gy, gcx, gcy, gcd >= 0.0, path, stamp, scan_sv,
                                 lo, hi, gl, gh, nxy)
