@@ -4,13 +4,13 @@ One ``search`` call plans one query on the graph ``build.py`` made: the start an
 to it (``scan.side_points``, or lazily by the expanded nodes), H optionally raised by
 landmarks (``landmarks.py``), taut turns only (``prune``).
 
-The steps that run once per query (goal side, start push, lazy goal scan, path trace) take
-the argument tuples whole; those that run per expansion (lazy goal link, taut edge ranges)
-take single arrays and scalars. All are inlined (``inline="always"``: one compile instead of
-one per helper), and the relaxation stays in the loop: passing the tuples to a kernel called
-per expansion made the search up to twice as slow on random 256 x 256 grids (every array
-handed over is reference counted), while unpacking them once at the top costs nothing
-measurable.
+The steps that run once per query (goal side, start push, lazy goal scan, path trace) are
+kernels of their own and take the argument tuples whole (inlining them, ``inline="always"``,
+cost more compile time: numba types an inlined body again at each call site). Those that
+run per expansion (lazy goal link, taut edge ranges) take single arrays and scalars and are
+inlined, and the relaxation stays in the loop: passing the tuples to a kernel called per
+expansion made the search up to twice as slow on random 256 x 256 grids (every array handed
+over is reference counted), while unpacking them once at the top costs nothing measurable.
 
 The arguments come grouped in plain tuples: numba's dispatcher types plain tuples of arrays
 on its fast path, named tuples on a slower one (a call with five arrays: 1.7 against 4.4 us).
@@ -78,7 +78,7 @@ def _first_angle_at(pool_d, a, b, t):
     return a
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _mark_goal_side(ids, cost, vias, gstamp, gcost, gvia, sv):
     """Store the goal's key points ``ids`` with their costs to the goal, stamped ``sv``."""
     for k in range(ids.shape[0]):
@@ -88,7 +88,7 @@ def _mark_goal_side(ids, cost, vias, gstamp, gcost, gvia, sv):
         gvia[v] = vias[k]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _trace(best_par, parent, via, path):
     """The path's nodes from ``best_par`` back to the start into ``path`` (goal side first):
     (count, start-side via flag of the first node)."""
@@ -103,7 +103,7 @@ def _trace(best_par, parent, via, path):
     return n, sv_first
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _push_start(graph, state, start, query, marks, sv):
     """Open the start's key points (the virtual start's successors): the heap size, or HEAP_FULL."""
     _, _, _, _, nxy, _, _, _, _, _ = graph
@@ -126,7 +126,7 @@ def _push_start(graph, state, start, query, marks, sv):
     return size
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _scan_goal(graph, state, query, sv, scan_sv):
     """The lazy search's switch: scan the goal once and store its key points' goal costs
     (``side_points`` with scan stamps ``scan_sv + 1``, ``+ 2``; ``path`` is its scratch)."""
