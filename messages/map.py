@@ -12,7 +12,7 @@ from .types import MAX_GRID_CELLS, Cells, Finite, Positive, Side, StampNs, Text
 if TYPE_CHECKING:  # the grid model lives with the planner; imported lazily (it pulls in scipy)
     import numpy as np
 
-    from services.global_planner.grid import Grid
+    from services.core.grid import Grid
 
 FREE = 0
 OCCUPIED = 100
@@ -29,7 +29,7 @@ class OccupancyGrid(msgspec.Struct, frozen=True, kw_only=True):
 
     Cell values: 0 free, 100 occupied, 1..99 occupancy in percent, 255 unknown. Cell ``(i, j)``
     has its centre at ``origin + ((i + .5) * resolution, (j + .5) * resolution)`` (the
-    convention of ``services/global_planner/grid.py``).
+    convention of ``services/core/grid.py``).
     """
 
     stamp_ns: StampNs
@@ -68,7 +68,7 @@ class OccupancyGrid(msgspec.Struct, frozen=True, kw_only=True):
 
     def to_grid(self) -> Grid:
         """The project's ``Grid`` model of this map."""
-        from services.global_planner.grid import Grid
+        from services.core.grid import Grid
 
         return Grid(
             self.blocked(), float(self.resolution), float(self.origin_x), float(self.origin_y), name=self.name

@@ -2,7 +2,7 @@
 
 The simulator advances each robot by one fixed step ``dt`` with constant ``(v, w)`` exactly
 as eq. 4 states it (the heading used for the displacement is the one at the start of the
-step), through ``services.local_dwa.motion.propagate``: the DWA's rollouts use the same
+step), through ``services.core.motion.propagate``: the DWA's rollouts use the same
 function, so the controller predicts precisely what the simulator then does.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from services.local_dwa.motion import propagate
+from services.core.motion import propagate
 from sim.params import SimParams
 
 __all__ = ["State", "clamp_command", "brake_command", "integrate", "wrap_angle"]

@@ -17,7 +17,8 @@ import msgspec
 import numpy as np
 from scipy import ndimage
 
-from services.global_planner.grid import Grid, inflate
+from services.core.grid import Grid, inflate
+from services.core.limits import ROBOT_RADIUS
 
 __all__ = [
     "CellObstacle",
@@ -180,7 +181,7 @@ def random_obstacles(
     speed: float = 0.3,
     spread: float = 1.0,
     keep_out: float = 2.0,
-    robot_radius: float = 0.3,
+    robot_radius: float = ROBOT_RADIUS,
     min_start_region: int = 12,
     max_tries: int = 2000,
 ) -> list[Obstacle]:

@@ -11,6 +11,8 @@ from typing import Annotated
 
 import msgspec
 
+from services.core.limits import ACC_V, ACC_W, ROBOT_RADIUS, V_MAX, W_MAX
+
 __all__ = ["SensorParams", "SimParams"]
 
 
@@ -52,14 +54,12 @@ class SimParams(msgspec.Struct, frozen=True, kw_only=True):
     """AGV limits (Table 2), step (Table 3), footprint, watchdog and noise."""
 
     dt: Pos = 0.1  # [s] simulation step, the paper's sampling time (Table 3)
-    v_max: Pos = 1.0  # [m/s] Table 2
+    v_max: Pos = V_MAX  # [m/s] Table 2 (services.core.limits)
     v_min: float = 0.0  # [m/s] Table 2 lists no reverse speed; set < 0 to allow backing off
-    w_max: Pos = math.radians(20.0)  # [rad/s] Table 2: 20 deg/s
-    a_v: Pos = 0.2  # [m/s^2] linear acceleration = deceleration, Table 2
-    a_w: Pos = math.radians(50.0)  # [rad/s^2] angular acceleration = deceleration, Table 2: 50 deg/s^2
-    # [m] disc footprint. The paper inflates by the circumscribed radius but gives none; 0.3 m
-    # (a 0.6 m wide AGV) keeps paper25's one-cell (1 m) passages open with 0.2 m each side.
-    robot_radius: Pos = 0.3
+    w_max: Pos = W_MAX  # [rad/s] Table 2: 20 deg/s
+    a_v: Pos = ACC_V  # [m/s^2] linear acceleration = deceleration, Table 2
+    a_w: Pos = ACC_W  # [rad/s^2] angular acceleration = deceleration, Table 2: 50 deg/s^2
+    robot_radius: Pos = ROBOT_RADIUS  # [m] disc footprint (services.core.limits says why 0.3 m)
     cmd_timeout: Pos = 0.5  # [s] watchdog (issue 5): no command for longer -> brake to a stop
     collision_step: Pos = 0.02  # [m] longest straight sub-step between two footprint checks
     clearance_cap: Pos = 5.0  # [m] clearances above this are reported as this value

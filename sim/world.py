@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from sim.obstacles import DiscObstacle, MovingDisc, Obstacle, blocked_with
 
 __all__ = ["World"]

@@ -42,7 +42,7 @@ def test_pure_modules_import_no_transport_or_viewer():
 
 def test_messages_stay_below_the_services():
     # the one model they convert to and from (OccupancyGrid <-> Grid) is the pure grid module
-    allowed = {"services.global_planner.grid"}
+    allowed = {"services.core.grid"}
     upper = ("rerun", "services", "sim")
     bad = {
         str(p.relative_to(ROOT)): sorted(

@@ -83,11 +83,12 @@ def record_states(n: int, seed: int = 0, every: int = 3) -> tuple[list[Recorded]
 
     Returns the states and the wall time [ms] of every full ``DWAController.step`` of the drive.
     """
+    from services.core.limits import ROBOT_RADIUS
+    from services.core.motion import propagate
     from services.global_planner.astar import astar, compress_path
     from services.global_planner.errors import PlanningError
     from services.global_planner.maps import load_map
     from services.local_dwa import DWAController, RobotState
-    from services.local_dwa.motion import propagate
 
     grid = load_map("paper25")
     rng = np.random.default_rng(seed)
@@ -99,7 +100,7 @@ def record_states(n: int, seed: int = 0, every: int = 3) -> tuple[list[Recorded]
         cells = _obstacles(grid.blocked, rng, int(rng.integers(5, 21)))
         world[cells[:, 1], cells[:, 0]] = True
         known = grid.blocked.copy()
-        ctrl = DWAController(grid, robot_radius=0.3)
+        ctrl = DWAController(grid, robot_radius=ROBOT_RADIUS)
         ctrl.set_path(PATH)
         x, y, th, v, w = START[0], START[1], math.atan2(PATH[1, 1] - 1.5, PATH[1, 0] - 1.5), 0.0, 0.0
         for k in range(1500):
@@ -134,6 +135,7 @@ def _pct(a: list[float], q: float) -> float:
 
 
 def main(args: argparse.Namespace) -> int:
+    from services.core.limits import ROBOT_RADIUS
     from services.global_planner.maps import load_map
     from services.local_dwa import DWAParams
     from services.local_dwa.baseline import evaluate_loops
@@ -159,11 +161,11 @@ def main(args: argparse.Namespace) -> int:
         model.add_points(s.points)
         win, leg = Window(*s.window), Leg(*s.leg)
         t0 = time.perf_counter()
-        ev = evaluate(s.x, s.y, s.theta, s.v, s.w, win, leg, model, 0.3, p)
+        ev = evaluate(s.x, s.y, s.theta, s.v, s.w, win, leg, model, ROBOT_RADIUS, p)
         fast_ms.append((time.perf_counter() - t0) * 1e3)
         if k < n_base:
             t0 = time.perf_counter()
-            bv, bw, bt = evaluate_loops(s.x, s.y, s.theta, s.v, s.w, win, leg, model, 0.3, p)
+            bv, bw, bt = evaluate_loops(s.x, s.y, s.theta, s.v, s.w, win, leg, model, ROBOT_RADIUS, p)
             base_ms.append((time.perf_counter() - t0) * 1e3)
             if ev.best < 0:
                 agree += int(bt == -math.inf)

@@ -442,7 +442,7 @@ def main(args: argparse.Namespace) -> int:
         print("agv-nav bench planners: --queries must be >= 1 and --peer-limit >= 0", file=sys.stderr)
         return 2
     runners, notes = make_runners(args.planners, args.heuristic, args.peer_limit)
-    from services.global_planner.los import path_free
+    from services.core.geometry import path_free
 
     maps_dir = Path(args.maps) if args.maps else (DEFAULT_MAPS if DEFAULT_MAPS.is_dir() else None)
     if args.maps and not Path(args.maps).is_dir():

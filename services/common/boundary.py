@@ -28,7 +28,7 @@ def check_point(
 ) -> None:
     """Raise ``{what}_out_of_bounds`` / ``{what}_in_obstacle`` for a point off the map or in a blocked cell.
 
-    ``grid`` is a ``services.global_planner.grid.Grid`` (raw static map, or the inflated one
+    ``grid`` is a ``services.core.grid.Grid`` (raw static map, or the inflated one
     to also refuse points the robot's footprint cannot reach).
     """
     if not grid.contains(x, y):

@@ -1,7 +1,8 @@
 """Global path planning: traditional A*, the paper's improved key-point A*, Theta*."""
 
+from services.core.grid import Grid, inflate
+
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, PlanningError, StartOccupied
-from .grid import Grid, inflate
 from .maps import MapFormatError, Scenario, load_map, load_scen
 from .planner import GlobalPlanner, PlanResult
 

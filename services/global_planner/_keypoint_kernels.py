@@ -21,16 +21,9 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import (
-    EPS,
-    cell_blocked,
-    heap_pop,
-    heap_push,
-    heap_reserve,
-    heuristic,
-    point_blocked,
-    segment_free,
-)
+from services.core._line_kernels import EPS, cell_blocked, point_blocked, segment_free
+
+from ._kernels import heap_pop, heap_push, heap_reserve, heuristic
 
 
 @numba.njit(cache=True, inline="always")

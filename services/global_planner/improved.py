@@ -54,8 +54,10 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from services.core._line_kernels import segment_free
+
 from . import _keypoint_kernels as _kk
-from ._kernels import HEURISTICS, segment_free
+from ._kernels import HEURISTICS
 from .errors import NoPath
 from .keypoints import MODES, keypoint_coords, keypoint_roles, update_roles
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .grid import Grid
+from services.core.grid import Grid
 
 __all__ = [
     "MapFormatError",

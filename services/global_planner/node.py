@@ -33,6 +33,7 @@ from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
 from services.cli import add_tolerance_argument
+from services.core.limits import ROBOT_RADIUS
 
 log = logging.getLogger("agv_nav.planner")
 
@@ -62,7 +63,7 @@ class PlannerCore:
     heuristic: str | None = "manhattan"  # the paper's eq. 3, as agv-nav run; None: per algorithm
     keypoints: str = "cells"
     tolerance: float | None = None  # improved A*: weighted search bound; None: DEFAULT_TOLERANCE
-    robot_radius: float = 0.3  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
+    robot_radius: float = ROBOT_RADIUS  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
     rejected: Callable[[], dict[str, int]] = dict
     reject_error: Callable[[Any], None] = lambda err: None  # Rejections.reject_error
     planner: Any = None  # GlobalPlanner once a map arrived
@@ -343,8 +344,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--radius",
         type=float,
-        default=0.3,
-        help="robot radius [m] to inflate obstacles by (default: 0.3, the simulator's AGV)",
+        default=ROBOT_RADIUS,
+        help=f"robot radius [m] to inflate obstacles by (default: {ROBOT_RADIUS}, the simulator's AGV)",
     )
     add_zenoh_arguments(parser)
 
@@ -353,8 +354,8 @@ def _warm_up(args: argparse.Namespace) -> None:
     """Plan once on a small grid with the service's settings, so that the compiled kernels
     load (about 0.5 s) at start-up, not when the first map arrives: that delayed a mission's
     first plan (measured: a goal sent right after the map waited 0.3 s)."""
+    from services.core.grid import Grid
     from services.global_planner import GlobalPlanner
-    from services.global_planner.grid import Grid
 
     blocked = np.zeros((10, 10), dtype=bool)
     blocked[3:6, 4] = True

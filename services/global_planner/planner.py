@@ -22,9 +22,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from services.core.grid import Grid, inflation_kernel
+
 from .astar import HEURISTICS, astar_free, compress_path, path_length, warm_up
 from .errors import BadRequest, GoalOccupied, OutOfBounds, StartOccupied
-from .grid import Grid, inflation_kernel
 
 __all__ = [
     "ALGORITHMS",

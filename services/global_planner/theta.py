@@ -15,7 +15,9 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import HEURISTICS, heap_pop, heap_push, heap_reserve, heuristic, segment_free
+from services.core._line_kernels import segment_free
+
+from ._kernels import HEURISTICS, heap_pop, heap_push, heap_reserve, heuristic
 from .errors import NoPath
 
 __all__ = ["theta_star"]

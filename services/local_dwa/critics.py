@@ -16,7 +16,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .motion import wrap_angle
+from services.core.motion import wrap_angle
+
 from .params import DWAParams
 
 __all__ = ["Context", "Critic", "Leg", "clearance_term", "critics", "heading_term", "leg_polyline",

@@ -14,10 +14,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
+from services.core.limits import ROBOT_RADIUS
+from services.core.motion import wrap_angle
 
 from .evaluate import Evaluation, collision_limit, evaluate
-from .motion import wrap_angle
 from .params import DWAParams
 from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
 from .repair import repair_path
@@ -61,7 +62,7 @@ class DWAOutput(NamedTuple):
 class DWAController:
     """Follows a key-point path through its sub-targets with the DWA; see the module docstring."""
 
-    def __init__(self, grid: Grid, params: DWAParams | None = None, robot_radius: float = 0.3,
+    def __init__(self, grid: Grid, params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS,
                  debug: bool = False) -> None:
         if not (math.isfinite(robot_radius) and robot_radius > 0):
             raise ValueError(f"robot_radius must be a positive number of metres, got {robot_radius}")
@@ -300,7 +301,7 @@ def _stop(s: RobotState, win) -> tuple[float, float]:
     return min(max(0.0, win.v_lo), win.v_hi), min(max(0.0, win.w_lo), win.w_hi)
 
 
-def warm_up(params: DWAParams | None = None, robot_radius: float = 0.3) -> None:
+def warm_up(params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS) -> None:
     """Run the whole controller once on a small map, so that every compiled kernel (numba's
     cache is loaded lazily, on a kernel's first call) and numpy path is loaded before the
     first real cycle: a service calls this before it announces itself ready.

@@ -10,8 +10,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from services.core.motion import rollout
+
 from .critics import Leg, make_context, score
-from .motion import rollout
 from .params import DWAParams
 from .rollout import ObstacleModel, clearance_along
 from .window import Window, braking_admissible, sample_window

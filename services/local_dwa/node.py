@@ -33,6 +33,7 @@ from messages.debug import DWADebug
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from services.core.limits import ROBOT_RADIUS
 
 log = logging.getLogger("agv_nav.dwa")
 
@@ -88,7 +89,7 @@ class DWACore:
     publish_debug: Callable[[DWADebug], None]
     publish_update: Callable[[MapUpdate], None]
     request_plan: Callable[[PlanRequest], None]  # asynchronous; the answer comes to on_reply
-    robot_radius: float = 0.3  # [m] the AGV footprint (simulator default)
+    robot_radius: float = ROBOT_RADIUS  # [m] the AGV footprint (simulator default)
     params: Any = None  # DWAParams (None: the paper's defaults)
     debug_every: int = 5  # publish dwa/debug every N control cycles (0 = never)
     status_every: int = 10  # re-publish an unchanged status every N cycles
@@ -324,7 +325,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--robot", default="agv1", help="robot id to control (default: agv1)")
     parser.add_argument(
-        "--radius", type=float, default=0.3, help="robot radius [m] (default: 0.3, the simulator's AGV)"
+        "--radius", type=float, default=ROBOT_RADIUS,
+        help=f"robot radius [m] (default: {ROBOT_RADIUS}, the simulator's AGV)"
     )
     parser.add_argument("--params", metavar="FILE", help="DWA parameters (TOML/JSON, see docs/dwa.md)")
     parser.add_argument(

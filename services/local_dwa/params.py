@@ -17,6 +17,8 @@ from typing import Annotated
 
 import msgspec
 
+from services.core.limits import ACC_V, ACC_W, V_MAX, W_MAX
+
 __all__ = ["DWAParams", "ParamsError", "load_params", "paper_params"]
 
 Pos = Annotated[float, msgspec.Meta(gt=0.0)]
@@ -32,13 +34,13 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     """Limits, sampling, evaluation weights, sub-target rules and recovery of the DWA."""
 
     # -- AGV limits (paper Table 2) -------------------------------------------------------------
-    v_max: Pos = 1.0  # [m/s] Table 2, max linear velocity
+    v_max: Pos = V_MAX  # [m/s] Table 2, max linear velocity (services.core.limits)
     v_min: Annotated[float, msgspec.Meta(le=0.0)] = 0.0  # [m/s] Table 2 gives none: no reverse by default
-    w_max: Pos = math.radians(20.0)  # [rad/s] Table 2: 20 deg/s
-    acc_v: Pos = 0.2  # [m/s^2] Table 2 linear acceleration (v_a, eq. 6)
-    dec_v: Pos = 0.2  # [m/s^2] deceleration v_b (eqs. 6-7); Table 2 gives one value for both
-    acc_w: Pos = math.radians(50.0)  # [rad/s^2] Table 2: 50 deg/s^2 (w_a, eq. 6)
-    dec_w: Pos = math.radians(50.0)  # [rad/s^2] w_b (eqs. 6-7), same value as acc_w
+    w_max: Pos = W_MAX  # [rad/s] Table 2: 20 deg/s
+    acc_v: Pos = ACC_V  # [m/s^2] Table 2 linear acceleration (v_a, eq. 6)
+    dec_v: Pos = ACC_V  # [m/s^2] deceleration v_b (eqs. 6-7); Table 2 gives one value for both
+    acc_w: Pos = ACC_W  # [rad/s^2] Table 2: 50 deg/s^2 (w_a, eq. 6)
+    dec_w: Pos = ACC_W  # [rad/s^2] w_b (eqs. 6-7), same value as acc_w
     v_res: Pos = 0.01  # [m/s] Table 2 linear velocity resolution
     w_res: Pos = math.radians(1.0)  # [rad/s] Table 2: 1 deg/s
     # holonomic option of eq. 4: sample a lateral velocity v_y too (0 = differential drive)

@@ -19,8 +19,9 @@ import math
 
 import numpy as np
 
+from services.core.motion import wrap_angle
+
 from .critics import Leg, _on_path, leg_polyline
-from .motion import wrap_angle
 from .params import DWAParams
 from .rollout import ObstacleModel
 from .window import Window

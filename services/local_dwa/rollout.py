@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 
 __all__ = ["ObstacleModel", "StaticField", "clearance_along"]
 

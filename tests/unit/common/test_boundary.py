@@ -5,7 +5,7 @@ import pytest
 
 from messages import Goal, MessageError
 from services.common.boundary import check_goal, check_point
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 
 GRID = Grid(np.eye(4, dtype=bool), resolution=0.5, origin_x=1.0, origin_y=0.0)
 

@@ -10,7 +10,7 @@ import pytest
 from messages.map import OccupancyGrid
 from messages.motion import Odometry, Scan
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.local_dwa.node import DWACore, nav_state, scan_points
 
 

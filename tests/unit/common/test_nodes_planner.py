@@ -8,7 +8,7 @@ import pytest
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.global_planner.node import PlannerCore
 
 

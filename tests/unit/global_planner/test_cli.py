@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from services import cli as top
+from services.core.grid import Grid
 from services.global_planner import cli, planner
 from services.global_planner.astar import HEURISTICS
-from services.global_planner.grid import Grid
 from services.global_planner.maps import save_ros_map
 
 

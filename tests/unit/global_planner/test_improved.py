@@ -10,11 +10,11 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from services.core.geometry import path_free, segment_free
 from services.global_planner import load_map
 from services.global_planner.errors import NoPath
 from services.global_planner.improved import KeyPointGraph
 from services.global_planner.keypoints import keypoint_coords, keypoint_roles
-from services.global_planner.los import path_free, segment_free
 
 
 def grid(rows: list[str]) -> np.ndarray:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.global_planner.maps import (
     BUNDLED_MAPS,
     MapFormatError,

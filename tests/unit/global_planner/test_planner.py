@@ -154,7 +154,7 @@ def test_default_heuristic_depends_on_the_algorithm():
 
 def test_improved_through_the_facade():
     pytest.importorskip("services.global_planner.improved")
-    from services.global_planner.los import path_free
+    from services.core.geometry import path_free
 
     grid = load_map("paper25")
     ref = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
@@ -183,7 +183,7 @@ def test_every_keypoint_mode_constructs_and_plans():
 
 def test_improved_with_radius_and_updates_uses_the_new_map():
     pytest.importorskip("services.global_planner.improved")
-    from services.global_planner.los import path_free
+    from services.core.geometry import path_free
 
     b = np.zeros((30, 40), bool)
     b[5:25, 18:22] = True  # a block in the middle, 0.5 m cells
@@ -208,7 +208,7 @@ def test_improved_with_radius_and_updates_uses_the_new_map():
 
 def test_theta_through_the_facade():
     pytest.importorskip("services.global_planner.theta")
-    from services.global_planner.los import path_free
+    from services.core.geometry import path_free
 
     grid = load_map("paper25")
     ref = GlobalPlanner(grid, algorithm="astar", heuristic="octile").plan((1.5, 1.5), (23.5, 23.5))
@@ -238,7 +238,7 @@ def test_any_angle_planners_agree_with_astar_on_random_grids(algorithm, keypoint
     """Complete (a path whenever A* finds one), collision-free, never longer than octile A*."""
     pytest.importorskip("services.global_planner.improved")
     pytest.importorskip("services.global_planner.theta")
-    from services.global_planner.los import path_free
+    from services.core.geometry import path_free
 
     rng = np.random.default_rng(5)
     for _ in range(12):

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from services.core.geometry import path_free, segment_free
 from services.global_planner import _keypoint_kernels as kk
 from services.global_planner.astar import astar, compress_path, path_length
-from services.global_planner.los import path_free, segment_free
 
 
 def refine_reference(b: np.ndarray, pts: np.ndarray) -> np.ndarray:

@@ -7,10 +7,10 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from services.core.geometry import path_free
 from services.global_planner import load_map
 from services.global_planner.errors import NoPath
 from services.global_planner.improved import KeyPointGraph
-from services.global_planner.los import path_free
 from services.global_planner.theta import theta_star
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from services.core.geometry import path_free
 from services.global_planner.errors import NoPath
 from services.global_planner.improved import KeyPointGraph, _probe_blocks
-from services.global_planner.los import path_free
 
 
 def grid(rows: list[str]) -> np.ndarray:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from services.bench.dwa import sampled_scan
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
+from services.core.motion import propagate
 from services.global_planner.maps import load_map
 from services.local_dwa import DWAController, DWAParams, RobotState
-from services.local_dwa.motion import propagate
 from services.local_dwa.rollout import StaticField
 from services.local_dwa.window import dynamic_window
 

@@ -59,7 +59,7 @@ def test_brake_keeps_the_curvature():
 def test_escape_bearing_goes_around_the_corner_toward_the_path():
     import numpy as np
 
-    from services.global_planner.grid import Grid
+    from services.core.grid import Grid
     from services.local_dwa.critics import Leg
     from services.local_dwa.recovery import escape_bearing
     from services.local_dwa.rollout import ObstacleModel

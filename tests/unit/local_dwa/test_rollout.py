@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.local_dwa.rollout import ObstacleModel, StaticField, clearance_along
 
 

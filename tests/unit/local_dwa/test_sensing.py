@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.local_dwa.sensing import classify_hits
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from messages import MapUpdate, OccupancyGrid, decode, encode
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 
 
 def test_grid_round_trip_keeps_rows_growing_with_y():

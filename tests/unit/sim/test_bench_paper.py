@@ -62,7 +62,7 @@ def test_figures_are_written(tmp_path):
     import numpy as np
 
     from services.bench.figures import plot_fig11, plot_fig12
-    from services.global_planner.grid import Grid
+    from services.core.grid import Grid
     from sim import CellObstacle, DiscObstacle, State, Trace
 
     tr = Trace()

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from services.core.grid import Grid
 from services.global_planner import load_map
-from services.global_planner.grid import Grid
 from sim import (
     CellObstacle,
     DiscObstacle,

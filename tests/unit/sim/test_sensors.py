@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from sim import DiscObstacle, RangeSensor, SensorParams, World
 from sim.sensors import cast_grid
 

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from sim import CellObstacle, DiscObstacle, SimParams, Simulator, World
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid, inflate, inflation_kernel
+from services.core.grid import Grid, inflate, inflation_kernel
 
 
 def test_cell_centre_and_lookup_follow_the_map_convention():

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from services.local_dwa.motion import propagate, rollout, wrap_angle
+from services.core.motion import propagate, rollout, wrap_angle
 
 
 @pytest.mark.parametrize("v,w", [(1.0, 0.349), (0.5, -0.2), (0.8, 0.0)])
@@ -63,7 +63,7 @@ def test_wrap_angle():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_compiled_rollout_equals_the_numpy_reading(seed):
-    from services.local_dwa.motion import rollout_numpy
+    from services.core.motion import rollout_numpy
 
     rng = np.random.default_rng(seed)
     v, w = rng.uniform(-0.5, 1.5, 37), rng.uniform(-1.2, 1.2, 37)

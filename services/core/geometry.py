@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import _kernels as _k
+from . import _line_kernels as _k
 
 __all__ = ["segment_free", "path_free", "segments_free", "point_free"]
 

@@ -7,7 +7,7 @@ from fractions import Fraction as F
 import numpy as np
 import pytest
 
-from services.global_planner.los import path_free, point_free, segment_free, segments_free
+from services.core.geometry import path_free, point_free, segment_free, segments_free
 
 
 def grid(rows: list[str]) -> np.ndarray:
