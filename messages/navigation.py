@@ -62,7 +62,7 @@ class Goal(msgspec.Struct, frozen=True, kw_only=True):
     robot_id: RobotId
     x: Finite  # [m]
     y: Finite  # [m]
-    algorithm: Text = ""  # planner algorithm to use, "" = the planner's default
+    algorithm: Text = ""  # a planner registry name, "" = the planner's own
     mission_id: Text = ""  # free tag echoed in the plan and status
 
 
@@ -123,7 +123,7 @@ class PlanRequest(msgspec.Struct, frozen=True, kw_only=True):
     robot_id: RobotId
     start: Point2  # [m]
     goal: Point2  # [m]
-    algorithm: Text = "improved"  # planner algorithm ("" = the planner's default)
+    algorithm: Text = ""  # a planner registry name, "" = the planner's own
     blocked: Cells = []  # raw cells (i, j) the requester sensed blocked; applied before planning
     replan: bool = False  # a replan of the current mission: also publish on agv/<robot>/plan
     stamp_ns: StampNs = 0

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import sys
-from collections.abc import Callable
 
 # command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -34,46 +32,6 @@ BENCHES: dict[str, tuple[str, str]] = {
     "dwa": ("services.bench.dwa", "DWA control-cycle time against a plain-loop baseline"),
     "e2e": ("services.bench.e2e", "multi-process lockstep speed and real-time latency"),
 }
-
-
-def xy_arg(text: str) -> tuple[float, float]:
-    """argparse type for a point ``X,Y`` in metres (finite numbers)."""
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres (e.g. 1.5,1.5), got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"expected finite X,Y, got {text!r}")
-    return x, y
-
-
-def tolerance_arg(text: str) -> float:
-    """``--tolerance`` of the services and ``agv-nav run``: a finite number >= 0 (an argparse
-    type, so a bad value is a usage error before anything starts)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
-
-
-def add_tolerance_argument(
-    parser: argparse.ArgumentParser, type_: Callable[[str], float] = tolerance_arg
-) -> None:
-    """``--tolerance T`` of ``agv-nav plan``, ``planner`` and ``run`` (default None: the planner's
-    ``DEFAULT_TOLERANCE`` rule). ``type_``: ``tolerance_arg`` makes a bad value a usage error;
-    ``agv-nav plan`` passes ``float`` and reports it as a ``bad_request`` result instead."""
-    parser.add_argument(
-        "--tolerance",
-        type=type_,
-        default=None,
-        metavar="T",
-        help="improved planner: paths at most (1 + T) times the shortest through the key points, for a "
-        "faster search (weighted A*; default 0.001 with the euclidean heuristic, else 0; 0 for the "
-        "exact optimum)",
-    )
 
 
 def _load(module: str):

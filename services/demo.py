@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from services.cli import xy_arg
+from services.core.args import xy_arg
 
 __all__ = ["Stack", "add_arguments", "main", "format_summary"]
 

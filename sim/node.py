@@ -37,7 +37,7 @@ import numpy as np
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
-from services.cli import xy_arg
+from services.core.args import xy_arg
 
 log = logging.getLogger("agv_nav.sim")
 

@@ -20,7 +20,9 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from services.cli import add_tolerance_argument, xy_arg
+from services.core.args import xy_arg
+from services.global_planner import registry
+from services.global_planner.registry import add_tolerance_argument
 from sim.metrics import Metrics, Trace, compute_metrics
 from sim.obstacles import Obstacle, Scenario, goal_reachable, load_scenario, random_obstacles, save_scenario
 from sim.params import SimParams
@@ -40,8 +42,9 @@ def run_mission(
     goal: tuple[float, float] = DEFAULT_GOAL,
     *,
     obstacles: Sequence[Obstacle] = (),
-    planner: str = "improved",
-    heuristic: str | None = "manhattan",
+    planner: str = registry.DEFAULT_ALGORITHM,
+    heuristic: str | None = registry.HYBRID_HEURISTIC,
+    keypoints: str = registry.DEFAULT_KEYPOINTS,
     tolerance: float | None = None,
     radius: float | None = None,
     max_time: float = 200.0,
@@ -71,7 +74,9 @@ def run_mission(
     if check_reachable:
         base["goal_reachable"] = goal_reachable(grid, obstacles, start, goal, r)
 
-    gp = GlobalPlanner(grid, algorithm=planner, heuristic=heuristic, robot_radius=r, tolerance=tolerance)
+    gp = GlobalPlanner(
+        grid, algorithm=planner, heuristic=heuristic, keypoints=keypoints, robot_radius=r, tolerance=tolerance
+    )
     try:
         first = gp.plan(start, goal)
     except PlanningError as exc:
@@ -162,13 +167,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--theta", type=float, default=None, help="initial heading [rad] (default: along the path)"
     )
-    parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
+    parser.add_argument("--planner", choices=registry.algorithms(), default=registry.DEFAULT_ALGORITHM)
     parser.add_argument(
         "--heuristic",
-        default="manhattan",
-        choices=("manhattan", "euclidean", "octile"),
-        help="planner heuristic (default: manhattan, the paper's eq. 3, for every planner of the hybrid; "
+        default=registry.HYBRID_HEURISTIC,
+        choices=registry.HEURISTICS,
+        help="planner heuristic (default: %(default)s, the paper's eq. 3, for every planner of the hybrid; "
         "euclidean gives the improved A* its shortest paths, but sharper turns for the DWA)",
+    )
+    parser.add_argument(
+        "--keypoints",
+        default=registry.DEFAULT_KEYPOINTS,
+        choices=registry.KEYPOINT_MODES,
+        help="key-point rule of the improved planner (default: %(default)s)",
     )
     add_tolerance_argument(parser)
     parser.add_argument(
@@ -217,7 +228,11 @@ def main(args: argparse.Namespace) -> int:
         try:
             route = (
                 GlobalPlanner(
-                    grid, algorithm=args.planner, heuristic=args.heuristic, robot_radius=sp.robot_radius
+                    grid,
+                    algorithm=args.planner,
+                    heuristic=args.heuristic,
+                    keypoints=args.keypoints,
+                    robot_radius=sp.robot_radius,
                 )
                 .plan(start, goal)
                 .waypoints
@@ -257,6 +272,7 @@ def main(args: argparse.Namespace) -> int:
             obstacles=obstacles,
             planner=args.planner,
             heuristic=args.heuristic,
+            keypoints=args.keypoints,
             tolerance=args.tolerance,
             max_time=args.max_time,
             sim_params=sp,

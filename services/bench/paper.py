@@ -52,6 +52,9 @@ PAPER_TABLE5 = {
 START, GOAL = (1.5, 1.5), (23.5, 23.5)
 # the paper's H for every hybrid (eq. 3); the library's own default for improved/theta is euclidean
 HEURISTIC = "manhattan"
+# the key-point mode of every figure so far (the library default is now "corners"): named, so
+# that a change of that default does not move the paper's numbers
+KEYPOINTS = "cells"
 READING = """## How the paper is read here
 
 - **Reference [18]** is not named in the paper; Theta* (any-angle A*) stands in for it, as a
@@ -121,6 +124,7 @@ def _warm_up(map_name: str = "paper25") -> None:
                 GOAL,
                 planner=p,
                 heuristic=HEURISTIC,
+                keypoints=KEYPOINTS,
                 max_time=0.3,
                 check_reachable=False,
             )
@@ -145,6 +149,7 @@ def _run_task(task: tuple) -> tuple:
             obstacles=obstacles,
             planner=planner,
             heuristic=HEURISTIC,
+            keypoints=KEYPOINTS,
             seed=seed,
             max_time=max_time,
             trace=tr,
@@ -175,7 +180,11 @@ def _scenarios(grid, seeds: int, lo: int, hi: int, kind: str, size: float) -> li
     for name in PLANNERS:
         try:
             routes.append(
-                np.asarray(GlobalPlanner(grid, algorithm=name, robot_radius=r).plan(START, GOAL).waypoints)
+                np.asarray(
+                    GlobalPlanner(grid, algorithm=name, keypoints=KEYPOINTS, robot_radius=r)
+                    .plan(START, GOAL)
+                    .waypoints
+                )
             )
         except (PlanningError, ImportError):
             continue

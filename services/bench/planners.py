@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from services.cli import tolerance_arg
+from services.global_planner import registry
+from services.global_planner.registry import tolerance_arg
 
 DEFAULT_PLANNERS = (
     "astar:manhattan",
@@ -263,8 +264,6 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
     """Parse ``--planners``; peers that are not installed are skipped with a note."""
     import importlib.util
 
-    from services.global_planner.planner import DEFAULT_HEURISTIC
-
     runners: list[Runner] = []
     notes: list[str] = []
     for item in [s.strip() for s in spec.split(",") if s.strip()]:
@@ -272,7 +271,8 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
         name, _, heur = head.partition(":")
         tol: float | None = None
         if at:
-            if not name.startswith("improved"):
+            weighted = registry.PLANNERS.get(name.partition("-")[0])
+            if weighted is None or not weighted.weighted:
                 raise SystemExit(f"agv-nav bench planners: bad planner {item!r} (@T: improved planners only)")
             try:
                 tol = tolerance_arg(tol_text)
@@ -285,13 +285,14 @@ def make_runners(spec: str, heuristic: str | None, peer_limit: int) -> tuple[lis
             runners.append(PyAstar2dRunner() if name == "pyastar2d" else PathfindingRunner(peer_limit))
             continue
         algo, _, mode = name.partition("-")
-        if algo not in ("astar", "improved", "theta") or (mode and algo != "improved"):
+        entry = registry.PLANNERS.get(algo)
+        if entry is None or (mode and not entry.keypoints):
             raise SystemExit(f"agv-nav bench planners: unknown planner {item!r}")
-        if algo == "improved" and not mode:
-            mode = "cells"
-        h = heur or heuristic or DEFAULT_HEURISTIC[algo]
+        if entry.keypoints and not mode:
+            mode = registry.DEFAULT_KEYPOINTS
+        h = heur or heuristic or entry.heuristic
         label = f"{algo}{'-' + mode if mode else ''}:{h}" + (f"@{tol:g}" if tol is not None else "")
-        runners.append(OursRunner(label, algo, mode or "cells", h, tol))
+        runners.append(OursRunner(label, algo, mode or registry.DEFAULT_KEYPOINTS, h, tol))
     return runners, notes
 
 

@@ -10,6 +10,8 @@ import math
 import numba
 import numpy as np
 
+from .registry import HEURISTICS as _NAMES
+
 
 # -- binary heap with lazy deletion: parallel arrays (key, node), size in state[0] -------------
 @numba.njit(cache=True, inline="always")
@@ -77,4 +79,5 @@ def heuristic(kind: int, dx: float, dy: float) -> float:
     return max(ax, ay) + (math.sqrt(2.0) - 1.0) * min(ax, ay)
 
 
-HEURISTICS = {"manhattan": 0, "euclidean": 1, "octile": 2}
+# name -> the ``kind`` of ``heuristic`` above, in the registry's order
+HEURISTICS = {name: kind for kind, name in enumerate(_NAMES)}

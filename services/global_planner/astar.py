@@ -28,10 +28,12 @@ import numba
 import numpy as np
 
 from .errors import BadRequest, GoalOccupied, NoPath, OutOfBounds, StartOccupied
+from .registry import HEURISTICS as _NAMES
 
 __all__ = ["HEURISTICS", "astar", "astar_free", "astar_python", "compress_path", "path_length", "warm_up"]
 
-HEURISTICS: dict[str, int] = {"manhattan": 0, "euclidean": 1, "octile": 2}
+# name -> kind of ``_h`` (the registry's order: 0 Manhattan, 1 Euclidean, 2 octile)
+HEURISTICS: dict[str, int] = {name: kind for kind, name in enumerate(_NAMES)}
 SQRT2 = math.sqrt(2.0)
 # neighbour offsets (di, dj): 4 orthogonal then 4 diagonal; the order fixes tie-breaking
 _DI = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)

@@ -11,11 +11,15 @@ import json
 import sys
 from typing import Any
 
-from services.cli import add_tolerance_argument, xy_arg
+from services.core.args import xy_arg
 
-ALGORITHMS = ("improved", "astar", "theta")
-HEURISTICS = ("manhattan", "euclidean", "octile")
-KEYPOINTS = ("cells", "corners", "paper")
+from . import registry
+from .registry import add_tolerance_argument
+
+# the choices, from the planner registry
+ALGORITHMS = registry.algorithms()
+HEURISTICS = registry.HEURISTICS
+KEYPOINTS = registry.KEYPOINT_MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,17 +37,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="plan every query of a Moving AI .scen file (cell centres) instead of --start/--goal",
     )
     parser.add_argument("--limit", type=int, metavar="N", help="only the first N queries of --scen")
-    parser.add_argument("--algorithm", choices=ALGORITHMS, default="improved", help="default: %(default)s")
+    parser.add_argument(
+        "--algorithm", choices=ALGORITHMS, default=registry.DEFAULT_ALGORITHM, help="default: %(default)s"
+    )
+    defaults = ", ".join(f"{s.heuristic} for {s.name}" for s in registry.PLANNERS.values())
     parser.add_argument(
         "--heuristic",
         choices=HEURISTICS,
         default=None,
-        help="default: manhattan for astar (the paper's eq. 3), euclidean for improved and theta",
+        help=f"default: {defaults} (manhattan: the paper's eq. 3)",
     )
     parser.add_argument(
         "--keypoints",
         choices=KEYPOINTS,
-        default="cells",
+        default=registry.DEFAULT_KEYPOINTS,
         help="key-point mode of the improved A* (default: %(default)s)",
     )
     parser.add_argument(

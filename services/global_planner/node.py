@@ -32,8 +32,9 @@ import numpy as np
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
-from services.cli import add_tolerance_argument
 from services.core.limits import ROBOT_RADIUS
+from services.global_planner import registry
+from services.global_planner.registry import add_tolerance_argument
 
 log = logging.getLogger("agv_nav.planner")
 
@@ -59,9 +60,9 @@ class PlannerCore:
 
     publish_plan: Callable[[Path], None]
     publish_status: Callable[[NavStatus], None]
-    algorithm: str = "improved"
-    heuristic: str | None = "manhattan"  # the paper's eq. 3, as agv-nav run; None: per algorithm
-    keypoints: str = "cells"
+    algorithm: str = registry.DEFAULT_ALGORITHM
+    heuristic: str | None = registry.HYBRID_HEURISTIC  # eq. 3, as agv-nav run; None: per algorithm
+    keypoints: str = registry.DEFAULT_KEYPOINTS
     tolerance: float | None = None  # improved A*: weighted search bound; None: DEFAULT_TOLERANCE
     robot_radius: float = ROBOT_RADIUS  # [m] inflation radius: the AGV's circumscribed radius (paper 1.1)
     rejected: Callable[[], dict[str, int]] = dict
@@ -170,6 +171,7 @@ class PlannerCore:
                 (float(req.start[0]), float(req.start[1])),
                 (float(req.goal[0]), float(req.goal[1])),
                 robot_at_start=req.replan,
+                algorithm=req.algorithm,
             )
         except PlanningError as exc:
             if req.replan:
@@ -185,6 +187,7 @@ class PlannerCore:
                         robot_id=req.robot_id,
                         x=req.goal[0],
                         y=req.goal[1],
+                        algorithm=req.algorithm,
                         mission_id=req.mission_id,
                     )
                 )
@@ -215,7 +218,7 @@ class PlannerCore:
         o = self.odom[robot]
         self._status(robot, "planning", "", why, g.mission_id)
         try:
-            res = self._plan((o.x, o.y), (g.x, g.y))
+            res = self._plan((o.x, o.y), (g.x, g.y), algorithm=g.algorithm)
         except PlanningError as exc:
             m.path = None
             log.warning("%s: planning failed (%s): %s", robot, exc.code, exc)
@@ -234,15 +237,18 @@ class PlannerCore:
         )
 
     def _plan(
-        self, start: tuple[float, float], goal: tuple[float, float], robot_at_start: bool = True
+        self, start: tuple[float, float], goal: tuple[float, float], robot_at_start: bool = True,
+        algorithm: str = "",
     ) -> Any:
         """Plan. For a robot standing at ``start`` (goals, replans) a start inside the
         robot-radius margin of a sensed obstacle plans from the nearest free cell with the true
         start first (``GlobalPlanner.plan_from``); a client's plain query is planned strictly.
+        ``algorithm``: the goal's or request's planner (a registry name; ``""``: ours; unknown:
+        ``BadRequest``).
         """
         if robot_at_start:
-            return self.planner.plan_from(start, goal)
-        return self.planner.plan(start, goal)
+            return self.planner.plan_from(start, goal, algorithm)
+        return self.planner.plan(start, goal, algorithm)
 
     def _path(self, robot: str, res: Any, mission_id: str) -> Path:
         self.seq[robot] = self.seq.get(robot, 0) + 1
@@ -323,22 +329,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--algorithm",
-        default="improved",
-        choices=("improved", "astar", "theta"),
-        help="global planner (default: improved, the paper's key-point A*)",
+        default=registry.DEFAULT_ALGORITHM,
+        choices=registry.algorithms(),
+        help="global planner (default: %(default)s, the paper's key-point A*)",
     )
     parser.add_argument(
         "--heuristic",
-        default="manhattan",
-        choices=("manhattan", "euclidean", "octile"),
-        help="search heuristic (default: manhattan, the paper's eq. 3, as agv-nav run; euclidean keeps the "
+        default=registry.HYBRID_HEURISTIC,
+        choices=registry.HEURISTICS,
+        help="search heuristic (default: %(default)s, the paper's eq. 3, as agv-nav run; euclidean keeps the "
         "improved A* and Theta* paths within the octile optimum, at the price of sharper turns)",
     )
     parser.add_argument(
         "--keypoints",
-        default="cells",
-        choices=("cells", "corners", "paper"),
-        help="key-point rule of the improved planner (default: cells)",
+        default=registry.DEFAULT_KEYPOINTS,
+        choices=registry.KEYPOINT_MODES,
+        help="key-point rule of the improved planner (default: %(default)s)",
     )
     add_tolerance_argument(parser)
     parser.add_argument(
@@ -373,7 +379,6 @@ def _main(args: argparse.Namespace) -> int:
     from concurrent.futures import Future
 
     import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
-    import sim.runner  # noqa: F401
     from services.common.pubsub import (
         declare_latched_publisher,
         declare_publisher,

@@ -24,8 +24,10 @@ from scipy import ndimage
 
 from services.core.grid import Grid, inflation_kernel
 
-from .astar import HEURISTICS, astar_free, compress_path, path_length, warm_up
+from . import registry
+from .astar import compress_path, path_length
 from .errors import BadRequest, GoalOccupied, OutOfBounds, StartOccupied
+from .registry import DEFAULT_KEYPOINTS, DEFAULT_TOLERANCE, HEURISTICS, KEYPOINT_MODES, Search
 
 __all__ = [
     "ALGORITHMS",
@@ -37,18 +39,9 @@ __all__ = [
     "count_turning_points",
 ]
 
-ALGORITHMS = ("improved", "astar", "theta")
-KEYPOINT_MODES = ("cells", "corners", "paper")
-# heuristic=None picks these: the paper's Manhattan (eq. 3) for the traditional A* it compares
-# against; Euclidean for the any-angle searches, where it is admissible and consistent, so their
-# paths never exceed the octile optimum (Manhattan does: up to 10 % over it on random512-10-0)
-DEFAULT_HEURISTIC = {"improved": "euclidean", "astar": "manhattan", "theta": "euclidean"}
-# tolerance=None picks this for the improved A* with the Euclidean heuristic: its search
-# inflates H by (1 + tolerance) (weighted A*), so a path is at most 0.1 % longer than the
-# shortest through the key points, for 1.2-2x fewer expansions on cluttered and room maps.
-# With Manhattan or octile (inadmissible: already a weighted search) None means 0: the paper's
-# improved A* runs as written
-DEFAULT_TOLERANCE = 0.001
+# views of the planner registry (services/global_planner/registry.py), the one source
+ALGORITHMS = registry.algorithms()
+DEFAULT_HEURISTIC = {name: spec.heuristic for name, spec in registry.PLANNERS.items()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,34 +116,27 @@ def _warm_up(algorithm: str, keypoints: str, heuristic: str) -> None:
     so that the first real ``plan`` is not slowed by it."""
     b = np.zeros((8, 8), dtype=bool)
     b[3:5, 3:5] = True  # a block on the diagonal: the search must turn at a key point
-    if algorithm == "astar":
-        warm_up()
-    elif algorithm == "theta":
-        from .theta import theta_star
-
-        theta_star(b, (0, 0), (7, 7), heuristic)
-    else:
-        from .improved import KeyPointGraph
-
-        KeyPointGraph(b, mode=keypoints).search((0.5, 0.5), (7.5, 7.5), heuristic)
+    search = registry.get(algorithm).factory(b, (~b).astype(np.uint8), keypoints)
+    search.search((0.5, 0.5), (7.5, 7.5), (0, 0), (7, 7), heuristic, 1.0)
     compress_path(np.zeros((3, 2)))
 
 
 class GlobalPlanner:
     """Plan on a static map with sensed updates; see the module docstring.
 
-    ``algorithm``: ``"improved"`` (paper 2.1-2.3, key-point A*), ``"astar"`` (paper 1.2) or
-    ``"theta"`` (Theta*, any-angle baseline). ``heuristic``: ``"manhattan"`` (the paper's
-    eq. 3; inadmissible with diagonal or any-angle moves, so paths may be slightly longer),
-    ``"euclidean"``, ``"octile"``, or ``None``: ``DEFAULT_HEURISTIC[algorithm]``.
+    ``algorithm``: a name of the planner registry (``registry.PLANNERS``): ``"improved"``
+    (paper 2.1-2.3, key-point A*), ``"astar"`` (paper 1.2) or ``"theta"`` (Theta*, any-angle
+    baseline). ``heuristic``: ``"manhattan"`` (the paper's eq. 3; inadmissible with diagonal or
+    any-angle moves, so paths may be slightly longer), ``"euclidean"``, ``"octile"``, or
+    ``None``: the registry's default of the algorithm.
     ``keypoints`` (improved only): ``"cells"`` (key points at cell centres diagonally off
     the inflated obstacle corners), ``"corners"`` (at the corners themselves: exact
     any-angle shortest paths with ``tolerance=0``) or ``"paper"`` (the literal Fig. 4 rule,
     incomplete in narrow passages). ``robot_radius`` [m]: inflation radius (circumscribed).
     ``tolerance`` (improved only): the search's H is weighted by ``1 + tolerance`` (weighted
     A*), so with the Euclidean heuristic a path is at most ``1 + tolerance`` times the shortest
-    one through the key points; ``0`` for the exact optimum, ``None``: ``DEFAULT_TOLERANCE``
-    with the Euclidean heuristic, 0 with the others.
+    one through the key points; ``0`` for the exact optimum, ``None``: the registry's rule
+    (``DEFAULT_TOLERANCE`` with the Euclidean heuristic, 0 with the others).
     Larger values trade length for speed where the Euclidean bound is tight (cluttered maps:
     ``docs/improved-astar.md``).
     """
@@ -160,16 +146,15 @@ class GlobalPlanner:
         grid: Grid,
         algorithm: str = "improved",
         heuristic: str | None = None,
-        keypoints: str = "cells",
+        keypoints: str = DEFAULT_KEYPOINTS,
         robot_radius: float = 0.0,
         tolerance: float | None = None,
     ) -> None:
         if not isinstance(grid, Grid):
             raise BadRequest(f"grid must be a Grid, got {type(grid).__name__}")
-        if algorithm not in ALGORITHMS:
-            raise BadRequest(f"unknown algorithm {algorithm!r}; expected one of {', '.join(ALGORITHMS)}")
+        spec = self._spec(algorithm)
         if heuristic is None:
-            heuristic = DEFAULT_HEURISTIC[algorithm]
+            heuristic = spec.heuristic
         if heuristic not in HEURISTICS:
             raise BadRequest(f"unknown heuristic {heuristic!r}; expected one of {', '.join(HEURISTICS)}")
         if keypoints not in KEYPOINT_MODES:
@@ -178,9 +163,9 @@ class GlobalPlanner:
             )
         radius = _non_negative("robot_radius", robot_radius, " m")
         if tolerance is None:
-            tolerance = DEFAULT_TOLERANCE if (algorithm, heuristic) == ("improved", "euclidean") else 0.0
+            tolerance = spec.default_tolerance(heuristic)
         tol = _non_negative("tolerance", tolerance, "")
-        if tol > 0 and algorithm != "improved":
+        if tol > 0 and not spec.weighted:
             raise BadRequest(f"tolerance applies to the improved planner only, not to {algorithm!r}")
         self.algorithm = algorithm
         self.heuristic = heuristic
@@ -193,14 +178,28 @@ class GlobalPlanner:
         self._infl = np.ascontiguousarray(self._inflate(self._raw))
         self._inflated = grid.with_blocked(self._infl)
         self._free = np.ascontiguousarray(~self._infl, dtype=np.uint8)  # A*'s view, kept in step
-        self._graph: Any = None
+        # algorithm -> its search on this map; others than our own are built on first request
+        self._searches: dict[str, Search] = {}
         t0 = time.perf_counter()
-        _warm_up(algorithm, keypoints, heuristic)
-        if algorithm == "improved":
-            from .improved import KeyPointGraph
-
-            self._graph = KeyPointGraph(self._infl, mode=keypoints)
+        self._search(algorithm)
         self.preprocessing_ms = (time.perf_counter() - t0) * 1e3
+
+    @staticmethod
+    def _spec(algorithm: str) -> registry.PlannerSpec:
+        if algorithm not in registry.PLANNERS:
+            names = ", ".join(registry.PLANNERS)
+            raise BadRequest(f"unknown algorithm {algorithm!r}; expected one of {names}")
+        return registry.PLANNERS[algorithm]
+
+    def _search(self, algorithm: str) -> Search:
+        """The search of ``algorithm`` on this map (its preprocessing runs once, on first use)."""
+        search = self._searches.get(algorithm)
+        if search is None:
+            heuristic = self.heuristic if algorithm == self.algorithm else self._spec(algorithm).heuristic
+            _warm_up(algorithm, self.keypoints, heuristic)
+            search = self._spec(algorithm).factory(self._infl, self._free, self.keypoints)
+            self._searches[algorithm] = search
+        return search
 
     # -- state ----------------------------------------------------------------------------------
     @property
@@ -239,9 +238,20 @@ class GlobalPlanner:
             )
         return (x, y), cu
 
-    def plan(self, start_xy: Any, goal_xy: Any) -> PlanResult:
-        """Plan from ``start_xy`` to ``goal_xy`` [m]; raises a ``PlanningError`` subclass."""
+    def plan(self, start_xy: Any, goal_xy: Any, algorithm: str = "") -> PlanResult:
+        """Plan from ``start_xy`` to ``goal_xy`` [m]; raises a ``PlanningError`` subclass.
+
+        ``algorithm``: another registered planner for this request (a goal's or a query's
+        choice), with that planner's default heuristic and tolerance; ``""``: this planner's own.
+        """
         t0 = time.perf_counter()
+        algorithm = algorithm or self.algorithm
+        if algorithm == self.algorithm:
+            heuristic, tolerance = self.heuristic, self.tolerance
+        else:
+            spec = self._spec(algorithm)
+            heuristic, tolerance = spec.heuristic, spec.default_tolerance(spec.heuristic)
+        search = self._search(algorithm)
         sm, s = self._to_cell_units("start", start_xy)
         gm, g = self._to_cell_units("goal", goal_xy)
         sij = (int(s[0]), int(s[1]))
@@ -250,21 +260,7 @@ class GlobalPlanner:
             raise StartOccupied(f"start ({sm[0]:g}, {sm[1]:g}) m {self._why_blocked(sij)}")
         if self._infl[gij[1], gij[0]]:
             raise GoalOccupied(f"goal ({gm[0]:g}, {gm[1]:g}) m {self._why_blocked(gij)}")
-        if self.algorithm == "improved":
-            pts, expanded = self._graph.search(s, g, self.heuristic, 1.0 + self.tolerance)  # a fresh array
-            pts[0], pts[-1] = s, g
-        else:
-            if self.algorithm == "astar":
-                cells, expanded = astar_free(self._free, sij, gij, HEURISTICS[self.heuristic])
-                centres = np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5
-            else:
-                from .theta import theta_star  # returns cell-centre points already
-
-                centres, expanded = theta_star(self._infl, sij, gij, self.heuristic)
-                centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-            # exact start -> its cell centre -> ... -> goal cell centre -> exact goal: each end
-            # segment stays inside its own (free) cell
-            pts = np.vstack([s, centres, g])
+        pts, expanded = search.search(s, g, sij, gij, heuristic, 1.0 + tolerance)
         pts = compress_path(pts)
         wp = np.array((self._grid.origin_x, self._grid.origin_y)) + pts * self._grid.resolution
         wp.flags.writeable = False
@@ -275,10 +271,10 @@ class GlobalPlanner:
             turning_points=max(len(wp) - 2, 0),  # compress_path keeps only turning points
             expanded=int(expanded),
             planning_time_ms=elapsed,
-            algorithm=self.algorithm,
+            algorithm=algorithm,
         )
 
-    def plan_from(self, start_xy: Any, goal_xy: Any) -> PlanResult:
+    def plan_from(self, start_xy: Any, goal_xy: Any, algorithm: str = "") -> PlanResult:
         """Plan for a robot standing at ``start_xy``: like ``plan``, except that a start inside
         the robot-radius margin of an obstacle (a robot that stopped close to a sensed obstacle)
         plans from the nearest free neighbouring cell and puts the true start first, so the
@@ -286,7 +282,7 @@ class GlobalPlanner:
         raises ``StartOccupied``.
         """
         try:
-            return self.plan(start_xy, goal_xy)
+            return self.plan(start_xy, goal_xy, algorithm)
         except StartOccupied:
             sm, s = self._to_cell_units("start", start_xy)
             i, j = int(s[0]), int(s[1])
@@ -303,7 +299,7 @@ class GlobalPlanner:
                             best = (d, (float(cx), float(cy)))
             if best is None:
                 raise
-            res = self.plan(best[1], goal_xy)
+            res = self.plan(best[1], goal_xy, algorithm)
         wp = np.vstack([np.asarray(sm, dtype=float)[None, :], res.waypoints])
         wp = compress_path(wp)
         wp.flags.writeable = False
@@ -340,8 +336,9 @@ class GlobalPlanner:
         if len(really) == 0:
             return np.zeros((0, 2), dtype=np.int64)
         changed = self._reinflate_locally(np.unique(really, axis=0))
-        if len(changed) and self._graph is not None:
-            self._graph.update(changed, self._infl)
+        if len(changed):
+            for search in self._searches.values():
+                search.update(changed, self._infl)
         return changed
 
     def _reinflate_locally(self, cells: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ def test_make_runners_labels_and_unknown_names():
     assert [r.label for r in runners] == [
         "improved-corners:euclidean@0",
         "improved-cells:manhattan@0.02",
-        "improved-cells:euclidean",
+        "improved-corners:euclidean",  # a bare name takes the registry's default key-point mode
     ]
     assert [r.tolerance for r in runners] == [0.0, 0.02, None]
     defaults, _ = bench.make_runners(",".join(bench.DEFAULT_PLANNERS), None, 3)
