@@ -115,7 +115,8 @@ def evaluate_loops(x: float, y: float, theta: float, v0: float, w0: float, win: 
                          p.path_cap - min(d_e, p.path_cap)))
     if not rows:
         return math.nan, math.nan, -math.inf
-    weights = (p.alpha, p.beta, p.gamma, p.progress_weight, p.path_weight)
+    table = p.weight_table()  # the five terms of the rows above, by critic name
+    weights = [table[n] for n in ("heading", "clearance", "velocity", "progress", "path")]
     sums = [sum(r[2 + i] for r in rows) for i in range(5)]
     best = (math.nan, math.nan, -math.inf)
     for r in rows:

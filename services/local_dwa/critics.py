@@ -18,10 +18,11 @@ import numpy as np
 
 from services.core.motion import wrap_angle
 
-from .params import DWAParams
+from .params import DWAParams, ParamsError
 
-__all__ = ["Context", "Critic", "Leg", "clearance_term", "critics", "heading_term", "leg_polyline",
-           "make_context", "normalise", "path_term", "progress_term", "score", "velocity_term"]
+__all__ = ["CRITICS", "Context", "Critic", "CriticSpec", "Leg", "clearance_term", "critics",
+           "heading_term", "leg_polyline", "make_context", "normalise", "path_term", "progress_term", "score",
+           "velocity_term", "weights"]
 
 
 class Leg(NamedTuple):
@@ -181,21 +182,50 @@ def path_term(c: Context, p: DWAParams) -> np.ndarray:
     return p.path_cap - np.minimum(c.off_path, p.path_cap)
 
 
+Term = Callable[[Context, DWAParams], np.ndarray]
+
+
+class CriticSpec(NamedTuple):
+    """One registry entry: the scoring function and its weight when ``DWAParams`` names none."""
+
+    fn: Term
+    weight: float = 0.0  # [-] default for a critic without a named DWAParams field (0: off)
+
+
+# The critic registry, name -> critic, in scoring order: eq. 8 (heading, clearance, velocity)
+# and ours. Adding a critic is one entry here; its weight is then ``DWAParams.weights[name]``
+# (or the entry's default). The five below keep their weights in named fields (params.NAMED_WEIGHTS).
+CRITICS: dict[str, CriticSpec] = {
+    "heading": CriticSpec(heading_term),
+    "clearance": CriticSpec(clearance_term),
+    "velocity": CriticSpec(velocity_term),
+    "progress": CriticSpec(progress_term),
+    "path": CriticSpec(path_term),
+}
+
+
 class Critic(NamedTuple):
     name: str
     weight: float
-    fn: Callable[[Context, DWAParams], np.ndarray]
+    fn: Term
+
+
+def weights(p: DWAParams) -> dict[str, float]:
+    """Critic name -> weight of every registered critic under ``p`` (the registry's order).
+
+    Raises ``ParamsError`` for a weight given to a critic that is not registered.
+    """
+    table = p.weight_table()
+    unknown = sorted(set(table) - set(CRITICS))
+    if unknown:
+        raise ParamsError(f"DWAParams.weights: unknown critic(s) {', '.join(map(repr, unknown))}; "
+                          f"expected names of {', '.join(CRITICS)}")
+    return {name: table.get(name, spec.weight) for name, spec in CRITICS.items()}
 
 
 def critics(p: DWAParams) -> list[Critic]:
-    """The terms of eq. 8 (heading, clearance, velocity) and ours, with their weights."""
-    return [
-        Critic("heading", p.alpha, heading_term),
-        Critic("clearance", p.beta, clearance_term),
-        Critic("velocity", p.gamma, velocity_term),
-        Critic("progress", p.progress_weight, progress_term),
-        Critic("path", p.path_weight, path_term),
-    ]
+    """The registered critics with their weights under ``p``, in scoring order."""
+    return [Critic(name, w, CRITICS[name].fn) for name, w in weights(p).items()]
 
 
 def normalise(raw: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -18,6 +18,7 @@ from services.core.grid import Grid
 from services.core.limits import ROBOT_RADIUS
 from services.core.motion import wrap_angle
 
+from .critics import weights as critic_weights
 from .evaluate import Evaluation, collision_limit, evaluate
 from .params import DWAParams
 from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
@@ -67,6 +68,7 @@ class DWAController:
         if not (math.isfinite(robot_radius) and robot_radius > 0):
             raise ValueError(f"robot_radius must be a positive number of metres, got {robot_radius}")
         self.p = params if params is not None else DWAParams()
+        critic_weights(self.p)  # a weight for an unknown critic fails here, not in the first cycle
         self.radius = float(robot_radius)
         self.debug = debug
         self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)

@@ -19,7 +19,7 @@ import msgspec
 
 from services.core.limits import ACC_V, ACC_W, V_MAX, W_MAX
 
-__all__ = ["DWAParams", "ParamsError", "load_params", "paper_params"]
+__all__ = ["NAMED_WEIGHTS", "DWAParams", "ParamsError", "load_params", "paper_params"]
 
 Pos = Annotated[float, msgspec.Meta(gt=0.0)]
 NonNeg = Annotated[float, msgspec.Meta(ge=0.0)]
@@ -28,6 +28,18 @@ Weight = Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)]
 
 class ParamsError(ValueError):
     """A parameter is out of range or inconsistent with another one."""
+
+
+# critic name -> the DWAParams field that holds its weight: eq. 8's symbols (Table 3) and our two
+# terms keep their named fields, so parameter files stay as they are; a critic not listed here
+# takes its weight from ``DWAParams.weights`` (critic name -> weight) or its registry default
+NAMED_WEIGHTS: dict[str, str] = {
+    "heading": "alpha",
+    "clearance": "beta",
+    "velocity": "gamma",
+    "progress": "progress_weight",
+    "path": "path_weight",
+}
 
 
 class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -66,6 +78,8 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     progress_weight: Weight = 0.1  # [-] reward for the path length a rollout eats (critics.progress_term)
     path_weight: Weight = 0.05  # [-] reward for ending near the current path segment
     path_cap: Pos = 1.0  # [m] rollouts ending farther than this from the path score 0 on the path term
+    # [-] critic name -> weight for critics without a named field above (critics.CRITICS; 0 disables)
+    weights: Annotated[dict[str, Weight], msgspec.Meta(max_length=64)] = {}
 
     # -- hybrid sub-targets (Fig. 9) and speed profile ------------------------------------------
     # [m] extra clearance (beyond footprint + margin) the followed path must keep; where the
@@ -94,6 +108,10 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
 
     def __post_init__(self) -> None:
         _check_ranges(self)
+        for name in self.weights:
+            if name in NAMED_WEIGHTS:
+                field = NAMED_WEIGHTS[name]
+                raise ParamsError(f"DWAParams.weights[{name!r}]: that critic's weight is the field {field}")
         if self.v_min < -self.v_max:
             raise ParamsError(f"DWAParams.v_min ({self.v_min}) must be >= -v_max ({-self.v_max})")
         if self.acc_v * self.dt < self.v_res - 1e-12:
@@ -120,6 +138,10 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
             )
         if self.turn_speed_min > self.v_max:
             raise ParamsError("DWAParams.turn_speed_min must not exceed v_max")
+
+    def weight_table(self) -> dict[str, float]:
+        """Critic name -> weight as set here: the named fields, then the ``weights`` table."""
+        return {name: float(getattr(self, f)) for name, f in NAMED_WEIGHTS.items()} | dict(self.weights)
 
     @property
     def steps(self) -> int:
