@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal, get_args
 
 import msgspec
 from msgspec import Meta
@@ -25,21 +25,17 @@ from .types import (
 if TYPE_CHECKING:
     import numpy as np
 
+# The one list of navigation states (NavStatus.state); the DWA's controller states and the DWA
+# node's mapping derive from it.
 NavState = Literal["idle", "planning", "following", "recovering", "reached", "failed"]
-NAV_STATES: tuple[str, ...] = ("idle", "planning", "following", "recovering", "reached", "failed")
-# Planner error codes (services/global_planner/errors.py), plus two of the service itself.
+NAV_STATES: tuple[str, ...] = get_args(NavState)
+# The one list of error codes (PlanReply.code, NavStatus.reason of a failed plan): the planner's
+# (one per class of services/global_planner/errors.py, tied by a test) and the services' own.
 ErrorCode = Literal[
     "start_occupied", "goal_occupied", "out_of_bounds", "no_path", "bad_request", "no_map", "internal"
 ]
-ERROR_CODES: tuple[str, ...] = (
-    "start_occupied",
-    "goal_occupied",
-    "out_of_bounds",
-    "no_path",
-    "bad_request",
-    "no_map",
-    "internal",
-)
+ERROR_CODES: tuple[str, ...] = get_args(ErrorCode)
+SERVICE_ERROR_CODES: tuple[str, ...] = ("no_map", "internal")  # no map yet; a handler's exception
 
 __all__ = [
     "Goal",
@@ -52,6 +48,7 @@ __all__ = [
     "ErrorCode",
     "NAV_STATES",
     "ERROR_CODES",
+    "SERVICE_ERROR_CODES",
 ]
 
 

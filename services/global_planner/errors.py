@@ -1,7 +1,8 @@
 """Typed planning errors: one class per reason a plan can fail, each with a stable ``code``.
 
 The core raises them; a node or the CLI catches ``PlanningError`` and reports ``code`` and
-``str(exc)`` (the readable reason) without parsing messages.
+``str(exc)`` (the readable reason) without parsing messages. Every code is one of the wire's
+``messages.navigation.ERROR_CODES`` (the one list; tests tie the two).
 """
 
 from __future__ import annotations

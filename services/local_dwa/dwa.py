@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from messages.navigation import NAV_STATES
 from services.core.grid import Grid
 from services.core.limits import ROBOT_RADIUS
 from services.core.motion import wrap_angle
@@ -30,7 +31,9 @@ from .window import dynamic_window
 
 __all__ = ["DWAController", "DWAOutput", "RobotState", "STATES"]
 
-STATES = ("idle", "following", "recovering", "reached", "failed")
+# the controller's states: the wire's (messages.navigation.NAV_STATES) but "planning", which only
+# the node knows (a plan is awaited)
+STATES: tuple[str, ...] = tuple(s for s in NAV_STATES if s != "planning")
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from messages.debug import DWADebug
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
-from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from messages.navigation import NAV_STATES, Goal, NavStatus, Path, PlanReply, PlanRequest
 from services.core.limits import ROBOT_RADIUS
 
 log = logging.getLogger("agv_nav.dwa")
@@ -45,15 +45,7 @@ _SWITCH_INTERVAL = 0.0005
 __all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
 
 # DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
-_STATES = {
-    "idle": "idle",
-    "following": "following",
-    "recovering": "recovering",
-    "reached": "reached",
-    "blocked": "recovering",
-    "failed": "failed",
-    "planning": "planning",
-}
+_STATES = {s: s for s in NAV_STATES} | {"blocked": "recovering"}
 
 
 # NavStatus carries the DWA's own cycle time where the message has the fields
