@@ -130,8 +130,8 @@ def _checked_callback(
         try:
             on_msg(msg)
         except Exception as exc:  # a handler bug must not kill the subscription
-            rejections.reject("handler_error", f"{type(exc).__name__}: {exc}", str(sample.key_expr))
-            log.debug("handler error", exc_info=True)
+            # WARNING with the traceback, rate-limited per kind by Rejections
+            rejections.reject("handler_error", exc, str(sample.key_expr), traceback=True)
 
     return callback
 
@@ -299,8 +299,8 @@ def declare_service(
             try:
                 reply = handle(request)
             except Exception as exc:  # the requester must get an answer, not a timeout
-                rejections.reject("handler_error", f"{type(exc).__name__}: {exc}", qkey)
-                log.debug("service handler error", exc_info=True)
+                # WARNING with the traceback, rate-limited per kind by Rejections
+                rejections.reject("handler_error", exc, qkey, traceback=True)
                 reply = on_error("internal", f"{type(exc).__name__}: {exc}")
         query.reply(key, encode(reply), encoding=encoding_for(type(reply)))
 

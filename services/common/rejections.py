@@ -38,11 +38,16 @@ class Rejections:
         self._last_log: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
 
-    def reject(self, kind: str, reason: str | BaseException, key: str = "") -> None:
+    def reject(
+        self, kind: str, reason: str | BaseException, key: str = "", *, traceback: bool = False
+    ) -> None:
         """Count one dropped message of ``kind``; log it unless this kind logged recently.
 
         ``reason`` may be an exception (a ``MessageError`` gives its own reason and key).
+        ``traceback``: the line carries ``reason``'s traceback (a handler's bug, not bad input),
+        rate-limited like the line itself so that a handler failing on every sample cannot flood.
         """
+        exc_info = reason if traceback and isinstance(reason, BaseException) else None
         if isinstance(reason, MessageError):
             key = key or reason.key
             reason = f"{reason.type_name}: {reason.reason}" if reason.type_name else reason.reason
@@ -61,8 +66,9 @@ class Rejections:
         where = f" on {key}" if key else ""
         more = f" (+{suppressed} more of this kind since the last report)" if suppressed else ""
         self.log.warning(
-            "%s: rejected %s message%s: %s [%d so far]%s", self.service, kind, where, reason, total, more
-        )
+            "%s: rejected %s message%s: %s [%d so far]%s",
+            self.service, kind, where, reason, total, more, exc_info=exc_info,
+        )  # fmt: skip
 
     def reject_error(self, err: MessageError, key: str = "") -> None:
         """Count a ``MessageError`` under its kind."""

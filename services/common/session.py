@@ -163,8 +163,8 @@ def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> thre
     def run() -> None:
         try:
             fn(*args)
-        except Exception as exc:
-            log.debug("%s: %s", name, exc)
+        except Exception as exc:  # once per process: no rate limit needed
+            log.warning("%s failed (the service starts anyway): %s", name, exc, exc_info=True)
         settle_heap(force=True)
 
     global _HEAP_SETTLED
