@@ -1,6 +1,10 @@
 """The layering of docs/design.md, checked on the source: the algorithm libraries import neither
 the transport (zenoh, services.common) nor the viewer (rerun); only node, recorder and plumbing
-modules do. ``messages`` is the wire layer: its codec may name zenoh's encoding, nothing more."""
+modules do. ``messages`` is the wire layer: its codec may name zenoh's encoding, nothing more.
+
+The layer order (lowest first, each importing only those below it): services/core, messages,
+{global planner, local DWA, simulator} (siblings: none imports another; their node.py may use
+services.common), services/common, apps."""
 
 from __future__ import annotations
 
@@ -73,3 +77,126 @@ def test_the_check_sees_real_imports():
     assert "zenoh" in _imports(ROOT / "services/common/pubsub.py")
     assert "rerun" in _imports(ROOT / "sim/recorder.py")
     assert len(_pure_modules()) > 20
+
+
+# -- the layer order of docs/design.md ----------------------------------------------------------
+# (layer, rank, path prefixes) lowest first; equal ranks are siblings, which may not import each other
+LAYERS: tuple[tuple[str, int, tuple[str, ...]], ...] = (
+    ("core", 0, ("services/core/",)),
+    ("messages", 1, ("messages/",)),
+    ("planner", 2, ("services/global_planner/",)),
+    ("dwa", 2, ("services/local_dwa/",)),
+    ("sim", 2, ("sim/",)),
+    ("common", 3, ("services/common/",)),
+    ("apps", 4, ("services/cli.py", "services/demo.py", "services/bench/", "services/runner.py",
+                 "services/fuzz.py", "services/__init__.py")),
+)  # fmt: skip
+# the siblings' transport modules: they may also import services.common (and messages, below anyway)
+NODE_MODULES = {"node.py", "recorder.py"}
+# Temporary, known exceptions: sim/node.py plans the route random obstacles are placed on with
+# the global planner, sim/runner.py runs planner and DWA in one process. Both move to the apps
+# layer in the lead's rewrite (SimCore, an in-memory-bus runner); then delete this set.
+_PENDING_APP_MOVES = {"sim/node.py", "sim/runner.py"}
+
+
+def _rel(path: Path) -> str:
+    return path.relative_to(ROOT).as_posix()
+
+
+def _layer_of_path(rel: str) -> tuple[str, int] | None:
+    for name, rank, prefixes in LAYERS:
+        if any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in prefixes):
+            return name, rank
+    return None
+
+
+def _module_path(module: str) -> str | None:
+    """The repository path of a project module (``a.b`` -> ``a/b.py`` or ``a/b/__init__.py``)."""
+    base = ROOT.joinpath(*module.split("."))
+    for cand in (base.with_suffix(".py"), base / "__init__.py"):
+        if cand.is_file():
+            return _rel(cand)
+    return None
+
+
+def _project_imports(path: Path) -> set[str]:
+    """Repository paths of the project modules ``path`` imports, relative imports resolved and
+    ``from pkg import submodule`` counted as the submodule."""
+    rel = _rel(path)
+    package = rel[: -len(".py")].split("/")[:-1]  # the package a relative import starts from
+    mods: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            mods.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            mods.add(mod)
+            mods.update(f"{mod}.{a.name}" for a in node.names)  # submodules; other names find no file
+    out = set()
+    for m in mods:
+        if m.split(".")[0] in ("services", "messages", "sim"):
+            target = _module_path(m)
+            if target is not None and target != rel:
+                out.add(target)
+    return out
+
+
+def _project_files() -> list[Path]:
+    return sorted(p for pkg in ("services", "messages", "sim") for p in ROOT.joinpath(pkg).rglob("*.py"))
+
+
+def _violations(path: Path) -> list[str]:
+    """The imports of ``path`` that break the layer order."""
+    rel = _rel(path)
+    here = _layer_of_path(rel)
+    assert here is not None, f"{rel} is in no layer: add it to LAYERS (and to docs/design.md)"
+    name, rank = here
+    bad = []
+    for target in sorted(_project_imports(path)):
+        there = _layer_of_path(target)
+        assert there is not None, f"{target} is in no layer"
+        t_name, t_rank = there
+        if t_name == name or t_rank < rank:
+            continue
+        if t_name == "common" and rank == 2 and path.name in NODE_MODULES:
+            continue  # a sibling's node imports the transport
+        bad.append(f"{target} ({t_name})")
+    return bad
+
+
+def test_every_module_has_a_layer():
+    assert [_rel(p) for p in _project_files() if _layer_of_path(_rel(p)) is None] == []
+
+
+def test_the_layer_order_holds():
+    checked = [p for p in _project_files() if _rel(p) not in _PENDING_APP_MOVES]
+    bad = {_rel(p): v for p in checked if (v := _violations(p))}
+    assert not bad, f"imports against the layer order of docs/design.md: {bad}"
+
+
+def test_the_core_imports_nothing_of_the_project_and_no_transport():
+    for p in sorted(ROOT.joinpath("services/core").rglob("*.py")):
+        assert _project_imports(p) <= {_rel(q) for q in ROOT.joinpath("services/core").rglob("*.py")}, p
+        assert not any(m.split(".")[0] in ("zenoh", "rerun", "msgspec") for m in _imports(p)), p
+
+
+def test_the_pending_exceptions_are_still_needed():
+    # when the lead moves these to the apps layer, this fails: delete _PENDING_APP_MOVES then
+    for rel in sorted(_PENDING_APP_MOVES):
+        path = ROOT / rel
+        assert path.is_file() and _violations(path), f"{rel} no longer breaks the layer order: drop it"
+        assert all(v.endswith(("(planner)", "(dwa)")) for v in _violations(path)), _violations(path)
+
+
+def test_the_layer_check_sees_violations():
+    # the walker must resolve relative and function-level imports, or the order would pass vacuously
+    assert "services/core/_line_kernels.py" in _project_imports(ROOT / "services/core/geometry.py")
+    assert "services/local_dwa/params.py" in _project_imports(ROOT / "services/local_dwa/critics.py")
+    assert "services/common/session.py" in _project_imports(ROOT / "services/global_planner/node.py")
+    assert "services/global_planner/__init__.py" in _project_imports(ROOT / "sim/node.py")
+    assert _violations(ROOT / "sim/runner.py")  # planner and DWA: a pending exception
+    assert "services/global_planner/registry.py" in _project_imports(ROOT / "services/global_planner/cli.py")
