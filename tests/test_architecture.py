@@ -89,14 +89,11 @@ LAYERS: tuple[tuple[str, int, tuple[str, ...]], ...] = (
     ("sim", 2, ("sim/",)),
     ("common", 3, ("services/common/",)),
     ("apps", 4, ("services/cli.py", "services/demo.py", "services/bench/", "services/runner.py",
-                 "services/fuzz.py", "services/__init__.py")),
+                 "services/fuzz.py", "services/scenario.py", "services/sim_service.py", "services/bus.py",
+                 "services/__init__.py")),
 )  # fmt: skip
 # the siblings' transport modules: they may also import services.common (and messages, below anyway)
 NODE_MODULES = {"node.py", "recorder.py"}
-# Temporary, known exceptions: sim/node.py plans the route random obstacles are placed on with
-# the global planner, sim/runner.py runs planner and DWA in one process. Both move to the apps
-# layer in the lead's rewrite (SimCore, an in-memory-bus runner); then delete this set.
-_PENDING_APP_MOVES = {"sim/node.py", "sim/runner.py"}
 
 
 def _rel(path: Path) -> str:
@@ -149,10 +146,10 @@ def _project_files() -> list[Path]:
     return sorted(p for pkg in ("services", "messages", "sim") for p in ROOT.joinpath(pkg).rglob("*.py"))
 
 
-def _violations(path: Path) -> list[str]:
-    """The imports of ``path`` that break the layer order."""
+def _violations(path: Path, here: tuple[str, int] | None = None) -> list[str]:
+    """The imports of ``path`` that break the layer order (``here``: as if it were in that layer)."""
     rel = _rel(path)
-    here = _layer_of_path(rel)
+    here = here or _layer_of_path(rel)
     assert here is not None, f"{rel} is in no layer: add it to LAYERS (and to docs/design.md)"
     name, rank = here
     bad = []
@@ -173,8 +170,7 @@ def test_every_module_has_a_layer():
 
 
 def test_the_layer_order_holds():
-    checked = [p for p in _project_files() if _rel(p) not in _PENDING_APP_MOVES]
-    bad = {_rel(p): v for p in checked if (v := _violations(p))}
+    bad = {_rel(p): v for p in _project_files() if (v := _violations(p))}
     assert not bad, f"imports against the layer order of docs/design.md: {bad}"
 
 
@@ -184,19 +180,16 @@ def test_the_core_imports_nothing_of_the_project_and_no_transport():
         assert not any(m.split(".")[0] in ("zenoh", "rerun", "msgspec") for m in _imports(p)), p
 
 
-def test_the_pending_exceptions_are_still_needed():
-    # when the lead moves these to the apps layer, this fails: delete _PENDING_APP_MOVES then
-    for rel in sorted(_PENDING_APP_MOVES):
-        path = ROOT / rel
-        assert path.is_file() and _violations(path), f"{rel} no longer breaks the layer order: drop it"
-        assert all(v.endswith(("(planner)", "(dwa)")) for v in _violations(path)), _violations(path)
-
-
 def test_the_layer_check_sees_violations():
     # the walker must resolve relative and function-level imports, or the order would pass vacuously
     assert "services/core/_line_kernels.py" in _project_imports(ROOT / "services/core/geometry.py")
     assert "services/local_dwa/params.py" in _project_imports(ROOT / "services/local_dwa/critics.py")
     assert "services/common/session.py" in _project_imports(ROOT / "services/global_planner/node.py")
-    assert "services/global_planner/__init__.py" in _project_imports(ROOT / "sim/node.py")
-    assert _violations(ROOT / "sim/runner.py")  # planner and DWA: a pending exception
+    assert "sim/core.py" in _project_imports(ROOT / "sim/node.py")
+    # the world builder plans routes: fine for an app, a violation were it in the simulator
+    assert _violations(ROOT / "services/scenario.py") == []
+    as_sim = _violations(ROOT / "services/scenario.py", ("sim", 2))
+    assert "services/global_planner/__init__.py (planner)" in as_sim
+    assert _violations(ROOT / "services/local_dwa/node.py", ("core", 0))  # the core may import nothing
+    assert "services/global_planner/node.py" in _project_imports(ROOT / "services/runner.py")
     assert "services/global_planner/registry.py" in _project_imports(ROOT / "services/global_planner/cli.py")

@@ -28,6 +28,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from services.global_planner import registry
+
 __all__ = ["add_arguments", "main"]
 
 
@@ -38,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--random-obstacles", type=int, default=0, metavar="N", help="random obstacles (default 0)"
     )
     parser.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
-    parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
+    parser.add_argument("--planner", choices=registry.algorithms(), default=registry.DEFAULT_ALGORITHM)
     parser.add_argument(
         "--realtime-seconds",
         type=float,
@@ -76,7 +78,7 @@ def _inprocess(ns: argparse.Namespace) -> Any:
     from services.global_planner import GlobalPlanner, load_map
     from sim.obstacles import random_obstacles
     from sim.params import SimParams
-    from sim.runner import run_mission
+    from services.runner import run_mission
 
     grid = load_map(ns.map)
     r = SimParams().robot_radius

@@ -378,7 +378,7 @@ def _warm_up(args: argparse.Namespace) -> None:
 def _main(args: argparse.Namespace) -> int:
     from concurrent.futures import Future
 
-    import services.global_planner  # noqa: F401 - heavy imports before the health token says "ready"
+    import services.global_planner.planner  # noqa: F401 - heavy imports before the health token says "ready"
     from services.common.pubsub import (
         declare_latched_publisher,
         declare_publisher,

@@ -3,15 +3,14 @@ import math
 import numpy as np
 import pytest
 
+from services.core.grid import Grid, inflate
 from services.global_planner import (
     BadRequest,
     GlobalPlanner,
     GoalOccupied,
-    Grid,
     NoPath,
     OutOfBounds,
     StartOccupied,
-    inflate,
     load_map,
 )
 from services.global_planner.planner import DEFAULT_HEURISTIC, count_turning_points

@@ -54,7 +54,7 @@ def test_every_entry_plans(name: str) -> None:
 
 
 def test_command_lines_read_their_choices_from_the_registry() -> None:
-    from sim import runner
+    from services import runner, sim_service
 
     for add, dest in ((plan_cli.add_arguments, "algorithm"), (planner_node.add_arguments, "algorithm"),
                       (runner.add_arguments, "planner")):  # fmt: skip
@@ -66,6 +66,9 @@ def test_command_lines_read_their_choices_from_the_registry() -> None:
         assert tuple(_choices(add, "heuristic").choices) == registry.HEURISTICS
     assert _choices(planner_node.add_arguments, "heuristic").default == registry.HYBRID_HEURISTIC
     assert _choices(runner.add_arguments, "heuristic").default == registry.HYBRID_HEURISTIC
+    sim_planner = _choices(sim_service.add_arguments, "planner")  # the sim's obstacle-placement route
+    assert tuple(sim_planner.choices) == registry.algorithms()
+    assert sim_planner.default == registry.DEFAULT_ALGORITHM
     assert GlobalPlanner(_two_rooms()).keypoints == registry.DEFAULT_KEYPOINTS
     assert PlannerCore(lambda p: None, lambda s: None).keypoints == registry.DEFAULT_KEYPOINTS
 
