@@ -5,7 +5,7 @@ processes, exactly as ``agv-nav demo`` starts them):
 
 * lockstep speed: simulated seconds per wall second of a paper25 mission, from the goal's
   arrival at the simulator to the mission's end (process start-up excluded). Reference in
-  the same run: the in-process runner (``sim.runner.run_mission``, same libraries, same
+  the same run: the in-process runner (``services.runner.run_mission``, same libraries, same
   scenario), whose speed bounds what any transport can reach.
 * real-time latency: wall time from the simulator publishing an odometry sample to it
   receiving the command that answers it (transport both ways + one DWA cycle), median and
