@@ -194,6 +194,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="planner heuristic (default: %(default)s, the paper's eq. 3, as agv-nav run)",
     )
     parser.add_argument(
+        "--keypoints",
+        choices=registry.KEYPOINT_MODES,
+        default=None,
+        help=f"the improved planner's key-point mode (default: the service's, {registry.DEFAULT_KEYPOINTS})",
+    )
+    parser.add_argument(
         "--scenario",
         metavar="FILE",
         default=None,
@@ -206,6 +212,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=180.0, help="wall-clock limit of the mission [s]")
     parser.add_argument(
         "--max-time", type=float, default=300.0, help="simulated-time limit of the mission [s] (default 300)"
+    )
+    parser.add_argument(
+        "--trace", metavar="FILE.json", default=None, help="write the mission's per-step trace (JSON)"
     )
     parser.add_argument("--logs", metavar="DIR", default=None, help="keep the services' logs in DIR")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -294,6 +303,8 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
     sim_args += ["--max-time", str(getattr(args, "max_time", 300.0))]
     if args.record:
         sim_args += ["--record", str(Path(args.record).resolve())]
+    if getattr(args, "trace", None):
+        sim_args += ["--trace", str(Path(args.trace).resolve())]
     if args.realtime:
         sim_args.append("--realtime")
     with Stack(logdir) as stack:
@@ -302,7 +313,8 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
         _say(out, f"router up on {endpoint} ({time.monotonic() - t0:.2f} s)")
         started = {
             "planner": stack.start(
-                "planner", "planner", "--algorithm", args.planner, "--heuristic", args.heuristic
+                "planner", "planner", "--algorithm", args.planner, "--heuristic", args.heuristic,
+                *(["--keypoints", args.keypoints] if getattr(args, "keypoints", None) else []),
             ),
             f"dwa.{robot}": stack.start("dwa", "dwa", "--robot", robot),
             "simulator": stack.start("sim", *sim_args),
