@@ -90,7 +90,7 @@ LAYERS: tuple[tuple[str, int, tuple[str, ...]], ...] = (
     ("common", 3, ("services/common/",)),
     ("apps", 4, ("services/cli.py", "services/demo.py", "services/bench/", "services/runner.py",
                  "services/fuzz.py", "services/scenario.py", "services/sim_service.py", "services/bus.py",
-                 "services/__init__.py")),
+                 "services/ros2_gateway/", "services/__init__.py")),
 )  # fmt: skip
 # the siblings' transport modules: they may also import services.common (and messages, below anyway)
 NODE_MODULES = {"node.py", "recorder.py"}
@@ -193,3 +193,13 @@ def test_the_layer_check_sees_violations():
     assert _violations(ROOT / "services/local_dwa/node.py", ("core", 0))  # the core may import nothing
     assert "services/global_planner/node.py" in _project_imports(ROOT / "services/runner.py")
     assert "services/global_planner/registry.py" in _project_imports(ROOT / "services/global_planner/cli.py")
+
+
+def test_ros2_mapping_is_pure():
+    """The ROS 2 gateway's translation module imports neither zenoh nor services.common."""
+    path = ROOT / "services/ros2_gateway/mapping.py"
+    bad = sorted(
+        m for m in _imports(path)
+        if m.split(".")[0] in ("zenoh", "rerun") or m == "services.common" or m.startswith("services.common.")
+    )  # fmt: skip
+    assert not bad, bad

@@ -24,8 +24,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
-from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,8 +45,11 @@ _SWITCH_INTERVAL = 0.0005
 # [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
 # (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
 _LOCKSTEP_SCAN_WAIT = 10.0
+# [m] a sensed point this close to an announced robot's footprint is that robot: one step of
+# its motion (1 m/s x 0.1 s) plus the sensor's half-cell tolerance
+_PEER_MATCH = 0.15
 
-__all__ = ["DWACore", "scan_points", "nav_state", "add_arguments", "main"]
+__all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
 # DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
 _STATES = {s: s for s in NAV_STATES} | {"blocked": "recovering"}
@@ -61,6 +62,14 @@ _CYCLE_FIELDS = {"cycle_ms_median", "cycle_ms_p95"} <= set(NavStatus.__struct_fi
 def nav_state(state: str) -> str:
     """The NavStatus state of a controller state."""
     return _STATES.get(state, "recovering")
+
+
+def drop_near(points: np.ndarray, movers: np.ndarray, margin: float) -> np.ndarray:
+    """``points`` (K, 2) without those within ``r + margin`` of a mover's centre (rows x, y, vx, vy, r)."""
+    if len(points) == 0 or len(movers) == 0:
+        return points
+    d = np.hypot(points[:, None, 0] - movers[None, :, 0], points[:, None, 1] - movers[None, :, 1])
+    return points[~(d <= movers[None, :, 4] + margin).any(axis=1)]
 
 
 def scan_points(scan: Scan) -> np.ndarray:
@@ -87,8 +96,9 @@ class DWACore:
     publish_debug: Callable[[DWADebug], None]
     publish_update: Callable[[MapUpdate], None]
     request_plan: Callable[[PlanRequest], None]  # asynchronous; the answer comes to on_reply
-    # lockstep: ask and wait for the answer (None: given up), so that a replan made during step
-    # k is part of step k (docs/services.md); None: lockstep replans go through request_plan too
+    # lockstep: ask and wait for the answer, so that a replan made during step k is part of step
+    # k (docs/services.md); it returns None when there is no planner to wait for: the request then
+    # stays in flight and its answer comes to on_reply. None: lockstep replans use request_plan
     ask_plan: Callable[[PlanRequest], PlanReply | None] | None = None
     robot_radius: float = ROBOT_RADIUS  # [m] the AGV footprint (simulator default)
     params: Any = None  # DWAParams (None: the paper's defaults)
@@ -113,6 +123,7 @@ class DWACore:
     pending_cells: list[np.ndarray] = field(default_factory=list)
     guard: ReplanGuard = field(default_factory=ReplanGuard)
     _answered: tuple | None = None  # lockstep: (step, plan_seq, Twist) of the last cycle run
+    peers: dict[str, list[Odometry]] = field(default_factory=dict)  # other robots' recent odometry
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -175,6 +186,38 @@ class DWACore:
             self.awaiting_since = self.clock()
             self.plan_arrived.clear()
 
+    def on_peer_odom(self, odom: Odometry) -> None:
+        """Another robot's announced state: a predicted moving disc, never a map obstacle."""
+        if odom.robot_id != self.robot:
+            with self._lock:
+                hist = self.peers.setdefault(odom.robot_id, [])
+                hist.append(odom)
+                if len(hist) > 4:
+                    del hist[0]
+
+    def _peer_movers(self, odom: Odometry) -> np.ndarray:
+        """``(N, 5)`` x, y, vx, vy, r of the other robots (their announced radius, else ours).
+
+        Lockstep: each robot's state of the step before ``odom.step``, moved on by one step at
+        its velocity. The simulator publishes the robots of a step one after the other, so
+        which of them are here when a cycle starts depends on timing; the previous step's are
+        always here (in process too), which keeps a fleet run a pure function of its scenario.
+        """
+        rows = []
+        dt = self.params.dt if self.params is not None else 0.1
+        for hist in self.peers.values():
+            if odom.step >= 0:
+                past = [o for o in hist if 0 <= o.step < odom.step]
+                if not past:
+                    continue
+                p = max(past, key=lambda o: o.step)
+                lead = (odom.step - p.step) * dt
+            else:
+                p, lead = hist[-1], 0.0
+            vx, vy = p.v * math.cos(p.theta), p.v * math.sin(p.theta)
+            rows.append([p.x + vx * lead, p.y + vy * lead, vx, vy, p.radius or self.robot_radius])
+        return np.array(rows, dtype=float).reshape(-1, 5)
+
     def on_planner_status(self, st: NavStatus) -> None:
         """The planner's ``failed`` (no path, goal occupied, ...) ends the mission: stop."""
         if st.source != "planner" or st.state != "failed":
@@ -234,12 +277,18 @@ class DWACore:
             out = None
             # no plan yet, or (lockstep) no mission at the simulator: idle, and the controller's
             # own clock does not run, so that a mission replays exactly in lockstep
-            if self.ctrl is not None and self.path is not None and not (lockstep and odom.plan_seq == 0):
+            between = lockstep and odom.plan_seq == 0 and self.path is not None
+            if self.ctrl is not None and self.path is not None and not between:
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
+                movers = self._peer_movers(odom)
+                if len(movers):  # a robot seen by the sensor is the announced robot, not a wall
+                    obstacles = drop_near(obstacles, movers, _PEER_MATCH)
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
                 t0 = time.perf_counter()
-                out = self.ctrl.step(RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles)
+                out = self.ctrl.step(
+                    RobotState(odom.x, odom.y, odom.theta, odom.v, odom.w), obstacles, movers if len(movers) else None
+                )
                 self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
                 if len(self.cycle_ms) > 10_000:
                     del self.cycle_ms[:5_000]
@@ -247,7 +296,8 @@ class DWACore:
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
                 v, w = 0.0, 0.0
-            self._publish_status(odom, out)
+            if not between:  # between missions the last status (reached, failed) stands
+                self._publish_status(odom, out)
             if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
                 self._debug(odom, out, v, w, nav_state(out.state))
             req = None
@@ -255,7 +305,9 @@ class DWACore:
                 req = self._replan(odom)
         if req is not None:
             if odom.step >= 0 and self.ask_plan is not None:
-                self.on_reply(self.ask_plan(req))  # outside the lock: the answer takes it
+                reply = self.ask_plan(req)  # outside the lock: the answer takes it
+                if reply is not None:  # None: no planner to wait for; the answer comes later
+                    self.on_reply(reply)
             else:
                 self.request_plan(req)
         with self._lock:
@@ -265,7 +317,8 @@ class DWACore:
                 v=v,
                 w=w,
                 step=odom.step,
-                plan_seq=self.path.seq if self.path is not None else 0,
+                # the plan this answer leaves in force; none for an idle answer between missions
+                plan_seq=self.path.seq if self.path is not None and not between else 0,
             )
             if lockstep:
                 self._answered = (odom.step, odom.plan_seq, twist)
@@ -413,6 +466,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+@dataclass
+class _Ask:
+    """A lockstep replan request and its answer, handed from the control cycle to the requester."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    done: threading.Event = field(default_factory=threading.Event)
+    reply: PlanReply | None = None
+    abandoned: bool = False  # the cycle stopped waiting: the requester applies the answer itself
+
+
 def _load_params(path: str | None) -> Any:
     if not path:
         return None
@@ -431,6 +494,7 @@ def _main(args: argparse.Namespace) -> int:
     from services.common.pubsub import (
         BEST_EFFORT,
         LATEST,
+        LOCKSTEP,
         declare_publisher,
         query,
         subscribe,
@@ -450,32 +514,49 @@ def _main(args: argparse.Namespace) -> int:
     with Service(f"dwa.{robot}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
+        cmd_lock = declare_publisher(s, keys.cmd_vel(robot), Twist, LOCKSTEP)  # never dropped: awaited
+
+        def publish_cmd(t: Twist) -> None:
+            (cmd_lock if t.step >= 0 else cmd_pub).put(t)
+
         status_pub = declare_publisher(s, keys.status(robot), NavStatus)
         debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
         update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
         health = HealthMonitor(s, keys)
-        requests: list[tuple[PlanRequest, Future | None]] = []
+        requests: list[tuple[PlanRequest, _Ask | None]] = []
         req_cond = threading.Condition()
 
-        def request_plan(req: PlanRequest, fut: Future | None = None) -> None:
+        def request_plan(req: PlanRequest, ask: _Ask | None = None) -> None:
             with req_cond:
-                requests.append((req, fut))
+                requests.append((req, ask))
                 req_cond.notify()
 
         def ask_plan(req: PlanRequest) -> PlanReply | None:
-            """Lockstep: the request's answer, however long the planner takes (it may restart)."""
-            fut: Future = Future()
-            request_plan(req, fut)
+            """Lockstep: the request's answer, however long a live planner takes. Without a live
+            planner the step does not wait (a dead node must not freeze the clock): the request
+            stays queued and its answer comes to the core whenever a planner answers."""
+            ask = _Ask()
+            request_plan(req, ask)
             while svc.running:
-                try:
-                    return fut.result(timeout=0.1)
-                except FutureTimeout:
-                    continue
+                if ask.done.wait(0.05):
+                    return ask.reply
+                if not health.is_alive("planner"):
+                    with ask.lock:
+                        if ask.done.is_set():
+                            return ask.reply
+                        ask.abandoned = True
+                    log.warning(
+                        "%s: no planner for the replan of step %d: driving on without it; this run is no "
+                        "longer reproducible",
+                        robot,
+                        req.stamp_ns,
+                    )
+                    return None
             return None
 
         core = DWACore(
             robot,
-            cmd_pub.put,
+            publish_cmd,
             status_pub.put,
             debug_pub.put,
             update_pub.put,
@@ -496,7 +577,7 @@ def _main(args: argparse.Namespace) -> int:
                     if not requests:
                         req_cond.wait(0.1)
                         continue
-                    req, fut = requests.pop(0)
+                    req, ask = requests.pop(0)
                 reply = None
                 while svc.running:
                     if not health.is_alive("planner"):
@@ -512,9 +593,13 @@ def _main(args: argparse.Namespace) -> int:
                         time.sleep(0.05)
                         continue
                     break
-                if fut is not None:
-                    fut.set_result(reply)  # the control cycle that asked applies it
-                else:
+                late = ask is None
+                if ask is not None:
+                    with ask.lock:
+                        late = ask.abandoned
+                        ask.reply = reply
+                        ask.done.set()  # the control cycle that asked applies it, unless it gave up
+                if late:
                     core.on_reply(reply)
 
         threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
@@ -548,6 +633,7 @@ def _main(args: argparse.Namespace) -> int:
         subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
         subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
         subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
+        subscribe(s, keys.odom("*"), Odometry, core.on_peer_odom, rej, keys=keys, direct=True)
         log.info("dwa for %s ready", robot)
         svc.wait()
         health.undeclare()
