@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from services.cli import xy_arg
+from services.core.args import xy_arg
+from services.global_planner import registry
 
 __all__ = ["Stack", "add_arguments", "main", "format_summary"]
 
@@ -182,21 +183,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--planner",
-        choices=("improved", "astar", "theta"),
-        default="improved",
-        help="global planner (default: improved)",
+        choices=registry.algorithms(),
+        default=registry.DEFAULT_ALGORITHM,
+        help="global planner (default: %(default)s)",
     )
     parser.add_argument(
         "--heuristic",
-        choices=("manhattan", "euclidean", "octile"),
-        default="manhattan",
-        help="planner heuristic (default: manhattan, the paper's eq. 3, as agv-nav run)",
+        choices=registry.HEURISTICS,
+        default=registry.HYBRID_HEURISTIC,
+        help="planner heuristic (default: %(default)s, the paper's eq. 3, as agv-nav run)",
     )
     parser.add_argument(
         "--keypoints",
-        choices=("cells", "corners", "paper"),
+        choices=registry.KEYPOINT_MODES,
         default=None,
-        help="the improved planner's key-point mode (default: the planner service's)",
+        help=f"the improved planner's key-point mode (default: the service's, {registry.DEFAULT_KEYPOINTS})",
     )
     parser.add_argument(
         "--scenario",

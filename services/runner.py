@@ -23,7 +23,9 @@ from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
 from services.bus import InMemoryBus
-from services.cli import add_tolerance_argument, xy_arg
+from services.core.args import xy_arg
+from services.global_planner import registry
+from services.global_planner.registry import add_tolerance_argument
 from services.scenario import DEFAULT_GOAL, DEFAULT_START, add_world_arguments, world_from_args
 from sim.core import RobotSpec, SimCore
 from sim.metrics import Metrics, Trace
@@ -162,8 +164,8 @@ def run_mission(
     goal: tuple[float, float] = DEFAULT_GOAL,
     *,
     obstacles: Sequence[Obstacle] = (),
-    planner: str = "improved",
-    heuristic: str | None = "manhattan",
+    planner: str = registry.DEFAULT_ALGORITHM,
+    heuristic: str | None = registry.HYBRID_HEURISTIC,
     keypoints: str | None = None,
     tolerance: float | None = None,
     radius: float | None = None,
@@ -241,6 +243,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--theta", type=float, default=None, help="initial heading [rad] (default: along the path)"
     )
+    parser.add_argument(
+        "--keypoints",
+        default=registry.DEFAULT_KEYPOINTS,
+        choices=registry.KEYPOINT_MODES,
+        help="key-point rule of the improved planner (default: %(default)s)",
+    )
     add_tolerance_argument(parser)
     parser.add_argument("--max-time", type=float, default=200.0, help="simulated time limit [s]")
     parser.add_argument(
@@ -281,6 +289,7 @@ def main(args: argparse.Namespace) -> int:
             obstacles=world.obstacles,
             planner=args.planner,
             heuristic=args.heuristic,
+            keypoints=args.keypoints,
             tolerance=args.tolerance,
             max_time=args.max_time,
             sim_params=sp,

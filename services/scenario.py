@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from services.global_planner import registry
 from sim.core import RobotSpec
 from sim.obstacles import (
     Obstacle,
@@ -49,8 +50,12 @@ __all__ = [
 DEFAULT_START = (1.5, 1.5)  # [m] paper25, lower-left free cell centre
 DEFAULT_GOAL = (23.5, 23.5)  # [m] paper25, upper-right
 # the planner settings the placement route is planned with: those of the planner service and
-# of agv-nav run (the improved A* with the paper's Manhattan H, eq. 3)
-PLACEMENT = {"algorithm": "improved", "heuristic": "manhattan"}
+# of agv-nav run (the improved A* with the paper's Manhattan H, eq. 3), from the planner registry
+PLACEMENT = {
+    "algorithm": registry.DEFAULT_ALGORITHM,
+    "heuristic": registry.HYBRID_HEURISTIC,
+    "keypoints": registry.DEFAULT_KEYPOINTS,
+}
 # --obstacle-kind: random_obstacles' kinds, then walkers (wandering, crossing the route)
 OBSTACLE_KINDS = ("cell", "disc", "moving", "walker", "walker-cross")
 WALKER_KINDS = {"walker": "wander", "walker-cross": "cross"}
@@ -160,9 +165,6 @@ def parse_speed(text: str) -> tuple[float, float]:
 # -- command line ------------------------------------------------------------------------------
 def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     """The world options shared by ``agv-nav run``, ``sim`` and ``demo``."""
-    from services.global_planner.astar import HEURISTICS as HEURISTIC_NAMES
-    from services.global_planner.planner import ALGORITHMS as ALGORITHM_NAMES
-
     parser.add_argument("--map", default="paper25", help="bundled map name or a map file (default paper25)")
     parser.add_argument("--resolution", type=float, default=None, help="[m/cell] for image maps")
     parser.add_argument(
@@ -203,7 +205,7 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--planner",
-        choices=ALGORITHM_NAMES,
+        choices=registry.algorithms(),
         default=PLACEMENT["algorithm"],
         help=f"global planner (default {PLACEMENT['algorithm']}); also plans the route random obstacles "
         "are placed near",
@@ -211,7 +213,7 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--heuristic",
         default=PLACEMENT["heuristic"],
-        choices=tuple(HEURISTIC_NAMES),
+        choices=registry.HEURISTICS,
         help=f"planner heuristic (default: {PLACEMENT['heuristic']}, the paper's eq. 3; euclidean gives the "
         "improved A* its shortest paths, but sharper turns for the DWA)",
     )
@@ -249,7 +251,8 @@ def world_from_args(
         starts.append((rid, float(x), float(y), th))
     obstacles: list[Obstacle] = list(sc.obstacles) if sc is not None else []
     routes: list[np.ndarray] = []
-    planner = {"algorithm": args.planner, "heuristic": args.heuristic}
+    keypoints = getattr(args, "keypoints", None)  # agv-nav run's; None: the registry's default
+    planner = {"algorithm": args.planner, "heuristic": args.heuristic, "keypoints": keypoints}
     need_route = args.random_obstacles > 0 or any(th is None for *_, th in starts)
     if goal is not None and need_route:
         try:

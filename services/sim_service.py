@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.cli import xy_arg
+from services.core.args import xy_arg
 from services.scenario import WorldError, add_world_arguments, world_from_args
 from sim.node import add_node_arguments, parse_robot, serve
 

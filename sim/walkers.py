@@ -20,7 +20,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from services.global_planner.grid import Grid, inflate
+from services.core.grid import Grid, inflate
 
 __all__ = ["WalkGraph", "WalkerMotion"]
 

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from sim.obstacles import DiscObstacle, MovingDisc, Obstacle, Walker, _rasterise_discs, blocked_with
 from sim.walkers import WalkerMotion, WalkGraph
 

@@ -28,6 +28,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from services.global_planner import registry
+
 __all__ = ["add_arguments", "main"]
 
 
@@ -38,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--random-obstacles", type=int, default=0, metavar="N", help="random obstacles (default 0)"
     )
     parser.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
-    parser.add_argument("--planner", choices=("improved", "astar", "theta"), default="improved")
+    parser.add_argument("--planner", choices=registry.algorithms(), default=registry.DEFAULT_ALGORITHM)
     parser.add_argument(
         "--realtime-seconds",
         type=float,

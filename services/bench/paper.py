@@ -218,7 +218,11 @@ def _scenarios(grid, seeds: int, lo: int, hi: int, kind: str, size: float) -> li
     for name in PLANNERS:
         try:
             routes.append(
-                np.asarray(GlobalPlanner(grid, algorithm=name, robot_radius=r).plan(START, GOAL).waypoints)
+                np.asarray(
+                    GlobalPlanner(grid, algorithm=name, keypoints=KEYPOINTS, robot_radius=r)
+                    .plan(START, GOAL)
+                    .waypoints
+                )
             )
         except (PlanningError, ImportError):
             continue

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.local_dwa.clearing import Beams, SensedMemory
 from services.local_dwa.sensing import classify_hits
 from services.local_dwa.tracking import Tracker

@@ -54,7 +54,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ._kernels import HEURISTICS, segment_free
+from services.core._line_kernels import segment_free
+
+from ._kernels import HEURISTICS
 from ._kp import build as kp_build
 from ._kp import landmarks as kp_landmarks
 from ._kp import path as kp_path

@@ -31,7 +31,7 @@ _OFFSET = 1 << 30  # cell / lattice index -> non-negative, to pack (i, j) in one
 
 
 class GridGeometry(Protocol):
-    """What the memory needs of a grid (``services.global_planner.grid.Grid`` has it)."""
+    """What the memory needs of a grid (``services.core.grid.Grid`` has it)."""
 
     @property
     def resolution(self) -> float: ...  # [m/cell]

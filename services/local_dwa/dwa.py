@@ -14,10 +14,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from services.global_planner.grid import Grid
+from messages.navigation import NAV_STATES
+from services.core.grid import Grid
+from services.core.limits import ROBOT_RADIUS
+from services.core.motion import wrap_angle
 
+from .critics import weights as critic_weights
 from .evaluate import Evaluation, collision_limit, evaluate
-from .motion import wrap_angle
 from .params import DWAParams
 from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
 from .repair import repair_path
@@ -30,7 +33,9 @@ from .window import dynamic_window
 
 __all__ = ["DWAController", "DWAOutput", "RobotState", "STATES"]
 
-STATES = ("idle", "following", "recovering", "reached", "failed")
+# the controller's states: the wire's (messages.navigation.NAV_STATES) but "planning", which only
+# the node knows (a plan is awaited)
+STATES: tuple[str, ...] = tuple(s for s in NAV_STATES if s != "planning")
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
@@ -65,11 +70,12 @@ class DWAOutput(NamedTuple):
 class DWAController:
     """Follows a key-point path through its sub-targets with the DWA; see the module docstring."""
 
-    def __init__(self, grid: Grid, params: DWAParams | None = None, robot_radius: float = 0.3,
+    def __init__(self, grid: Grid, params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS,
                  debug: bool = False) -> None:
         if not (math.isfinite(robot_radius) and robot_radius > 0):
             raise ValueError(f"robot_radius must be a positive number of metres, got {robot_radius}")
         self.p = params if params is not None else DWAParams()
+        critic_weights(self.p)  # a weight for an unknown critic fails here, not in the first cycle
         self.radius = float(robot_radius)
         self.debug = debug
         self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
@@ -366,7 +372,7 @@ def _stop(s: RobotState, win) -> tuple[float, float]:
     return min(max(0.0, win.v_lo), win.v_hi), min(max(0.0, win.w_lo), win.w_hi)
 
 
-def warm_up(params: DWAParams | None = None, robot_radius: float = 0.3) -> None:
+def warm_up(params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS) -> None:
     """Run the whole controller once on a small map, so that every compiled kernel (numba's
     cache is loaded lazily, on a kernel's first call) and numpy path is loaded before the
     first real cycle: a service calls this before it announces itself ready.

@@ -10,8 +10,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from services.core.motion import rollout
+
 from .critics import Leg, make_context, score
-from .motion import rollout
 from .params import DWAParams
 from .prediction import as_movers, clearance_now, moving_clearance
 from .rollout import ObstacleModel, clearance_along

@@ -32,9 +32,10 @@ import numpy as np
 from messages.debug import DWADebug
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
-from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from messages.navigation import NAV_STATES, Goal, NavStatus, Path, PlanReply, PlanRequest
 from messages.perception import MAX_TRACKS, Tracks
 from messages.perception import Track as WireTrack
+from services.core.limits import ROBOT_RADIUS
 from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
 
 log = logging.getLogger("agv_nav.dwa")
@@ -53,15 +54,7 @@ _PEER_MATCH = 0.15
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
 # DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
-_STATES = {
-    "idle": "idle",
-    "following": "following",
-    "recovering": "recovering",
-    "reached": "reached",
-    "blocked": "recovering",
-    "failed": "failed",
-    "planning": "planning",
-}
+_STATES = {s: s for s in NAV_STATES} | {"blocked": "recovering"}
 
 
 # NavStatus carries the DWA's own cycle time where the message has the fields
@@ -119,7 +112,7 @@ class DWACore:
     # k (docs/services.md); it returns None when there is no planner to wait for: the request then
     # stays in flight and its answer comes to on_reply. None: lockstep replans use request_plan
     ask_plan: Callable[[PlanRequest], PlanReply | None] | None = None
-    robot_radius: float = 0.3  # [m] the AGV footprint (simulator default)
+    robot_radius: float = ROBOT_RADIUS  # [m] the AGV footprint (simulator default)
     params: Any = None  # DWAParams (None: the paper's defaults)
     debug_every: int = 5  # publish dwa/debug every N control cycles (0 = never)
     status_every: int = 10  # re-publish an unchanged status every N cycles
@@ -505,7 +498,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--robot", default="agv1", help="robot id to control (default: agv1)")
     parser.add_argument(
-        "--radius", type=float, default=0.3, help="robot radius [m] (default: 0.3, the simulator's AGV)"
+        "--radius", type=float, default=ROBOT_RADIUS,
+        help=f"robot radius [m] (default: {ROBOT_RADIUS}, the simulator's AGV)"
     )
     parser.add_argument("--params", metavar="FILE", help="DWA parameters (TOML/JSON, see docs/dwa.md)")
     parser.add_argument(

@@ -17,7 +17,9 @@ from typing import Annotated
 
 import msgspec
 
-__all__ = ["DWAParams", "ParamsError", "load_params", "paper_params"]
+from services.core.limits import ACC_V, ACC_W, V_MAX, W_MAX
+
+__all__ = ["NAMED_WEIGHTS", "DWAParams", "ParamsError", "load_params", "paper_params"]
 
 Pos = Annotated[float, msgspec.Meta(gt=0.0)]
 NonNeg = Annotated[float, msgspec.Meta(ge=0.0)]
@@ -28,17 +30,29 @@ class ParamsError(ValueError):
     """A parameter is out of range or inconsistent with another one."""
 
 
+# critic name -> the DWAParams field that holds its weight: eq. 8's symbols (Table 3) and our two
+# terms keep their named fields, so parameter files stay as they are; a critic not listed here
+# takes its weight from ``DWAParams.weights`` (critic name -> weight) or its registry default
+NAMED_WEIGHTS: dict[str, str] = {
+    "heading": "alpha",
+    "clearance": "beta",
+    "velocity": "gamma",
+    "progress": "progress_weight",
+    "path": "path_weight",
+}
+
+
 class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
     """Limits, sampling, evaluation weights, sub-target rules and recovery of the DWA."""
 
     # -- AGV limits (paper Table 2) -------------------------------------------------------------
-    v_max: Pos = 1.0  # [m/s] Table 2, max linear velocity
+    v_max: Pos = V_MAX  # [m/s] Table 2, max linear velocity (services.core.limits)
     v_min: Annotated[float, msgspec.Meta(le=0.0)] = 0.0  # [m/s] Table 2 gives none: no reverse by default
-    w_max: Pos = math.radians(20.0)  # [rad/s] Table 2: 20 deg/s
-    acc_v: Pos = 0.2  # [m/s^2] Table 2 linear acceleration (v_a, eq. 6)
-    dec_v: Pos = 0.2  # [m/s^2] deceleration v_b (eqs. 6-7); Table 2 gives one value for both
-    acc_w: Pos = math.radians(50.0)  # [rad/s^2] Table 2: 50 deg/s^2 (w_a, eq. 6)
-    dec_w: Pos = math.radians(50.0)  # [rad/s^2] w_b (eqs. 6-7), same value as acc_w
+    w_max: Pos = W_MAX  # [rad/s] Table 2: 20 deg/s
+    acc_v: Pos = ACC_V  # [m/s^2] Table 2 linear acceleration (v_a, eq. 6)
+    dec_v: Pos = ACC_V  # [m/s^2] deceleration v_b (eqs. 6-7); Table 2 gives one value for both
+    acc_w: Pos = ACC_W  # [rad/s^2] Table 2: 50 deg/s^2 (w_a, eq. 6)
+    dec_w: Pos = ACC_W  # [rad/s^2] w_b (eqs. 6-7), same value as acc_w
     v_res: Pos = 0.01  # [m/s] Table 2 linear velocity resolution
     w_res: Pos = math.radians(1.0)  # [rad/s] Table 2: 1 deg/s
     # holonomic option of eq. 4: sample a lateral velocity v_y too (0 = differential drive)
@@ -64,6 +78,8 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     progress_weight: Weight = 0.1  # [-] reward for the path length a rollout eats (critics.progress_term)
     path_weight: Weight = 0.05  # [-] reward for ending near the current path segment
     path_cap: Pos = 1.0  # [m] rollouts ending farther than this from the path score 0 on the path term
+    # [-] critic name -> weight for critics without a named field above (critics.CRITICS; 0 disables)
+    weights: Annotated[dict[str, Weight], msgspec.Meta(max_length=64)] = {}
 
     # -- hybrid sub-targets (Fig. 9) and speed profile ------------------------------------------
     # [m] extra clearance (beyond footprint + margin) the followed path must keep; where the
@@ -96,6 +112,10 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
 
     def __post_init__(self) -> None:
         _check_ranges(self)
+        for name in self.weights:
+            if name in NAMED_WEIGHTS:
+                field = NAMED_WEIGHTS[name]
+                raise ParamsError(f"DWAParams.weights[{name!r}]: that critic's weight is the field {field}")
         if self.v_min < -self.v_max:
             raise ParamsError(f"DWAParams.v_min ({self.v_min}) must be >= -v_max ({-self.v_max})")
         if self.acc_v * self.dt < self.v_res - 1e-12:
@@ -122,6 +142,10 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
             )
         if self.turn_speed_min > self.v_max:
             raise ParamsError("DWAParams.turn_speed_min must not exceed v_max")
+
+    def weight_table(self) -> dict[str, float]:
+        """Critic name -> weight as set here: the named fields, then the ``weights`` table."""
+        return {name: float(getattr(self, f)) for name, f in NAMED_WEIGHTS.items()} | dict(self.weights)
 
     @property
     def steps(self) -> int:

@@ -10,7 +10,7 @@ import math
 import numba
 import numpy as np
 
-from .._kernels import EPS
+from services.core._line_kernels import EPS
 
 QSX = np.array([1, -1, -1, 1], dtype=np.int64)  # quadrant k's x sign
 QSY = np.array([1, 1, -1, -1], dtype=np.int64)  # and y sign

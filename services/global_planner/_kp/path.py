@@ -10,7 +10,7 @@ import math
 import numba
 import numpy as np
 
-from .._kernels import cell_blocked, segment_free
+from services.core._line_kernels import cell_blocked, segment_free
 
 
 @numba.njit(cache=True)

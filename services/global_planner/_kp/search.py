@@ -39,7 +39,9 @@ import math
 import numba
 import numpy as np
 
-from .._kernels import heap_pop, heap_push, heuristic, segment_free
+from services.core._line_kernels import segment_free
+
+from .._kernels import heap_pop, heap_push, heuristic
 from .common import QSX, QSY, pangle, taut_at
 from .scan import side_points
 from .shadows import scan_scratch

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.local_dwa.clearing import Beams, ClearingParams, SensedMemory, cleared_by_scan
 from services.local_dwa.rollout import ObstacleModel
 from services.local_dwa.sensing import classify_hits

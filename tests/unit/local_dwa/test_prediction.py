@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
+from services.core.motion import rollout
 from services.local_dwa import DWAController, DWAParams, RobotState
-from services.local_dwa.motion import rollout
 from services.local_dwa.prediction import as_movers, moving_clearance, moving_clearance_numpy
 
 

@@ -6,7 +6,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from services.local_dwa.tracking import Track, Tracker, TrackerParams, fit_clusters, segment_points
 from sim.obstacles import CellObstacle, DiscObstacle, MovingDisc
 from sim.params import SensorParams

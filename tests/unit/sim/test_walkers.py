@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from services.global_planner import load_map
-from services.global_planner.grid import Grid
+from services.core.grid import Grid
 from sim import MovingDisc, RangeSensor, Scenario, SensorParams, SimParams, Simulator, Walker, World
 from sim.obstacles import ScenarioError, load_scenario, random_walkers, save_scenario
 
