@@ -22,6 +22,10 @@ from scipy.sparse import csgraph
 
 from services.core.grid import Grid, inflate
 
+# [m] a walker does not step closer than this to a robot's footprint: people keep a little
+# distance from a vehicle (and stop rather than brush past it), so a contact is the AGV's doing
+PERSONAL_SPACE = 0.25
+
 __all__ = ["WalkGraph", "WalkerMotion"]
 
 _ARRIVE = 1e-9  # [m] a waypoint closer than this is reached

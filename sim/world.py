@@ -17,7 +17,7 @@ import numpy as np
 
 from services.core.grid import Grid
 from sim.obstacles import DiscObstacle, MovingDisc, Obstacle, Walker, _rasterise_discs, blocked_with
-from sim.walkers import WalkerMotion, WalkGraph
+from sim.walkers import PERSONAL_SPACE, WalkerMotion, WalkGraph
 
 __all__ = ["World"]
 
@@ -81,7 +81,8 @@ class World:
         another obstacle or a robot (``robot_discs`` (K, 3)) stays put this step and reverses the
         velocity component(s) whose move alone would overlap (both if neither alone does). A
         walker steps along its route and stands still while its next position would overlap a
-        static obstacle, a robot or another mover (each sees the others where they are now).
+        static obstacle or another mover, or come within ``PERSONAL_SPACE`` of a robot (each sees
+        the others where they are now).
         """
         robots = np.reshape(robot_discs, (-1, 3))
         nw = len(self.walkers)
@@ -99,8 +100,11 @@ class World:
                 self.movers[m, 4] = -vy
         if nw == 0:
             return
-        # one discs array for every check: moving discs, walkers (updated as they move), robots
-        others = np.vstack([self.movers[:, :3], self._walker_discs, robots])
+        # one discs array for every check: moving discs, walkers (updated as they move), robots,
+        # these with the distance a person keeps from an AGV
+        near = robots.copy()
+        near[:, 2] += PERSONAL_SPACE
+        others = np.vstack([self.movers[:, :3], self._walker_discs, near])
         base = len(self.movers)
         props = [w.proposal(dt) for w in self.walkers]
         xy = np.array([(x, y) for x, y, _ in props], dtype=float).reshape(-1, 2)

@@ -72,14 +72,17 @@ def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window
     xs, ys, ths = rollout(x, y, theta, v, w, p.dt, T, vy)
     cap = radius + p.safety_margin + p.clearance_cap
     c0 = float(obstacles.clearance(np.array([x]), np.array([y]), cap)[0])
-    mv = as_movers(movers)
-    if len(mv):
-        c0 = min(c0, clearance_now(x, y, mv, cap))
     limit = collision_limit(c0, radius, p)
     clear = obstacles.clearance(xs, ys, cap)
+    mv = as_movers(movers)
     if len(mv):
-        clear = np.minimum(clear, moving_clearance(xs, ys, p.dt, mv, cap))
-    min_clear, first_hit = clearance_along(clear, limit)
+        # each kind keeps its own limit: a walker close by must not relax the margin to the walls
+        cm = moving_clearance(xs, ys, p.dt, mv, cap)
+        limit_m = collision_limit(clearance_now(x, y, mv, cap), radius, p)
+        _, first_hit = clearance_along(np.minimum(clear - limit, cm - limit_m), 0.0)
+        min_clear = np.minimum(clear, cm).min(axis=1)
+    else:
+        min_clear, first_hit = clearance_along(clear, limit)
     collides = first_hit < T
     speed = np.hypot(v, vy)
     # [m] and [rad] travelled before the hit, less one control period of reaction: the command
