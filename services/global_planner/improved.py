@@ -70,29 +70,69 @@ _LAZY_CAP = 128  # expansions after which a query scans the goal (random512 cell
 _STAMP_MAX = (1 << 31) - 1  # the int32 stamp arrays: restarted before a counter could pass this
 _LM_ACTIVE = 8  # landmarks a query uses: those with the best bounds at its start
 _DETOUR_MAZE = 2.0  # [-] above this mean detour (mazes) a query uses every landmark
-_WARM = False
+_WARM = False  # True while warm_up builds its own graphs
+_WARMED: set[str] = set()  # parts of WARM_PARTS warm in this process
 _NO_IDS = np.empty(0, dtype=np.int64)
 _NO_COST = np.empty(0, dtype=np.float64)
 _NO_VIA = np.empty(0, dtype=np.int8)
 
 
-def warm_up() -> None:
-    """Load every compiled kernel once (a few tens of ms from numba's cache), so that the
-    first real query of a process is timed like the others."""
+# warm-up parts: what a plan needs ("build" the graph, "search" it) and what only some maps or
+# missions call: "update" (map updates: sensed obstacles) and "landmarks" (large maps' bounds)
+WARM_PARTS = ("build", "search", "update", "landmarks")
+_OPTIONAL = {  # part -> the kernels it compiles (looked up by name: a missing one is skipped)
+    "update": ("nodes_seeing", "scan_nodes", "prune_blocked"),
+    "landmarks": ("landmark_distances", "landmark_bounds"),
+}
+
+
+def _part_cached(part: str) -> bool:
+    from services.jitcache import kernels_cached
+
+    return kernels_cached(*(getattr(_kk, name, None) for name in _OPTIONAL[part]))
+
+
+def warm_up(parts: tuple[str, ...] | None = None) -> None:
+    """Load the compiled kernels once (a few tens of ms from numba's cache), so that the first
+    real query of a process is timed like the others.
+
+    ``parts`` (of ``WARM_PARTS``), default: ``build`` and ``search``, plus ``update`` and
+    ``landmarks`` when numba's cache already holds them. On a clean cache (a fresh clone) those
+    two cost about 40 % of the key-point kernels' compile time (57 of 143 s measured on a loaded
+    2-core machine) and a mission on a small map without unknown obstacles never calls them, so
+    they are compiled on their first use, or when asked for (``agv-nav warm-up --updates``).
+    Parts already warm in this process are skipped; graphs built here do not warm up again.
+    """
     global _WARM
-    if _WARM:
+    if _WARM:  # a graph built by the warm-up below
         return
+    if parts is None:
+        optional = () if _WARMED else tuple(p for p in _OPTIONAL if _part_cached(p))  # read once
+        parts = ("build", "search", *optional)
+    todo = [p for p in parts if p not in _WARMED]
+    if not todo:
+        return
+    unknown = set(todo) - set(WARM_PARTS)
+    if unknown:
+        raise ValueError(f"unknown warm-up parts {sorted(unknown)}; expected some of {WARM_PARTS}")
     _WARM = True
-    b = np.zeros((4, 5), dtype=bool)
-    b[1:3, 2] = True
-    for mode, lms in itertools.product(MODES, (0, 2)):  # both query paths: lazy goal, landmarks
-        g = KeyPointGraph(b, mode, landmarks=lms)
-        for s, t, h in (((0.5, 1.5), (4.5, 2.5), "euclidean"), ((0.2, 1.7), (4.6, 2.1), "manhattan")):
-            try:
-                g.search(s, t, h)
-            except NoPath:  # the paper reading finds no key point on this grid
-                pass
-        g.update(np.array([[2, 3]]), b)
+    try:
+        b = np.zeros((4, 5), dtype=bool)
+        b[1:3, 2] = True
+        lms_values = (0, 2) if "landmarks" in todo else (0,)
+        for mode, lms in itertools.product(MODES, lms_values):  # both query paths: lazy goal, landmarks
+            g = KeyPointGraph(b, mode, landmarks=lms)
+            if "search" in todo or lms:
+                for s, t, h in (((0.5, 1.5), (4.5, 2.5), "euclidean"), ((0.2, 1.7), (4.6, 2.1), "manhattan")):
+                    try:
+                        g.search(s, t, h)
+                    except NoPath:  # the paper reading finds no key point on this grid
+                        pass
+            if "update" in todo:
+                g.update(np.array([[2, 3]]), b)
+        _WARMED.update(todo)
+    finally:
+        _WARM = False
 
 
 def _probe_blocks(ch: np.ndarray, grow: int, w: int, h: int) -> np.ndarray:
