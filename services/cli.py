@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim.node", "run the AGV simulator service"),
     "goal": ("services.common.goal", "publish a goal for a robot"),
     "demo": ("services.demo", "start router, planner, DWA and simulator; drive one mission"),
+    "warm-up": ("services.warmup", "compile the numba kernels once (first run only), with progress"),
     "schema": ("messages.schema", "print the JSON Schema of every message"),
     "fuzz": ("services.fuzz", "send malformed messages to running services"),
 }
