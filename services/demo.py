@@ -1,11 +1,15 @@
 """``agv-nav demo``: the whole stack as separate processes, one mission, its summary.
 
-Starts ``agv-nav router`` on a free loopback port, then the planner, the DWA and the
-simulator as separate OS processes (``subprocess``, each in its own process group; nothing
-is forked after ``zenoh.open``), waits for their liveliness tokens, sends the goal, waits
-for the simulator's mission summary (``reached``, ``failed`` or ``timeout``), stops every
-process (SIGTERM, SIGKILL after a grace period), prints the metrics of ``agv-nav run`` and
-exits 0 when the goal was reached.
+First compiles the mission's numba kernels once, in one process (``agv-nav warm-up``: on a
+fresh clone this is most of the first run, shown as ``compiling kernels, first run only:
+k/N``; later runs load them from numba's cache and print nothing). Then starts ``agv-nav
+router`` on a free loopback port, the planner, the DWA and the simulator as separate OS
+processes (``subprocess``, each in its own process group; nothing is forked after
+``zenoh.open``), waits for their liveliness tokens, sends the goal, waits for the simulator's
+mission summary (``reached``, ``failed`` or ``timeout``), stops every process (SIGTERM,
+SIGKILL after a grace period), prints the metrics of ``agv-nav run`` and exits 0 when the goal
+was reached. The services' logs go to ``--logs DIR`` or a temporary folder, which is removed
+after a successful run and kept (its path printed) after a failure.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -31,6 +36,8 @@ __all__ = ["Stack", "add_arguments", "main", "format_summary"]
 
 SERVICES = ("planner", "dwa", "sim")
 READY_TIMEOUT = 60.0  # [s] from launch to the liveliness tokens (a loaded machine is slow to import)
+# [s] instead, when the warm-up failed and the services may have to compile their kernels
+READY_TIMEOUT_COMPILING = 600.0
 
 
 @dataclass
@@ -151,6 +158,42 @@ class Stack:
         self.stop()
 
 
+def warm_up(args: argparse.Namespace, logdir: Path, out: TextIO) -> int:
+    """Run ``agv-nav warm-up`` for this mission as a child process (it imports every kernel:
+    the demo itself stays light), its lines copied to ``out`` and to ``logdir/warm-up.log``;
+    returns its exit code. Stopped with the demo (its own process group)."""
+    cmd = [sys.executable, "-m", "services.cli", "warm-up", "--planner", args.planner]
+    if args.random_obstacles > 0:  # obstacles unknown to the planner: it will apply map updates
+        cmd.append("--updates")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", NO_COLOR="1")
+    with open(logdir / "warm-up.log", "w") as log:
+        p = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
+        try:
+            assert p.stdout is not None
+            for raw in p.stdout:
+                line = raw.decode(errors="replace")
+                log.write(line)
+                log.flush()
+                _say(out, line.rstrip("\n"))
+            return p.wait()
+        finally:
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+                p.wait()
+            if p.stdout is not None:
+                p.stdout.close()
+
+
 def client_session(endpoint: str) -> Any:
     """A zenoh client session to ``endpoint`` (the caller closes it)."""
     from services.common.config import ZenohSettings, build_config
@@ -194,7 +237,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-time", type=float, default=300.0, help="simulated-time limit of the mission [s] (default 300)"
     )
-    parser.add_argument("--logs", metavar="DIR", default=None, help="keep the services' logs in DIR")
+    parser.add_argument(
+        "--logs",
+        metavar="DIR",
+        default=None,
+        help="keep the services' logs in DIR (default: a temporary folder, kept only if the demo fails)",
+    )
+    parser.add_argument(
+        "--no-warm-up",
+        dest="warm_up",
+        action="store_false",
+        help="skip the kernel warm-up (the services then compile what numba's cache lacks themselves)",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 
@@ -246,19 +300,9 @@ def _say(out: TextIO, text: str) -> None:
     out.flush()
 
 
-def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -> tuple[int, Any, dict]:
-    """Run the stack and one mission; returns (exit code, MissionSummary or None, readiness)."""
-    import msgspec
-
-    from messages.keys import Keys
-    from messages.navigation import Goal, MissionSummary, NavStatus
-    from services.common.health import HealthMonitor
-    from services.common.pubsub import RELIABLE, declare_publisher, subscribe, subscribe_latched
-    from services.common.rejections import Rejections
-    from services.common.slots import LatestSlot
-
-    robot = "agv1"
-    keys = Keys()
+def simulator_args(args: argparse.Namespace, robot: str) -> list[str]:
+    """The ``agv-nav sim`` command line of the demo's mission (negative coordinates included:
+    ``--goal -3.0,-4.0`` parses, see ``services.cli.ArgumentParser``)."""
     sx, sy = args.start
     sim_args = [
         "sim",
@@ -281,6 +325,33 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
         sim_args += ["--record", str(Path(args.record).resolve())]
     if args.realtime:
         sim_args.append("--realtime")
+    return sim_args
+
+
+def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -> tuple[int, Any, dict]:
+    """Run the stack and one mission; returns (exit code, MissionSummary or None, readiness)."""
+    import msgspec
+
+    from messages.keys import Keys
+    from messages.navigation import Goal, MissionSummary, NavStatus
+    from services.common.health import HealthMonitor
+    from services.common.pubsub import RELIABLE, declare_publisher, subscribe, subscribe_latched
+    from services.common.rejections import Rejections
+    from services.common.slots import LatestSlot
+
+    robot = "agv1"
+    keys = Keys()
+    sim_args = simulator_args(args, robot)
+    ready_timeout = READY_TIMEOUT
+    if getattr(args, "warm_up", True):
+        code = warm_up(args, logdir, out)
+        if code != 0:
+            ready_timeout = READY_TIMEOUT_COMPILING
+            _say(
+                out,
+                f"kernel warm-up failed (exit {code}; {logdir / 'warm-up.log'}): the services compile "
+                f"their own kernels, allowing them {ready_timeout:g} s to start",
+            )
     with Stack(logdir) as stack:
         t0 = time.monotonic()
         endpoint = stack.start_router()
@@ -294,7 +365,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
         try:
             health = HealthMonitor(session, keys)
             ready: dict[str, float] = {}
-            deadline = time.monotonic() + READY_TIMEOUT
+            deadline = time.monotonic() + ready_timeout
             while len(ready) < len(started) and time.monotonic() < deadline:
                 for name, proc in started.items():
                     if name not in ready and health.is_alive(name):
@@ -309,7 +380,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
                 missing = sorted(set(started) - set(ready))
                 _say(
                     out,
-                    f"services not ready after {READY_TIMEOUT:g} s: {', '.join(missing)}; logs in {logdir}",
+                    f"services not ready after {ready_timeout:g} s: {', '.join(missing)}; logs in {logdir}",
                 )
                 return 2, None, ready
             rej = Rejections("demo")
@@ -366,8 +437,15 @@ def main(args: argparse.Namespace) -> int:
         logdir.mkdir(parents=True, exist_ok=True)
         code, summary, ready = run_demo(args, logdir)
     else:
-        with tempfile.TemporaryDirectory(prefix="agv-nav-demo-") as tmp:
-            code, summary, ready = run_demo(args, Path(tmp))
+        logdir = Path(tempfile.mkdtemp(prefix="agv-nav-demo-"))
+        code = 1
+        try:
+            code, summary, ready = run_demo(args, logdir)
+        finally:
+            if code == 0:
+                shutil.rmtree(logdir, ignore_errors=True)
+            else:  # a failed (or interrupted) demo keeps the logs it names
+                _say(sys.stderr, f"logs kept in {logdir}")
     if summary is not None:
         if args.json:
             print(msgspec.json.encode({"summary": summary, "ready_s": ready}).decode())

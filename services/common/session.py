@@ -153,6 +153,22 @@ def settle_heap(force: bool = False) -> None:
     gc.freeze()
 
 
+def _watched(name: str, fn: Callable[..., Any], *args: Any) -> None:
+    """``fn(*args)``, saying so in the log when it compiles kernels (numba's cache lacks them:
+    a fresh clone's first run; ``agv-nav warm-up`` compiles them up front, with progress)."""
+    from services.jitcache import CompileWatch
+
+    def first(kernel: str) -> None:
+        log.info("%s: compiling kernels, first run only (numba's cache lacks %s)", name, kernel)
+
+    t0 = time.monotonic()
+    with CompileWatch(on_first=first) as w:
+        fn(*args)
+    if w.count:
+        log.info("%s: %d kernel compilations in %.1f s, cached for the next runs", name, w.count,
+                 time.monotonic() - t0)
+
+
 def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> threading.Thread:
     """Run a service's warm-up ``fn(*args)`` (compiled kernels loaded by one small run) on a
     thread while the session opens, then settle the heap again; returns the started thread,
@@ -162,7 +178,7 @@ def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> thre
 
     def run() -> None:
         try:
-            fn(*args)
+            _watched(name, fn, *args)
         except Exception as exc:
             log.debug("%s: %s", name, exc)
         settle_heap(force=True)
