@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import re
 import sys
 from collections.abc import Callable
 
@@ -35,6 +36,28 @@ BENCHES: dict[str, tuple[str, str]] = {
     "dwa": ("services.bench.dwa", "DWA control-cycle time against a plain-loop baseline"),
     "e2e": ("services.bench.e2e", "multi-process lockstep speed and real-time latency"),
 }
+
+
+# a value that starts with "-": a number or comma-separated numbers, the first negative
+# ("-1.2,-5.0", "-1,2,0.5", "-3", "-2.5e-1"); what argparse reads as a negative number
+_NUM = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
+NEGATIVE_VALUE = re.compile(rf"^-{_NUM}(?:,[-+]?{_NUM})*$")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` that takes negative coordinates as values.
+
+    argparse reads a token that starts with ``-`` as an option unless it looks like a negative
+    number (its ``_negative_number_matcher``: ``-1`` or ``-1.5`` only), so ``--start -1.2,-5.0``
+    failed with "expected one argument" and only ``--start=-1.2,-5.0`` worked; every ROS map
+    has a negative origin. Here comma-separated numbers count as that number too. argparse
+    keeps this only while no option of the parser itself looks like a negative number (none
+    does here; ``test_cli`` checks it). Sub-parsers are made of this class as well.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_VALUE
 
 
 def xy_arg(text: str) -> tuple[float, float]:
@@ -110,7 +133,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The whole command tree; with ``argv``, only the module of the command it names is imported."""
     pos = [_ALL, _ALL] if argv is None else _positionals(argv)
     wanted = pos[0] if pos else None
-    parser = argparse.ArgumentParser(prog="agv-nav", description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog="agv-nav", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_) in COMMANDS.items():
         _add(sub, name, module, help_, wanted)
