@@ -16,13 +16,18 @@ cache nothing is printed at all.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import re
+import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TextIO
 
-__all__ = ["PROGRESS", "WarmUp", "add_arguments", "main", "precompile", "steps"]
+__all__ = ["PROGRESS", "WarmUp", "add_arguments", "main", "precompile", "precompile_parallel", "steps"]
 
 PROGRESS = "compiling kernels, first run only"
 
@@ -56,6 +61,45 @@ def _improved(*parts: str) -> Callable[[], None]:
     return run
 
 
+@contextlib.contextmanager
+def _planner_kernels_as_python() -> Iterator[None]:
+    """For a moment, the global planner's kernels run as the plain Python they are written in:
+    every numba dispatcher in the ``services.global_planner`` modules is swapped for the
+    function it wraps (and put back after). A graph of the warm-up's 4 x 5 grid builds so in
+    about 20 ms without compiling the build kernels, which another process is compiling."""
+    from numba.core.dispatcher import Dispatcher
+
+    swapped = []
+    for name, mod in list(sys.modules.items()):
+        if mod is None or not name.startswith("services.global_planner"):
+            continue
+        for attr, obj in list(vars(mod).items()):
+            if isinstance(obj, Dispatcher):
+                setattr(mod, attr, obj.py_func)
+                swapped.append((mod, attr, obj))
+    try:
+        yield
+    finally:
+        for mod, attr, obj in swapped:
+            setattr(mod, attr, obj)
+
+
+def _search_on_python_graphs() -> None:
+    """The key-point search's kernels compiled on graphs built as plain Python (see above), so
+    that they compile beside the graph build instead of after it."""
+    from services.global_planner import improved
+
+    with _planner_kernels_as_python():
+        improved._WARM = True  # these graphs run no warm-up of their own
+        try:
+            grid = improved._WARM_GRID
+            graphs = [improved.KeyPointGraph(grid.copy(), m, landmarks=0) for m in improved.MODES]
+        finally:
+            improved._WARM = False
+    for g in graphs:
+        improved.warm_search(g)
+
+
 def _plan(algorithm: str) -> Callable[[], None]:
     """A small plan with the planner service's defaults (the route the simulator plans, too)."""
 
@@ -72,15 +116,18 @@ def _plan(algorithm: str) -> Callable[[], None]:
     return run
 
 
+_SIM = "simulator: world and range sensor"
+_DWA = "DWA: controller"
+_GRAPH = "planner: key-point graph"
+_SEARCH = "planner: key-point search"
+
+
 def steps(planner: str = "improved", updates: bool = False, landmarks: bool = False) -> list[Step]:
     """The warm-up steps of a mission with ``planner``; ``updates``: the planner's map updates
     (missions with obstacles unknown to the planner); ``landmarks``: the bounds of large maps."""
-    out: list[Step] = [("simulator: world and range sensor", _simulator), ("DWA: controller", _dwa)]
+    out: list[Step] = [(_SIM, _simulator), (_DWA, _dwa)]
     if planner == "improved":
-        out += [
-            ("planner: key-point graph", _improved("build")),
-            ("planner: key-point search", _improved("search")),
-        ]
+        out += [(_GRAPH, _improved("build")), (_SEARCH, _improved("search"))]
         if updates:
             out.append(("planner: map updates", _improved("update")))
         if landmarks:
@@ -98,23 +145,42 @@ class WarmUp:
     total_s: float = 0.0
 
 
-def precompile(todo: list[Step], out: TextIO = sys.stderr) -> WarmUp:
-    """Run the steps; print the progress line of each step that compiles, and a closing line."""
+class _Progress:
+    """``compiling kernels, first run only: k/N <step>``, once per step, from any thread."""
+
+    def __init__(self, n: int, out: TextIO) -> None:
+        self.n, self.out = n, out
+        self.seen: list[str] = []
+        self.lock = threading.Lock()
+
+    def announce(self, label: str) -> None:
+        """The step starts compiling: its line, numbered after the steps seen so far."""
+        with self.lock:
+            if label in self.seen:
+                return
+            self.seen.append(label)
+            self.out.write(f"{PROGRESS}: {len(self.seen)}/{self.n} {label}\n")
+            self.out.flush()
+
+    def done(self, label: str) -> None:
+        """The step ran; if it compiled nothing (cached), it is counted without a line."""
+        with self.lock:
+            if label not in self.seen:
+                self.seen.append(label)
+
+
+def _run(todo: list[Step], progress: _Progress, res: WarmUp) -> None:
     from services.jitcache import CompileWatch
 
-    res = WarmUp()
-    t0 = time.perf_counter()
-    n = len(todo)
-    for k, (label, fn) in enumerate(todo, 1):
-
-        def announce(_kernel: str, k: int = k, label: str = label) -> None:
-            out.write(f"{PROGRESS}: {k}/{n} {label}\n")
-            out.flush()
-
-        with CompileWatch(on_first=announce) as w:
+    for label, fn in todo:
+        with CompileWatch(on_first=lambda _kernel, label=label: progress.announce(label)) as w:
             fn()
+        progress.done(label)
         res.compiled += w.count
         res.compile_s += w.seconds
+
+
+def _close(res: WarmUp, t0: float, out: TextIO) -> WarmUp:
     res.total_s = time.perf_counter() - t0
     if res.compiled:
         out.write(
@@ -123,6 +189,80 @@ def precompile(todo: list[Step], out: TextIO = sys.stderr) -> WarmUp:
         )
         out.flush()
     return res
+
+
+def precompile(todo: list[Step], out: TextIO = sys.stderr) -> WarmUp:
+    """Run the steps; print the progress line of each step that compiles, and a closing line."""
+    res, t0 = WarmUp(), time.perf_counter()
+    _run(todo, _Progress(len(todo), out), res)
+    return _close(res, t0, out)
+
+
+_CLOSING = re.compile(r"^kernels compiled in [0-9.]+ s \((\d+) compilations\)")
+
+
+def precompile_parallel(
+    planner: str = "improved", updates: bool = False, landmarks: bool = False, out: TextIO = sys.stderr
+) -> WarmUp:
+    """``precompile(steps(...))`` on two cores: a child process compiles the simulator's, the
+    DWA's and (improved planner) the key-point search's kernels while this one compiles the
+    planner's first step (the key-point graph, or the whole plan), then this process runs every
+    step, which loads what the child saved and compiles whatever it did not (nothing, unless the
+    child failed). numba compiles one kernel at a time per process, so one process leaves a
+    core idle; on a machine whose other core is busy the two share it and gain little."""
+    todo = steps(planner, updates, landmarks)
+    res, t0 = WarmUp(), time.perf_counter()
+    progress = _Progress(len(todo), out)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "services.cli", "warm-up", "--planner", planner, "--child"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        start_new_session=True,
+    )
+    child_compiled = [0]
+
+    def relay() -> None:
+        assert child.stdout is not None
+        for raw in child.stdout:
+            line = raw.decode(errors="replace").rstrip("\n")
+            closing = _CLOSING.match(line)
+            if line.startswith(f"{PROGRESS}: "):
+                progress.announce(line[len(PROGRESS) + 2 :].split(" ", 1)[-1])  # "k/N <step>"
+            elif closing:
+                child_compiled[0] = int(closing.group(1))
+            elif line:
+                out.write(f"warm-up helper: {line}\n")
+                out.flush()
+
+    reader = threading.Thread(target=relay, name="warm-up-relay", daemon=True)
+    reader.start()
+    try:
+        first = [s for s in todo if s[0] == (_GRAPH if planner == "improved" else todo[-1][0])]
+        _run(first, progress, res)
+        child.wait()
+        reader.join(5.0)
+        if child.returncode != 0:
+            out.write(f"warm-up helper failed (exit {child.returncode}): compiling its part here\n")
+        _run([s for s in todo if s not in first], progress, res)
+    finally:
+        if child.poll() is None:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(child.pid, 9)
+            child.wait()
+        if child.stdout is not None:
+            child.stdout.close()
+    res.compiled += child_compiled[0]
+    return _close(res, t0, out)
+
+
+def _child_steps(planner: str) -> list[Step]:
+    """The helper's part of ``precompile_parallel``."""
+    todo = [(_SIM, _simulator), (_DWA, _dwa)]
+    if planner == "improved":
+        todo.append((_SEARCH, _search_on_python_graphs))
+    return todo
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -140,8 +280,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--all", action="store_true", help="every kernel a service may use: map updates and landmarks too"
     )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        choices=(1, 2),
+        default=2 if (os.cpu_count() or 1) > 1 else 1,
+        help="processes that compile (default 2 where there are 2 cores)",
+    )
+    # the helper process of precompile_parallel
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
 
 
 def main(args: argparse.Namespace) -> int:
-    precompile(steps(args.planner, updates=args.updates or args.all, landmarks=args.all))
+    if args.child:
+        precompile(_child_steps(args.planner), sys.stdout)
+        return 0
+    updates, landmarks = args.updates or args.all, args.all
+    if args.jobs > 1:
+        precompile_parallel(args.planner, updates, landmarks)
+    else:
+        precompile(steps(args.planner, updates=updates, landmarks=landmarks))
     return 0

@@ -92,6 +92,20 @@ def _part_cached(part: str) -> bool:
     return kernels_cached(*(getattr(_kk, name, None) for name in _OPTIONAL[part]))
 
 
+_WARM_GRID = np.zeros((4, 5), dtype=bool)  # the warm-up's map: a wall of two cells
+_WARM_GRID[1:3, 2] = True
+
+
+def warm_search(g: KeyPointGraph) -> None:
+    """The warm-up's queries on a graph of ``_WARM_GRID``: both heuristics' kinds, both ends off
+    and on cell centres."""
+    for s, t, h in (((0.5, 1.5), (4.5, 2.5), "euclidean"), ((0.2, 1.7), (4.6, 2.1), "manhattan")):
+        try:
+            g.search(s, t, h)
+        except NoPath:  # the paper reading finds no key point on this grid
+            pass
+
+
 def warm_up(parts: tuple[str, ...] | None = None) -> None:
     """Load the compiled kernels once (a few tens of ms from numba's cache), so that the first
     real query of a process is timed like the others.
@@ -116,18 +130,13 @@ def warm_up(parts: tuple[str, ...] | None = None) -> None:
     if unknown:
         raise ValueError(f"unknown warm-up parts {sorted(unknown)}; expected some of {WARM_PARTS}")
     _WARM = True
+    b = _WARM_GRID.copy()
     try:
-        b = np.zeros((4, 5), dtype=bool)
-        b[1:3, 2] = True
         lms_values = (0, 2) if "landmarks" in todo else (0,)
         for mode, lms in itertools.product(MODES, lms_values):  # both query paths: lazy goal, landmarks
             g = KeyPointGraph(b, mode, landmarks=lms)
             if "search" in todo or lms:
-                for s, t, h in (((0.5, 1.5), (4.5, 2.5), "euclidean"), ((0.2, 1.7), (4.6, 2.1), "manhattan")):
-                    try:
-                        g.search(s, t, h)
-                    except NoPath:  # the paper reading finds no key point on this grid
-                        pass
+                warm_search(g)
             if "update" in todo:
                 g.update(np.array([[2, 3]]), b)
         _WARMED.update(todo)

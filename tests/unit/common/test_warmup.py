@@ -7,6 +7,7 @@ import io
 import itertools
 
 import numba
+import numpy as np
 import pytest
 
 from services import warmup
@@ -80,3 +81,26 @@ def test_unknown_warm_up_parts_are_refused(monkeypatch):
     monkeypatch.setattr(improved, "_WARMED", set())
     with pytest.raises(ValueError, match="unknown warm-up parts"):
         improved.warm_up(("bulid",))
+
+
+def test_the_planner_kernels_run_as_python_only_inside_the_block():
+    from numba.core.dispatcher import Dispatcher
+
+    kk = improved._kk
+    kernels = {n: o for n, o in vars(kk).items() if isinstance(o, Dispatcher)}
+    assert kernels
+    with pytest.raises(RuntimeError), warmup._planner_kernels_as_python():
+        assert all(getattr(kk, n) is d.py_func for n, d in kernels.items())
+        raise RuntimeError("put back even so")
+    assert all(getattr(kk, n) is d for n, d in kernels.items())
+
+
+def test_a_graph_built_as_python_equals_the_compiled_one():
+    grid = improved._WARM_GRID
+    compiled = improved.KeyPointGraph(grid.copy(), "cells", landmarks=0)
+    with warmup._planner_kernels_as_python():
+        python = improved.KeyPointGraph(grid.copy(), "cells", landmarks=0)
+    assert python.n_edges == compiled.n_edges > 0
+    assert np.array_equal(python.keypoints, compiled.keypoints)
+    s, t = (0.5, 1.5), (4.5, 2.5)
+    assert np.array_equal(python.search(s, t)[0], compiled.search(s, t)[0])
