@@ -169,11 +169,18 @@ class _Progress:
                 self.seen.append(label)
 
 
-def _run(todo: list[Step], progress: _Progress, res: WarmUp) -> None:
+def _run(
+    todo: list[Step], progress: _Progress, res: WarmUp, on_compile: Callable[[], None] | None = None
+) -> None:
     from services.jitcache import CompileWatch
 
+    def first(label: str) -> None:
+        progress.announce(label)
+        if on_compile is not None:
+            on_compile()
+
     for label, fn in todo:
-        with CompileWatch(on_first=lambda _kernel, label=label: progress.announce(label)) as w:
+        with CompileWatch(on_first=lambda _kernel, label=label: first(label)) as w:
             fn()
         progress.done(label)
         res.compiled += w.count
@@ -209,23 +216,19 @@ def precompile_parallel(
     planner's first step (the key-point graph, or the whole plan), then this process runs every
     step, which loads what the child saved and compiles whatever it did not (nothing, unless the
     child failed). numba compiles one kernel at a time per process, so one process leaves a
-    core idle; on a machine whose other core is busy the two share it and gain little."""
+    core idle. The child starts at the first compilation: on a warm cache there is none.
+    Measured on a clean cache, 2 shared cores (load 5-6): 66-77 s against 102-115 s in one
+    process, for 10 % more CPU (kernels both sides call compile in both)."""
     todo = steps(planner, updates, landmarks)
     res, t0 = WarmUp(), time.perf_counter()
     progress = _Progress(len(todo), out)
-    child = subprocess.Popen(
-        [sys.executable, "-m", "services.cli", "warm-up", "--planner", planner, "--child"],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        start_new_session=True,
-    )
+    child: list[subprocess.Popen] = []  # started at the first compilation: none on a warm cache
+    relays: list[threading.Thread] = []
     child_compiled = [0]
 
-    def relay() -> None:
-        assert child.stdout is not None
-        for raw in child.stdout:
+    def relay(p: subprocess.Popen) -> None:
+        assert p.stdout is not None
+        for raw in p.stdout:
             line = raw.decode(errors="replace").rstrip("\n")
             closing = _CLOSING.match(line)
             if line.startswith(f"{PROGRESS}: "):
@@ -236,23 +239,38 @@ def precompile_parallel(
                 out.write(f"warm-up helper: {line}\n")
                 out.flush()
 
-    reader = threading.Thread(target=relay, name="warm-up-relay", daemon=True)
-    reader.start()
+    def start_child() -> None:
+        if child:
+            return
+        p = subprocess.Popen(
+            [sys.executable, "-m", "services.cli", "warm-up", "--planner", planner, "--child"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            start_new_session=True,
+        )
+        child.append(p)
+        relays.append(threading.Thread(target=relay, args=(p,), name="warm-up-relay", daemon=True))
+        relays[0].start()
+
     try:
         first = [s for s in todo if s[0] == (_GRAPH if planner == "improved" else todo[-1][0])]
-        _run(first, progress, res)
-        child.wait()
-        reader.join(5.0)
-        if child.returncode != 0:
-            out.write(f"warm-up helper failed (exit {child.returncode}): compiling its part here\n")
+        _run(first, progress, res, on_compile=start_child)
+        if child:
+            code = child[0].wait()
+            relays[0].join(5.0)  # its last lines (the count of its compilations)
+            if code != 0:
+                out.write(f"warm-up helper failed (exit {code}): compiling its part here\n")
         _run([s for s in todo if s not in first], progress, res)
     finally:
-        if child.poll() is None:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(child.pid, 9)
-            child.wait()
-        if child.stdout is not None:
-            child.stdout.close()
+        for p in child:
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(p.pid, 9)
+                p.wait()
+            if p.stdout is not None:
+                p.stdout.close()
     res.compiled += child_compiled[0]
     return _close(res, t0, out)
 
