@@ -36,7 +36,7 @@ __all__ = ["Stack", "add_arguments", "main", "format_summary"]
 
 SERVICES = ("planner", "dwa", "sim")
 READY_TIMEOUT = 60.0  # [s] from launch to the liveliness tokens (a loaded machine is slow to import)
-# [s] instead, when the warm-up failed and the services may have to compile their kernels
+# [s] instead, when the warm-up failed or was skipped: the services may compile their kernels
 READY_TIMEOUT_COMPILING = 600.0
 
 
@@ -247,7 +247,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-warm-up",
         dest="warm_up",
         action="store_false",
-        help="skip the kernel warm-up (the services then compile what numba's cache lacks themselves)",
+        help="skip the kernel warm-up (the services then compile what numba's cache lacks themselves, "
+        f"and get {READY_TIMEOUT_COMPILING:g} s to start instead of {READY_TIMEOUT:g})",
     )
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
@@ -352,6 +353,8 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
                 f"kernel warm-up failed (exit {code}; {logdir / 'warm-up.log'}): the services compile "
                 f"their own kernels, allowing them {ready_timeout:g} s to start",
             )
+    else:  # whatever numba's cache lacks, the services compile at start-up
+        ready_timeout = READY_TIMEOUT_COMPILING
     with Stack(logdir) as stack:
         t0 = time.monotonic()
         endpoint = stack.start_router()
