@@ -165,8 +165,8 @@ def _watched(name: str, fn: Callable[..., Any], *args: Any) -> None:
     with CompileWatch(on_first=first) as w:
         fn(*args)
     if w.count:
-        log.info("%s: %d kernel compilations in %.1f s, cached for the next runs", name, w.count,
-                 time.monotonic() - t0)
+        took = time.monotonic() - t0
+        log.info("%s: %d kernel compilations in %.1f s, cached for the next runs", name, w.count, took)
 
 
 def warm_up_in_background(name: str, fn: Callable[..., Any], *args: Any) -> threading.Thread:
