@@ -111,8 +111,10 @@ def _grid(name: str):
 def _warm_up(map_name: str = "paper25") -> None:
     """Compile the numba kernels of every planner, the DWA and the sensor once per process, so
     that no mission's planning time includes a JIT compilation."""
+    from services.global_planner.improved import WARM_PARTS, warm_up
     from sim.runner import run_mission
 
+    warm_up(WARM_PARTS)  # the map-update kernels too: the random-obstacle missions replan
     for p in PLANNERS:
         try:
             run_mission(

@@ -182,6 +182,10 @@ class OursRunner(Runner):
     ) -> None:
         self.label, self.algorithm, self.keypoints, self.heuristic = label, algorithm, keypoints, heuristic
         self.tolerance = tolerance
+        if algorithm == "improved":  # every key-point kernel (updates, landmarks): none compiles when timed
+            from services.global_planner.improved import WARM_PARTS, warm_up
+
+            warm_up(WARM_PARTS)
 
     def prepare(self, grid: Any) -> None:
         from services.global_planner.planner import GlobalPlanner
