@@ -12,6 +12,7 @@ from services.global_planner import load_map
 from services.core.grid import Grid
 from sim import MovingDisc, RangeSensor, Scenario, SensorParams, SimParams, Simulator, Walker, World
 from sim.obstacles import ScenarioError, load_scenario, random_walkers, save_scenario
+from sim.walkers import PERSONAL_SPACE
 
 DT = 0.1  # [s] the simulator's step (SimParams.dt)
 
@@ -77,9 +78,10 @@ def test_a_walker_waits_for_a_robot_parked_on_its_path_and_resumes_when_it_leave
     for _ in range(100):  # 10 s parked
         sim.step({"agv": (0.0, 0.0)})
         st = world.movers_state()[0]
-        assert math.hypot(st[0] - 9.0, st[1] - 5.0) >= 0.6 - 1e-9
+        assert math.hypot(st[0] - 9.0, st[1] - 5.0) >= 0.6 + PERSONAL_SPACE - 1e-9  # keeps its distance
         xs.append(st[0])
-    assert xs[-1] == xs[-30] and xs[-1] == pytest.approx(9.0 - 0.6, abs=0.1)  # standing still, in front
+    # standing still, in front, a personal distance away
+    assert xs[-1] == xs[-30] and xs[-1] == pytest.approx(9.0 - 0.6 - PERSONAL_SPACE, abs=0.1)
     assert world.movers_state()[0, 3:].tolist() == [0.0, 0.0]
     for _ in range(40):  # the robot drives away north
         sim.step({"agv": (0.5, 0.0)})
