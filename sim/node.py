@@ -200,7 +200,8 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
 
         subscribe(s, keys.cmd_vel("*"), Twist, on_twist, rej, keys=keys, direct=True)  # the lockstep path
         subscribe(s, keys.goal("*"), Goal, on_goal, rej, keys=keys)
-        subscribe(s, keys.status("*"), NavStatus, mine(core.on_status), rej, keys=keys)
+        # direct, like the commands: a status arrives ahead of its step's command (docs/services.md)
+        subscribe(s, keys.status("*"), NavStatus, mine(core.on_status), rej, keys=keys, direct=True)
         subscribe(s, keys.plan("*"), Path, mine(core.on_plan), rej, keys=keys)
         if rec is not None:
             subscribe(s, keys.dwa_debug("*"), DWADebug, mine(core.on_debug), rej, keys=keys)
@@ -287,6 +288,9 @@ def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: An
             waited = [r for r in waited if health.is_alive(f"dwa.{r}") and r in core.active()]
         if not svc.running:
             break
+        core.handle_events()  # what came with the commands: a status that ends a mission
+        if core.active() != act:
+            continue  # a mission ended at this step: its robot's command is not applied
         if not waited:  # no controller alive: let braking play out on the wall clock
             next_wall = max(next_wall + sp.dt, time.perf_counter())
             svc.wait(max(0.0, next_wall - time.perf_counter()))

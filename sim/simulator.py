@@ -137,7 +137,7 @@ class Simulator:
         parsed = {rid: _command(rid, c) for rid, c in commands.items()}  # all checked before any move
         t_end = (self.k + 1) * p.dt
         if self.world.moves:
-            self.world.move_obstacles(p.dt, self._discs(exclude=None))
+            self.world.move_obstacles(p.dt, self._discs(exclude=None), self._stopping_discs())
         for rid, rob in self._robots.items():
             if rid in parsed:
                 rob.cmd, rob.last_cmd_t, rob.braking = parsed[rid], self.t, False
@@ -150,6 +150,19 @@ class Simulator:
         self.t = self.k * p.dt
         for rob in self._robots.values():
             rob.odom = self._noisy(rob.state)
+
+    def _stopping_discs(self) -> np.ndarray:
+        """``(K, 3)`` discs covering each moving robot's stopping path: its footprint along its
+        heading over the braking distance ``v^2 / (2 a)`` (walkers do not step into it)."""
+        p, out = self.params, []
+        for rob in self._robots.values():
+            s = rob.state
+            d = s.v * s.v / (2.0 * p.a_v) if s.v > 0 else 0.0
+            n = int(math.ceil(d / p.robot_radius)) if d > 0 else 0
+            for i in range(1, n + 1):
+                a = min(i * p.robot_radius, d)
+                out.append((s.x + a * math.cos(s.theta), s.y + a * math.sin(s.theta), p.robot_radius))
+        return np.array(out, dtype=float).reshape(-1, 3)
 
     def _move(self, rid: str, rob: _Robot, v: float, w: float, t_end: float) -> None:
         """Eq. 4 over dt, the footprint swept along the displacement in short sub-steps."""

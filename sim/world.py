@@ -74,15 +74,16 @@ class World:
             return self._static_discs
         return np.vstack([self._static_discs, self.movers[:, :3], self._walker_discs])
 
-    def move_obstacles(self, dt: float, robot_discs: np.ndarray) -> None:
+    def move_obstacles(self, dt: float, robot_discs: np.ndarray, stopping: np.ndarray | None = None) -> None:
         """Advance the moving discs, then the walkers, by ``dt``; robots are never run into.
 
         A moving disc goes at constant velocity; one whose next position would overlap the map,
         another obstacle or a robot (``robot_discs`` (K, 3)) stays put this step and reverses the
         velocity component(s) whose move alone would overlap (both if neither alone does). A
         walker steps along its route and stands still while its next position would overlap a
-        static obstacle or another mover, or come within ``PERSONAL_SPACE`` of a robot (each sees
-        the others where they are now).
+        static obstacle or another mover, or come within ``PERSONAL_SPACE`` of a robot or of the
+        discs ``stopping`` (K, 3) that cover a moving robot's stopping path: people do not step in
+        front of a vehicle closer than it can stop (each sees the others where they are now).
         """
         robots = np.reshape(robot_discs, (-1, 3))
         nw = len(self.walkers)
@@ -102,7 +103,7 @@ class World:
             return
         # one discs array for every check: moving discs, walkers (updated as they move), robots,
         # these with the distance a person keeps from an AGV
-        near = robots.copy()
+        near = np.vstack([robots, np.reshape(stopping if stopping is not None else np.zeros((0, 3)), (-1, 3))])
         near[:, 2] += PERSONAL_SPACE
         others = np.vstack([self.movers[:, :3], self._walker_discs, near])
         base = len(self.movers)

@@ -177,8 +177,9 @@ class PlannerCore:
                 algorithm=req.algorithm,
             )
         except PlanningError as exc:
-            if req.replan:
-                self._status(req.robot_id, "failed", exc.code, str(exc), req.mission_id)
+            # a replan's failure is the requester's to judge (the DWA may wait for the way to clear
+            # and ask again, then report failed itself): the reply carries the code, no status
+            log.info("%s: replan found no way (%s): %s", req.robot_id, exc.code, exc)
             return PlanReply(ok=False, code=_code(exc.code), reason=str(exc)[:256], stamp_ns=time.time_ns())
         path = self._path(req.robot_id, res, req.mission_id)
         if req.replan:

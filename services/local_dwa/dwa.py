@@ -84,6 +84,8 @@ class DWAController:
         self.tracker = Tracker(TrackerParams()) if self.p.track_movers else None
         self._freed = _NO_CELLS
         self._tracks: tuple = ()
+        self._moved: set[int] = set()  # ids of the tracks seen moving
+        self._hold: tuple[float, str] | None = None  # (until [s], why): standing, then replanning
         self.sub: SubTargets | None = None
         self.monitor = ProgressMonitor(self.p)
         self.t = 0.0  # [s] controller clock: cycles * dt
@@ -116,12 +118,19 @@ class DWAController:
             need = self.radius + self.p.safety_margin + self.p.path_clearance
             wp = repair_path(wp, self.obstacles, need)
         self.sub = SubTargets(wp, self.p)
+        self._hold = None
         self._pending = False
         self._escape = None  # a new path: choose the escape bearing again
         self.state = "following"
         self.reason = ""
         self._blocked = 0
         self.monitor.reset(self.t)
+
+    def hold(self, seconds: float, reason: str) -> None:
+        """Stand still for ``seconds`` (sensing on), then ask for a plan again: the answer to a
+        replan that found no way while sensed obstacles may still clear (walkers move on)."""
+        if self.sub is not None and self.state not in ("failed", "reached"):
+            self._hold = (self.t + float(seconds), reason)
 
     def fail(self, reason: str) -> None:
         """The planner says there is no path: stop and report ``failed`` with ``reason``."""
@@ -165,6 +174,18 @@ class DWAController:
             return DWAOutput(v, w, self.state, reason, self.sub.index if self.sub else 0,
                              obstacle_cells=cells, freed_cells=self._freed, tracks=self._tracks)
         sub = self.sub
+        if self._hold is not None:  # waiting for the way to clear: stand, keep sensing, then ask again
+            until, why = self._hold
+            v, w = _stop(s, win)
+            if self.t + 1e-9 < until:
+                self.state = "recovering"
+                return DWAOutput(v, w, "recovering", why, sub.index, obstacle_cells=cells,
+                                 freed_cells=self._freed, tracks=self._tracks)
+            self._hold = None
+            self._last_replan = self.t
+            self.state = "recovering"
+            return DWAOutput(v, w, "recovering", why, sub.index, replan=True, obstacle_cells=cells,
+                             freed_cells=self._freed, tracks=self._tracks)
         sub.update(s.x, s.y)
         gx, gy = sub.goal
         if sub.is_last and math.hypot(gx - s.x, gy - s.y) <= self.p.goal_tolerance:
@@ -309,7 +330,10 @@ class DWAController:
         if self.tracker is not None:
             tracks = self.tracker.update(new_xy, self.t, (s.x, s.y))
             self._tracks = tuple(tracks)
-            mv = [k for k in tracks if not k.static]
+            # a walker that stops is still a walker: once a track moved, its points never become
+            # map obstacles (a person waiting in an aisle would otherwise close it for the planner)
+            self._moved.update(k.id for k in tracks if not k.static)
+            mv = [k for k in tracks if not k.static or k.id in self._moved]
             if mv:
                 moving = np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv])
                 discs = moving[:, [0, 1, 4]]

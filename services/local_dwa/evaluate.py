@@ -14,7 +14,7 @@ from services.core.motion import rollout
 
 from .critics import Leg, make_context, score
 from .params import DWAParams
-from .prediction import as_movers, clearance_now, moving_clearance
+from .prediction import as_movers, brakes_clear_of_movers, clearance_now, moving_clearance
 from .rollout import ObstacleModel, clearance_along
 from .window import Window, braking_admissible, sample_window
 
@@ -91,6 +91,8 @@ def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window
     dist = np.where(collides, speed * ahead, np.inf)
     ang = np.where(collides, np.abs(w) * ahead, np.inf)
     admissible = braking_admissible(speed, w, dist, ang, p)
+    if len(mv):  # eq. 7 against movers: they keep moving while the AGV brakes
+        admissible &= brakes_clear_of_movers(x, y, theta, v, w, p.dt, p.dec_v, p.dec_w, mv, limit_m, cap, vy)
     if p.strict_horizon:
         admissible &= ~collides
     ctx = make_context(v, w, xs, ys, ths, min_clear - radius, x, y, leg, p)

@@ -66,6 +66,10 @@ def nav_state(state: str) -> str:
     return _STATES.get(state, "recovering")
 
 
+# planner codes a moving world can undo: what closed the way, or stood where the AGV must be, may go
+_TRANSIENT = ("no_path", "start_occupied", "goal_occupied")
+
+
 def drop_near(points: np.ndarray, movers: np.ndarray, margin: float) -> np.ndarray:
     """``points`` (K, 2) without those within ``r + margin`` of a mover's centre (rows x, y, vx, vy, r)."""
     if len(points) == 0 or len(movers) == 0:
@@ -138,6 +142,9 @@ class DWACore:
     _tracks_sent: bool = False
     guard: ReplanGuard = field(default_factory=ReplanGuard)
     _answered: tuple | None = None  # lockstep: (step, plan_seq, Twist) of the last cycle run
+    no_path_tries: int = 0  # replans in a row that found no way (see on_reply)
+    reported: set = field(default_factory=set)  # cells (i, j) handed on as blocked and not freed since
+    _told: bool = False  # the replan in flight carries sensed cells (see ReplanGuard.observe)
     peers: dict[str, list[Odometry]] = field(default_factory=dict)  # other robots' recent odometry
 
     # -- inputs -------------------------------------------------------------------------------
@@ -166,7 +173,8 @@ class DWACore:
                 self.guard.reset(wp, path.length)
                 verdict = "ok"
             else:
-                verdict = self.guard.observe(wp, path.length)
+                verdict = self.guard.observe(wp, path.length, self._told)
+            self._told = False
             if self.ctrl is not None:
                 self.ctrl.set_path(wp)
                 if verdict == "recover":
@@ -241,15 +249,34 @@ class DWACore:
             self._fail(st.reason or "no_path")
 
     def on_reply(self, reply: PlanReply | None) -> None:
-        """Answer of a replan request (None: given up)."""
+        """Answer of a replan request (None: given up).
+
+        No way while sensed obstacles block it (a walker in an aisle moves on): the controller
+        stands and asks again (``no_path_wait``, up to ``no_path_retries`` times) before the
+        mission fails with the planner's code.
+        """
         with self._lock:
             self.replan_inflight = False
             if reply is None:
                 return
             if reply.ok and reply.path is not None:
+                self.no_path_tries = 0
                 self.on_plan(reply.path)
             elif not reply.ok:
-                self._fail(reply.code or "no_path")
+                code = reply.code or "no_path"
+                p = self.ctrl.p if self.ctrl is not None else None
+                if (p is not None and code in _TRANSIENT and self.no_path_tries < p.no_path_retries
+                        and self.sensed_anything()):
+                    self.no_path_tries += 1
+                    self.awaiting_since = None
+                    self.ctrl.hold(p.no_path_wait, f"{code}: waiting for the way to clear "
+                                   f"({self.no_path_tries}/{p.no_path_retries})")
+                    return
+                self._fail(code)
+
+    def sensed_anything(self) -> bool:
+        """Does the controller hold sensed obstacles (what may clear)?"""
+        return self.ctrl is not None and (len(self.ctrl.memory) > 0 or len(self.ctrl.obstacles.points) > 0)
 
     def _fail(self, reason: str) -> None:
         self.awaiting_since = None
@@ -311,6 +338,8 @@ class DWACore:
                     del self.cycle_ms[:5_000]
                 self._keep_cells(out.obstacle_cells)
                 self._keep_cells(out.freed_cells, self.pending_freed)
+                if beams is not None and self.reported:
+                    self._seen_free(beams)
                 self._send_tracks(odom, out.tracks)
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
@@ -352,6 +381,23 @@ class DWACore:
             c = c[(c[:, 0] >= 0) & (c[:, 0] < g.width) & (c[:, 1] >= 0) & (c[:, 1] < g.height)]
             if len(c):  # the map edge is a wall the planner knows already
                 (self.pending_cells if into is None else into).append(c)
+
+    def _seen_free(self, beams: Any) -> None:
+        """Cells the planner holds as blocked (from us) that the beams now see through: freed.
+
+        The controller's memory forgets what it has not seen for a while, so only this set of
+        what was handed on tells what the planner still believes; a beam passing through a
+        cell's centre by more than half a cell proves it empty (free-space ray tracing)."""
+        from services.local_dwa.clearing import cleared_by_scan
+
+        g = self.ctrl.grid
+        cells = np.array(sorted(self.reported), dtype=np.int64).reshape(-1, 2)
+        held = {tuple(c) for c in self.ctrl.memory.cells.tolist()}
+        free = cells[cleared_by_scan(g.cells_to_world(cells.astype(float)), beams, 0.75 * g.resolution)]
+        pend = {tuple(c) for a in self.pending_freed for c in a.tolist()}
+        free = [c for c in map(tuple, free.tolist()) if c not in held and c not in pend]
+        if free:
+            self.pending_freed.append(np.array(free, dtype=np.int64))
 
     def _send_tracks(self, odom: Odometry, tracks: tuple) -> None:
         """The cycle's confirmed tracks on ``agv/<robot>/tracks`` (an empty list once, when they go)."""
@@ -458,13 +504,16 @@ class DWACore:
             again = (freed_c[:, None, :] == cells[None, :, :]).all(axis=2).any(axis=1)
             freed_c = freed_c[~again]
         blocked = [(int(i), int(j)) for i, j in cells]
-        freed = [(int(i), int(j)) for i, j in freed_c]
+        freed = [(int(i), int(j)) for i, j in freed_c if (int(i), int(j)) in self.reported]
         own = self.ctrl.grid.world_to_cell(odom.x, odom.y) if self.ctrl is not None else None
         if own is not None and self.ctrl.grid.in_bounds(*own) and not self.ctrl.grid.blocked[own[1], own[0]]:
             # the AGV stands there: whatever a passing walker left in that cell is gone
             blocked = [c for c in blocked if c != own]
             if own not in freed:
                 freed.append(own)
+        self.reported.update(blocked)
+        self.reported.difference_update(freed)
+        self._told = bool(blocked or freed)
         if blocked or freed:
             self.publish_update(
                 MapUpdate(stamp_ns=odom.stamp_ns, blocked=blocked, freed=freed, source=f"dwa:{self.robot}",
@@ -570,7 +619,9 @@ def _main(args: argparse.Namespace) -> int:
         def publish_cmd(t: Twist) -> None:
             (cmd_lock if t.step >= 0 else cmd_pub).put(t)
 
-        status_pub = declare_publisher(s, keys.status(robot), NavStatus)
+        # the priority of the commands: a status goes out before its step's command and so arrives
+        # first (one priority queue keeps order), and the step that ends a mission is its last
+        status_pub = declare_publisher(s, keys.status(robot), NavStatus, LOCKSTEP)
         debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
         update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
         tracks_pub = declare_publisher(s, keys.tracks(robot), Tracks, BEST_EFFORT)

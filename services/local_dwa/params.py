@@ -109,6 +109,10 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     # beams, so they apply where the controller is given them (the DWA service, agv-nav run)
     sensed_decay: Pos = 5.0  # [s] a sensed point no beam hit again for this long is forgotten
     track_movers: bool = True  # cluster and track the new sensed points; moving tracks are predicted
+    # a replan that finds no way while what blocks it was sensed (it may move on): stand and ask
+    # again every no_path_wait seconds, at most no_path_retries times, then fail
+    no_path_wait: Pos = 2.0  # [s]
+    no_path_retries: Annotated[int, msgspec.Meta(ge=0, le=1000)] = 15  # [-] 30 s in all
 
     def __post_init__(self) -> None:
         _check_ranges(self)

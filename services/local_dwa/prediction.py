@@ -1,10 +1,13 @@
 """Moving obstacles in the rollouts: clearance to where each one *will be* at each step.
 
-A mover is a disc ``(x, y, vx, vy, r)`` [m, m, m/s, m/s, m] moving at constant velocity: a
-tracked walker, or another robot announcing its state. Column ``k - 1`` of a rollout is the
-AGV's pose after ``k`` steps of ``dt`` (``motion.rollout``), so it is checked against each mover
-at ``t = k dt``, not against where the mover was last seen: a walker crossing ahead is an
-obstacle where it will be when the AGV gets there, and nowhere else. The DWA takes the minimum
+A mover is a disc ``(x, y, vx, vy, r)`` [m, m, m/s, m/s, m]: a tracked walker, or another
+robot announcing its state. Column ``k - 1`` of a rollout is the AGV's pose after ``k`` steps of
+``dt`` (``motion.rollout``), so it is checked against where each mover may be at ``t = k dt``:
+anywhere on the segment from where it is now to where its velocity takes it by then, the
+mover's disc swept along it. Constant velocity alone (the far end) let the AGV tailgate a
+walker 0.2 m behind, and a walker that stopped was then hit; the swept form also covers
+stopping, slowing, and a crossing walker is an obstacle where it will be when the AGV gets
+there. The DWA takes the minimum
 of this and the static clearance (``rollout.ObstacleModel``); eq. 7's braking admissibility
 then uses the distance to the first predicted contact.
 """
@@ -14,7 +17,15 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["MOVER_FIELDS", "as_movers", "moving_clearance", "moving_clearance_numpy", "clearance_now"]
+__all__ = [
+    "MOVER_FIELDS",
+    "as_movers",
+    "moving_clearance",
+    "moving_clearance_numpy",
+    "clearance_now",
+    "braking_rollout",
+    "brakes_clear_of_movers",
+]
 
 MOVER_FIELDS = ("x", "y", "vx", "vy", "r")
 _NONE = np.zeros((0, 5))
@@ -54,11 +65,17 @@ def _moving_clearance(xs, ys, dt, movers, cap):  # pragma: no cover - compiled
         mx, my, vx, vy, r = movers[i, 0], movers[i, 1], movers[i, 2], movers[i, 3], movers[i, 4]
         for k in range(t_count):
             t = (k + 1) * dt
-            px = mx + vx * t
-            py = my + vy * t
+            ex = vx * t  # the mover is somewhere on the segment from where it is to (mx, my) + v t
+            ey = vy * t
+            ee = ex * ex + ey * ey
             for m in range(m_count):
-                dx = xs[m, k] - px
-                dy = ys[m, k] - py
+                qx = xs[m, k] - mx
+                qy = ys[m, k] - my
+                u = 0.0
+                if ee > 0.0:
+                    u = min(max((qx * ex + qy * ey) / ee, 0.0), 1.0)
+                dx = qx - u * ex
+                dy = qy - u * ey
                 d = np.sqrt(dx * dx + dy * dy) - r
                 if d < out[m, k]:
                     out[m, k] = d
@@ -72,9 +89,13 @@ def moving_clearance_numpy(xs: np.ndarray, ys: np.ndarray, dt: float, movers, ca
     if len(mv) == 0:
         return np.full(xs.shape, float(cap))
     t = (np.arange(xs.shape[1]) + 1.0) * dt  # (T,)
-    px = mv[:, 0, None] + mv[:, 2, None] * t  # (N, T)
-    py = mv[:, 1, None] + mv[:, 3, None] * t
-    d = np.hypot(xs[None] - px[:, None, :], ys[None] - py[:, None, :]) - mv[:, 4, None, None]
+    ex, ey = mv[:, 2, None] * t, mv[:, 3, None] * t  # (N, T): from where it is to where it may be
+    qx = xs[None] - mv[:, 0, None, None]  # (N, M, T)
+    qy = ys[None] - mv[:, 1, None, None]
+    ee = (ex * ex + ey * ey)[:, None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(ee > 0, np.clip((qx * ex[:, None] + qy * ey[:, None]) / ee, 0.0, 1.0), 0.0)
+    d = np.hypot(qx - u * ex[:, None], qy - u * ey[:, None]) - mv[:, 4, None, None]
     return np.minimum(d.min(axis=0), cap)
 
 
@@ -84,3 +105,47 @@ def clearance_now(x: float, y: float, movers, cap: float) -> float:
     if len(mv) == 0:
         return float(cap)
     return float(min(cap, np.min(np.hypot(mv[:, 0] - x, mv[:, 1] - y) - mv[:, 4])))
+
+
+def braking_rollout(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarray, dt: float,
+                    dec_v: float, dec_w: float, vy: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each candidate held for one cycle, then braked at the maximum decelerations to a stop.
+
+    Returns ``xs, ys`` ``(M, K)`` [m] and ``moving`` ``(M, K)`` bool (the AGV still moves during
+    step ``k``), with ``K`` the steps of the longest stop. Column ``k - 1`` is the pose after ``k``
+    steps, as in ``motion.rollout``, so ``moving_clearance`` checks it at ``t = k dt``.
+    """
+    v = np.asarray(v, dtype=float).reshape(-1)
+    w = np.asarray(w, dtype=float).reshape(-1)
+    vy = np.broadcast_to(np.asarray(vy, dtype=float).reshape(-1), v.shape)
+    stop = max(float(np.max(np.abs(v), initial=0.0)) / dec_v, float(np.max(np.abs(w), initial=0.0)) / dec_w,
+               float(np.max(np.abs(vy), initial=0.0)) / dec_v)
+    k = max(int(np.ceil(stop / dt - 1e-9)) + 1, 1)
+    after = np.arange(k, dtype=float)[None, :] * dt  # time braked at the start of each step
+    vv = np.sign(v)[:, None] * np.maximum(np.abs(v)[:, None] - dec_v * after, 0.0)
+    ww = np.sign(w)[:, None] * np.maximum(np.abs(w)[:, None] - dec_w * after, 0.0)
+    vyy = np.sign(vy)[:, None] * np.maximum(np.abs(vy)[:, None] - dec_v * after, 0.0)
+    th_before = theta + np.concatenate([np.zeros((len(v), 1)), np.cumsum(ww * dt, axis=1)[:, :-1]], axis=1)
+    c, s_ = np.cos(th_before), np.sin(th_before)
+    xs = x + np.cumsum((vv * c - vyy * s_) * dt, axis=1)
+    ys = y + np.cumsum((vv * s_ + vyy * c) * dt, axis=1)
+    moving = (np.abs(vv) > 0) | (np.abs(vyy) > 0)
+    return xs, ys, moving
+
+
+def brakes_clear_of_movers(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarray, dt: float,
+                           dec_v: float, dec_w: float, movers, limit: float, cap: float,
+                           vy: np.ndarray | float = 0.0) -> np.ndarray:
+    """Eq. 7 against movers: ``(M,)`` bool, the AGV can hold each candidate for one cycle and then
+    brake to a stop without coming closer than ``limit`` to where a mover may be meanwhile.
+
+    Once the AGV stands, what reaches it is the mover's doing (people and robots stop for a
+    standing AGV), so only the steps in which it still moves count.
+    """
+    mv = as_movers(movers)
+    v = np.asarray(v, dtype=float).reshape(-1)
+    if len(mv) == 0:
+        return np.ones(len(v), dtype=bool)
+    xs, ys, moving = braking_rollout(x, y, theta, v, w, dt, dec_v, dec_w, vy)
+    cm = moving_clearance(xs, ys, dt, mv, cap)
+    return ~((cm < limit) & moving).any(axis=1)

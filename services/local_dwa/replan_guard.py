@@ -45,10 +45,14 @@ class ReplanGuard:
         self._recent = [] if path is None else [np.asarray(path, dtype=float)]
         self._best = float(length)
 
-    def observe(self, path: np.ndarray, length: float) -> str:
-        """A replan returned ``path`` of ``length`` [m]: ``"ok"``, ``"recover"`` or ``"fail"``."""
+    def observe(self, path: np.ndarray, length: float, learned: bool = False) -> str:
+        """A replan returned ``path`` of ``length`` [m]: ``"ok"``, ``"recover"`` or ``"fail"``.
+
+        ``learned``: the request told the planner something (cells sensed blocked or free): the
+        same answer then is the planner's judgement on news, not a loop (walkers come and go).
+        """
         wp = np.asarray(path, dtype=float)
-        repeated = any(same_route(wp, p) for p in self._recent)
+        repeated = not learned and any(same_route(wp, p) for p in self._recent)
         if repeated and length > self._best - self.progress:
             self.repeats += 1
         else:

@@ -22,14 +22,16 @@ def test_kernel_matches_the_numpy_reading() -> None:
     assert (a <= 3.0).all() and moving_clearance(xs, ys, 0.1, None, 3.0).min() == 3.0
 
 
-def test_a_mover_is_where_it_will_be_at_each_step() -> None:
+def test_a_mover_is_anywhere_between_here_and_where_its_velocity_takes_it() -> None:
     # one rollout standing still at (5, 5) for 20 steps; a disc passing through it at t = 1.0 s
     xs, ys = np.full((1, 20), 5.0), np.full((1, 20), 5.0)
     mv = [[5.0, 4.0, 0.0, 1.0, 0.3]]  # from (5, 4) at 1 m/s toward +y
     c = moving_clearance(xs, ys, 0.1, mv, 5.0)[0]
     k = int(np.argmin(c))
     assert k == 9 and c[k] == pytest.approx(-0.3)  # column 9 = after 10 steps = 1.0 s
-    assert c[0] == pytest.approx(0.9 - 0.3) and c[-1] == pytest.approx(1.0 - 0.3)
+    assert c[0] == pytest.approx(0.9 - 0.3)  # after 0.1 s it can be 0.9 m away at the closest
+    # and from then on it may be standing right here (it may have stopped): never clear again
+    assert c[9:] == pytest.approx(-0.3)
 
 
 def test_bad_movers_are_refused() -> None:
