@@ -36,6 +36,7 @@ __all__ = ["DWAController", "DWAOutput", "RobotState", "STATES"]
 # the controller's states: the wire's (messages.navigation.NAV_STATES) but "planning", which only
 # the node knows (a plan is awaited)
 STATES: tuple[str, ...] = tuple(s for s in NAV_STATES if s != "planning")
+_WALKER_TIME = 1.0  # [s] a track moving this long is a walker for good (its stops included)
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
@@ -84,7 +85,8 @@ class DWAController:
         self.tracker = Tracker(TrackerParams()) if self.p.track_movers else None
         self._freed = _NO_CELLS
         self._tracks: tuple = ()
-        self._moved: set[int] = set()  # ids of the tracks seen moving
+        self._moved: set[int] = set()  # ids of the tracks seen moving for _WALKER_TIME
+        self._moving_since: dict[int, float] = {}  # track id -> controller time it began to move
         self._hold: tuple[float, str] | None = None  # (until [s], why): standing, then replanning
         self.sub: SubTargets | None = None
         self.monitor = ProgressMonitor(self.p)
@@ -332,8 +334,13 @@ class DWAController:
             self._tracks = tuple(tracks)
             # a walker that stops is still a walker: once a track moved, its points never become
             # map obstacles (a person waiting in an aisle would otherwise close it for the planner)
-            self._moved.update(k.id for k in tracks if not k.static)
-            mv = [k for k in tracks if not k.static or k.id in self._moved]
+            tp = self.tracker.p
+            for k in tracks:  # moving for a while (a new track's velocity is a guess at first)
+                if k.static or k.speed <= tp.moving_speed:
+                    self._moving_since.pop(k.id, None)
+                elif self.t - self._moving_since.setdefault(k.id, self.t) >= _WALKER_TIME - 1e-9:
+                    self._moved.add(k.id)
+            mv = [k for k in tracks if (not k.static and k.speed > tp.moving_speed) or k.id in self._moved]
             if mv:
                 moving = np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv])
                 discs = moving[:, [0, 1, 4]]
@@ -341,11 +348,13 @@ class DWAController:
             self._tracks = ()
         added, _ = self.memory.observe(beams, self.t, points=new_xy, cells=ij, moving_discs=discs)
         self._freed = self.memory.freed_by_beams
+        self._reported.difference_update(map(tuple, self._freed.tolist()))
         self.obstacles.set_points(self.memory.static_points)
         own = g.world_to_cell(s.x, s.y)
-        if len(added):
-            added = added[~((added[:, 0] == own[0]) & (added[:, 1] == own[1]))]
-        return added.reshape(-1, 2), moving
+        # news only: a cell the memory forgot for a while and sees again is no news to the planner
+        new = [c for c in map(tuple, added.tolist()) if c not in self._reported and c != own]
+        self._reported.update(new)
+        return np.array(new, dtype=np.int64).reshape(-1, 2), moving
 
     def _sense(self, s: RobotState, obstacles_xy: np.ndarray | None) -> np.ndarray:
         """Remember this cycle's sensed points; return the raw cells newly believed blocked.
