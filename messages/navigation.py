@@ -127,6 +127,8 @@ class PlanRequest(msgspec.Struct, frozen=True, kw_only=True):
     reason: Text = ""  # why: "blocked by an obstacle", ...
     mission_id: Text = ""
     freed: Cells = []  # raw cells (i, j) the requester saw free again; applied before planning
+    # the requester judges a failure itself (it may wait and ask again): no "failed" status then
+    retry: bool = False
 
 
 class PlanReply(msgspec.Struct, frozen=True, kw_only=True):

@@ -236,12 +236,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=registry.HYBRID_HEURISTIC,
         help="planner heuristic (default: %(default)s, the paper's eq. 3, as agv-nav run)",
     )
-    parser.add_argument(
-        "--keypoints",
-        choices=registry.KEYPOINT_MODES,
-        default=None,
-        help=f"the improved planner's key-point mode (default: the service's, {registry.DEFAULT_KEYPOINTS})",
-    )
+    registry.add_keypoints_argument(parser)
     parser.add_argument(
         "--scenario",
         metavar="FILE",
@@ -327,7 +322,8 @@ def simulator_args(args: argparse.Namespace, robot: str) -> list[str]:
     """The ``agv-nav sim`` command line of the demo's mission (negative coordinates included:
     ``--goal -3.0,-4.0`` parses, see ``services.cli.ArgumentParser``)."""
     sx, sy = args.start
-    common = ["--seed", str(args.seed), "--planner", args.planner, "--heuristic", args.heuristic]
+    common = ["--seed", str(args.seed), "--planner", args.planner, "--heuristic", args.heuristic,
+              "--keypoints", args.keypoints]
     if getattr(args, "scenario", None):
         from sim.obstacles import load_scenario
 

@@ -134,7 +134,9 @@ class InProcessStack:
 
         def on_odom(odom: Odometry) -> None:
             if core.holding(odom):
-                raise StackError(f"step {odom.step} runs under plan #{odom.plan_seq}, which {robot} never got")
+                raise StackError(
+                    f"step {odom.step} runs under plan #{odom.plan_seq}, which {robot} never got"
+                )
             core.step(odom, scans.get(robot))
 
         bus.subscribe(keys.map(), OccupancyGrid, core.on_map, latched=True)
@@ -200,8 +202,8 @@ def run_mission(
         # (the stack rejects such a goal at its boundary and starts no mission; here it is an outcome)
         first = route(grid, start, goal, r, algorithm=planner, heuristic=heuristic, tolerance=tolerance, **kp)
     except PlanningError as exc:
-        return Metrics(reached=False, status="failed", reason=exc.code, wall_time_s=time.perf_counter() - wall0,
-                       **base)  # fmt: skip
+        wall = time.perf_counter() - wall0
+        return Metrics(reached=False, status="failed", reason=exc.code, wall_time_s=wall, **base)
     if theta0 is None:
         theta0 = heading_along(first)
     stack = InProcessStack(
@@ -242,12 +244,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal", type=xy_arg, default=None, help=f"X,Y [m] (default {DEFAULT_GOAL})")
     parser.add_argument(
         "--theta", type=float, default=None, help="initial heading [rad] (default: along the path)"
-    )
-    parser.add_argument(
-        "--keypoints",
-        default=registry.DEFAULT_KEYPOINTS,
-        choices=registry.KEYPOINT_MODES,
-        help="key-point rule of the improved planner (default: %(default)s)",
     )
     add_tolerance_argument(parser)
     parser.add_argument("--max-time", type=float, default=200.0, help="simulated time limit [s]")

@@ -90,12 +90,16 @@ class WorldSpec:
         )
 
 
-def route(grid: Any, start: Sequence[float], goal: Sequence[float], robot_radius: float, **planner: Any) -> np.ndarray:
+def route(
+    grid: Any, start: Sequence[float], goal: Sequence[float], robot_radius: float, **planner: Any
+) -> np.ndarray:
     """The planner's route ``(N, 2)`` [m] on the static map (``PLACEMENT`` unless overridden)."""
     from services.global_planner import GlobalPlanner
 
     kw = {**PLACEMENT, **{k: v for k, v in planner.items() if v is not None}}
-    return np.asarray(GlobalPlanner(grid, robot_radius=robot_radius, **kw).plan(start, goal).waypoints, dtype=float)
+    return np.asarray(
+        GlobalPlanner(grid, robot_radius=robot_radius, **kw).plan(start, goal).waypoints, dtype=float
+    )
 
 
 def heading_along(path: np.ndarray) -> float:
@@ -218,6 +222,7 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
         "improved A* its shortest paths, but sharper turns for the DWA)",
     )
     parser.add_argument("--radius", type=float, default=None, help="AGV footprint radius [m] (default 0.3)")
+    registry.add_keypoints_argument(parser)
 
 
 class WorldError(ValueError):
@@ -240,7 +245,9 @@ def world_from_args(
         raise WorldError(str(exc)) from exc
     paper = (grid.width, grid.height) == (25, 25) and str(map_name).startswith("paper25")
     radius = args.radius if args.radius is not None else SimParams().robot_radius
-    goal = getattr(args, "goal", None) or (tuple(sc.goal) if sc is not None else (DEFAULT_GOAL if paper else None))
+    goal = getattr(args, "goal", None) or (
+        tuple(sc.goal) if sc is not None else (DEFAULT_GOAL if paper else None)
+    )
     specs = list(robots) or [("agv1", None, None, None)]
     starts = []
     for k, (rid, x, y, th) in enumerate(specs):

@@ -107,8 +107,8 @@ def _plan(algorithm: str) -> Callable[[], None]:
     def run() -> None:
         import numpy as np
 
-        from services.global_planner import GlobalPlanner
         from services.core.grid import Grid
+        from services.global_planner import GlobalPlanner
 
         blocked = np.zeros((10, 10), dtype=bool)
         blocked[3:6, 4] = True

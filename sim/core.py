@@ -150,10 +150,8 @@ class SimCore:
         self.check_reachable = check_reachable
         self.log = log
         self.clock = clock
-        self.sim = Simulator(
-            World(grid, self.obstacles), sp, robots={r.robot_id: (r.x, r.y, r.theta or 0.0) for r in self.robots},
-            seed=seed,
-        )  # fmt: skip
+        poses = {r.robot_id: (r.x, r.y, r.theta or 0.0) for r in self.robots}
+        self.sim = Simulator(World(grid, self.obstacles), sp, robots=poses, seed=seed)
         self.dt_ns = int(round(sp.dt * 1e9))
         self.missions: dict[str, _Mission] = {}
         self.results: list[MissionResult] = []
@@ -421,7 +419,9 @@ class SimCore:
             reach = goal_reachable(
                 self.grid, self.obstacles, (st.x, st.y), (goal.x, goal.y), self.params.robot_radius
             )
-        m = self.missions[r] = _Mission(goal=goal, k0=self.sim.k, wall0=self.clock(), trace=tr, reachable=reach)
+        m = self.missions[r] = _Mission(
+            goal=goal, k0=self.sim.k, wall0=self.clock(), trace=tr, reachable=reach
+        )
         tr.add(0.0, self.sim.state(r), self.sim.clearance(r))
         self._event(r, f"{how} ({goal.x:.2f}, {goal.y:.2f})")
         return m
@@ -463,9 +463,14 @@ class SimCore:
             if self._last_sub.get(r, -1) >= 0 or msg.subtarget_index > 0:
                 self._event(r, f"sub-target switched to {msg.subtarget_index}")
             self._last_sub[r] = msg.subtarget_index
-        if msg.state in ("recovering", "failed") and msg.reason and self._last_state.get(r) != (
-            msg.state,
-            msg.reason,
+        if (
+            msg.state in ("recovering", "failed")
+            and msg.reason
+            and self._last_state.get(r)
+            != (
+                msg.state,
+                msg.reason,
+            )
         ):
             self._event(r, f"{msg.source}: {msg.state} ({msg.reason})", "WARN")
         self._last_state[r] = (msg.state, msg.reason)
@@ -490,7 +495,9 @@ class SimCore:
             self._sensed.update(new)
             if self.rec is not None:
                 cells = np.array(sorted(self._sensed), dtype=float).reshape(-1, 2)
-                self.rec.log_sensed(self.sim.k, self.sim.t, self.grid.cells_to_world(cells), self.grid.resolution)
+                self.rec.log_sensed(
+                    self.sim.k, self.sim.t, self.grid.cells_to_world(cells), self.grid.resolution
+                )
             self._event(msg.robot_id, f"replan: {len(new)} obstacle cells sensed by {msg.source}")
 
     # -- the end of a mission -----------------------------------------------------------------
@@ -528,7 +535,9 @@ class SimCore:
             goal_reachable=m.reachable,
         )
         if m.cycle is not None:  # the DWA's own cycle time, from its last status
-            metrics = msgspec.structs.replace(metrics, dwa_cycle_median_ms=m.cycle[0], dwa_cycle_p95_ms=m.cycle[1])
+            metrics = msgspec.structs.replace(
+                metrics, dwa_cycle_median_ms=m.cycle[0], dwa_cycle_p95_ms=m.cycle[1]
+            )
         lat = np.asarray(m.latency_ms, dtype=float)
         steps = max(sim.k - m.k0, 1)
         extra = {
@@ -539,7 +548,10 @@ class SimCore:
             "k_end": float(k_end),
             "k_start": float(m.k0),
             "missed_commands": float(m.missed),
-            **{f"sim_{name}_ms": 1e3 * m.work[i] / steps for i, name in enumerate(("step", "publish", "record", "wake"))},
+            **{
+                f"sim_{name}_ms": 1e3 * m.work[i] / steps
+                for i, name in enumerate(("step", "publish", "record", "wake"))
+            },
         }
         summary = MissionSummary(
             stamp_ns=time.time_ns(),
@@ -558,7 +570,8 @@ class SimCore:
         self.publish_summary(summary)
         self.log(
             f"{r}: mission {status}{f' ({reason})' if reason else ''} after {(k_end - m.k0) * dt:.1f} s "
-            f"simulated ({wall:.2f} s wall, {extra['sim_speed']:.0f}x real time), {metrics.collisions} collisions"
+            f"simulated ({wall:.2f} s wall, {extra['sim_speed']:.0f}x real time), "
+            f"{metrics.collisions} collisions"
         )
         self.done += 1
 

@@ -12,7 +12,15 @@ from dataclasses import dataclass, field
 import msgspec
 import numpy as np
 
-__all__ = ["Metrics", "Trace", "compute_metrics", "path_length", "count_turning_points", "save_trace", "load_trace"]
+__all__ = [
+    "Metrics",
+    "Trace",
+    "compute_metrics",
+    "path_length",
+    "count_turning_points",
+    "save_trace",
+    "load_trace",
+]
 
 TRACE_FIELDS = ("t", "x", "y", "theta", "v", "w", "clearance")
 

@@ -27,7 +27,6 @@ import argparse
 import logging
 import math
 import sys
-import threading
 import time
 from typing import Any
 
@@ -123,7 +122,10 @@ def _main(args: argparse.Namespace, world: Any) -> int:
             from sim.recorder import Recorder
 
             rec = Recorder(
-                [r.robot_id for r in world.robots], path=args.record, spawn=args.spawn, robot_radius=sp.robot_radius
+                [r.robot_id for r in world.robots],
+                path=args.record,
+                spawn=args.spawn,
+                robot_radius=sp.robot_radius,
             )
         except Exception as exc:
             raise SystemExit(f"agv-nav sim: cannot record: {exc}") from exc

@@ -283,7 +283,8 @@ class Recorder:
         self._log(entity(robot, "tracks/velocity"), rr.Arrows2D(origins=xy, vectors=vel, colors=colors))
         moving = [i for i, tr in enumerate(tracks) if not tr.static]
         strips = [np.array([xy[i], xy[i] + vel[i] * horizon]) for i in moving]
-        self._log(entity(robot, "tracks/predicted"), rr.LineStrips2D(strips, colors=[_TRACK_MOVING], radii=0.02))
+        self._log(entity(robot, "tracks/predicted"),
+                  rr.LineStrips2D(strips, colors=[_TRACK_MOVING], radii=0.02))  # fmt: skip
 
     def log_event(self, k: int, t: float, text: str, level: str = "INFO") -> None:
         """A text event (plan received, sub-target switched, replan, reached, ...)."""

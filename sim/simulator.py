@@ -168,6 +168,8 @@ class Simulator:
         """Eq. 4 over dt, the footprint swept along the displacement in short sub-steps."""
         p = self.params
         s = rob.state
+        if v == 0.0 and w == 0.0 and s.v == 0.0 and s.w == 0.0:
+            return  # at rest and told to stay: nothing moves (wrapping the heading would change its last bit)
         x1, y1, th1 = integrate(s.x, s.y, s.theta, v, w, p.dt)
         n = max(int(math.ceil(abs(v) * p.dt / p.collision_step)), 1)
         f = np.arange(1, n + 1) / n

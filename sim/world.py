@@ -103,7 +103,8 @@ class World:
             return
         # one discs array for every check: moving discs, walkers (updated as they move), robots,
         # these with the distance a person keeps from an AGV
-        near = np.vstack([robots, np.reshape(stopping if stopping is not None else np.zeros((0, 3)), (-1, 3))])
+        stop = np.reshape(stopping if stopping is not None else np.zeros((0, 3)), (-1, 3))
+        near = np.vstack([robots, stop])
         near[:, 2] += PERSONAL_SPACE
         others = np.vstack([self.movers[:, :3], self._walker_discs, near])
         base = len(self.movers)

@@ -136,9 +136,9 @@ def _warm_up(map_name: str = "paper25") -> None:
 
 def _run_task(task: tuple) -> tuple:
     """Worker: one mission. ``task = (key, map, planner, obstacles_json, seed, max_time, keep_trace)``."""
+    from services.runner import run_mission
     from sim.metrics import Trace
     from sim.obstacles import Obstacle
-    from services.runner import run_mission
 
     key, map_name, planner, obs_json, seed, max_time, keep = task
     obstacles = msgspec.json.decode(obs_json, type=list[Obstacle])
@@ -540,12 +540,13 @@ def compare_stacks(process: list[dict], stack: list[dict]) -> dict:
         if p is None:
             continue
         out["missions"] += 1
-        if (r["reached"], r["status"], r.get("collisions")) == (p["reached"], p["status"], p.get("collisions")):
+        outcome = ("reached", "status", "collisions")
+        if all(r.get(k) == p.get(k) for k in outcome):
             out["same_outcome"] += 1
         a, b = r.get("_pose"), p.get("_pose")
         if a is not None and b is not None and len(a[0]) == len(b[0]):
             d = max(
-                (float(np.max(np.abs(np.asarray(u) - np.asarray(v)))) for u, v in zip(a, b, strict=True) if u),
+                (float(np.max(np.abs(np.subtract(u, v)))) for u, v in zip(a, b, strict=True) if u),
                 default=0.0,
             )
             out["worst"] = max(out["worst"], d)
@@ -565,7 +566,8 @@ def agreement(cmp: dict, process_s: float, stack_s: float) -> str:
         f"for the suite) and through the multi-process Zenoh stack in lockstep (router, planner, DWA and "
         f"simulator as four processes, {stack_s:.0f} s).",
         "",
-        "| missions | identical pose traces (every step within 1e-9 m) | same outcome | largest pose difference |",
+        "| missions | identical pose traces (every step within 1e-9 m) | same outcome | "
+        "largest pose difference |",
         "|---|---|---|---|",
         f"| {cmp['missions']} | {cmp['identical']} | {cmp['same_outcome']} | {cmp['worst']:.3g} |",
         "",
@@ -597,7 +599,8 @@ def stack_tables(summary: dict, records: list[dict]) -> str:
         L += ["", f"Lockstep speed through the stack: median {np.median(speeds):.0f}x real time "
               f"(missions {min(speeds):.0f}-{max(speeds):.0f}x, {len(speeds)} missions, two stacks at a time "
               "on this 2-core machine)."]  # fmt: skip
-    L += ["", "The in-process tables follow; they are the same numbers wherever the traces are identical.", ""]
+    L += ["", "The in-process tables follow; they are the same numbers wherever the traces are identical.",
+          ""]  # fmt: skip
     return "\n".join(L) + "\n"
 
 

@@ -47,12 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"default: {defaults} (manhattan: the paper's eq. 3)",
     )
-    parser.add_argument(
-        "--keypoints",
-        choices=KEYPOINTS,
-        default=registry.DEFAULT_KEYPOINTS,
-        help="key-point mode of the improved A* (default: %(default)s)",
-    )
+    registry.add_keypoints_argument(parser)
     parser.add_argument(
         "--radius",
         type=float,

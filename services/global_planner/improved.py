@@ -98,7 +98,8 @@ def _part_cached(part: str) -> bool:
     from services.core.jitcache import kernels_cached
 
     mods = (kp_build, kp_landmarks, kp_update)
-    return kernels_cached(*(next((getattr(m, n) for m in mods if hasattr(m, n)), None) for n in _OPTIONAL[part]))
+    found = (next((getattr(m, n) for m in mods if hasattr(m, n)), None) for n in _OPTIONAL[part])
+    return kernels_cached(*found)
 
 
 _WARM_GRID = np.zeros((4, 5), dtype=bool)  # the warm-up's map: a wall of two cells

@@ -177,9 +177,11 @@ class PlannerCore:
                 algorithm=req.algorithm,
             )
         except PlanningError as exc:
-            # a replan's failure is the requester's to judge (the DWA may wait for the way to clear
-            # and ask again, then report failed itself): the reply carries the code, no status
-            log.info("%s: replan found no way (%s): %s", req.robot_id, exc.code, exc)
+            if req.replan and not req.retry:
+                self._status(req.robot_id, "failed", exc.code, str(exc), req.mission_id)
+            elif req.replan:  # the requester waits for the way to clear and asks again: its call
+                log.info("%s: replan found no way (%s), the requester retries: %s", req.robot_id, exc.code,
+                         exc)  # fmt: skip
             return PlanReply(ok=False, code=_code(exc.code), reason=str(exc)[:256], stamp_ns=time.time_ns())
         path = self._path(req.robot_id, res, req.mission_id)
         if req.replan:
@@ -344,12 +346,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="search heuristic (default: %(default)s, the paper's eq. 3, as agv-nav run; euclidean keeps the "
         "improved A* and Theta* paths within the octile optimum, at the price of sharper turns)",
     )
-    parser.add_argument(
-        "--keypoints",
-        default=registry.DEFAULT_KEYPOINTS,
-        choices=registry.KEYPOINT_MODES,
-        help="key-point rule of the improved planner (default: %(default)s)",
-    )
+    registry.add_keypoints_argument(parser)
     add_tolerance_argument(parser)
     parser.add_argument(
         "--radius",

@@ -190,6 +190,17 @@ def tolerance_arg(text: str) -> float:
     return v
 
 
+def add_keypoints_argument(parser: argparse.ArgumentParser) -> None:
+    """``--keypoints MODE``: the improved planner's key-point rule (the one definition every
+    command uses: ``agv-nav plan``, ``planner``, ``run``, ``sim``, ``demo``)."""
+    parser.add_argument(
+        "--keypoints",
+        choices=KEYPOINT_MODES,
+        default=DEFAULT_KEYPOINTS,
+        help="key-point rule of the improved planner (default: %(default)s)",
+    )
+
+
 def add_tolerance_argument(
     parser: argparse.ArgumentParser, type_: Callable[[str], float] = tolerance_arg
 ) -> None:

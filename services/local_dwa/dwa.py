@@ -19,16 +19,16 @@ from services.core.grid import Grid
 from services.core.limits import ROBOT_RADIUS
 from services.core.motion import wrap_angle
 
+from .clearing import Beams, ClearingParams, SensedMemory
 from .critics import weights as critic_weights
 from .evaluate import Evaluation, collision_limit, evaluate
 from .params import DWAParams
 from .recovery import ProgressMonitor, brake_command, escape_bearing, rotate_command
 from .repair import repair_path
 from .rollout import ObstacleModel
-from .clearing import Beams, ClearingParams, SensedMemory
 from .sensing import classify_hits
-from .tracking import Tracker, TrackerParams
 from .subtargets import SubTargets
+from .tracking import Tracker, TrackerParams
 from .window import dynamic_window
 
 __all__ = ["DWAController", "DWAOutput", "RobotState", "STATES"]
@@ -81,7 +81,8 @@ class DWAController:
         self.debug = debug
         self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
         self._reported: set[tuple[int, int]] = set()
-        self.memory = SensedMemory(grid, ClearingParams(spacing=self.p.sensed_spacing, decay=self.p.sensed_decay))
+        clearing = ClearingParams(spacing=self.p.sensed_spacing, decay=self.p.sensed_decay)
+        self.memory = SensedMemory(grid, clearing)
         self.tracker = Tracker(TrackerParams()) if self.p.track_movers else None
         self._freed = _NO_CELLS
         self._tracks: tuple = ()
@@ -110,7 +111,8 @@ class DWAController:
         pts = self.obstacles.points
         self.obstacles = ObstacleModel(grid, self.p.sensed_spacing)
         self.obstacles.add_points(pts)
-        if grid.resolution != self.memory._res or (grid.origin_x, grid.origin_y) != tuple(self.memory._origin):
+        frame = (grid.resolution, grid.origin_x, grid.origin_y)
+        if frame != (self.memory._res, *map(float, self.memory._origin)):
             self.memory = SensedMemory(grid, self.memory.p)  # other cells: start the memory anew
 
     def set_path(self, waypoints: np.ndarray) -> None:
@@ -312,14 +314,16 @@ class DWAController:
             out = out._replace(candidates=cand, candidate_scores=ev.total.copy(), chosen=chosen)
         return out
 
-    def _perceive(self, s: RobotState, obstacles_xy: np.ndarray | None, beams: Beams) -> tuple[np.ndarray, np.ndarray]:
+    def _perceive(self, s: RobotState, obstacles_xy: np.ndarray | None,
+                  beams: Beams) -> tuple[np.ndarray, np.ndarray]:
         """Clearing and tracking (issue 11): ``(new blocked cells, moving discs (N, 5))``.
 
         Only the hits off the static map are tracked and remembered: the map's walls are known.
         A hit on a moving track is the track's, never a map obstacle; the memory the rollouts
         see is its static points; cells a beam proved empty are handed on as freed.
         """
-        xy = np.zeros((0, 2)) if obstacles_xy is None else np.asarray(obstacles_xy, dtype=float).reshape(-1, 2)
+        xy = np.zeros((0, 2)) if obstacles_xy is None else np.asarray(obstacles_xy, dtype=float)
+        xy = xy.reshape(-1, 2)
         g = self.grid
         if len(xy):
             keep, ij = classify_hits(xy, s.x, s.y, self.p.sensed_range, g.blocked, g.origin_x, g.origin_y,

@@ -264,15 +264,19 @@ class DWACore:
                 self.on_plan(reply.path)
             elif not reply.ok:
                 code = reply.code or "no_path"
-                p = self.ctrl.p if self.ctrl is not None else None
-                if (p is not None and code in _TRANSIENT and self.no_path_tries < p.no_path_retries
-                        and self.sensed_anything()):
+                p = self.ctrl.p
+                if code in _TRANSIENT and self._may_retry():
                     self.no_path_tries += 1
                     self.awaiting_since = None
                     self.ctrl.hold(p.no_path_wait, f"{code}: waiting for the way to clear "
                                    f"({self.no_path_tries}/{p.no_path_retries})")
                     return
                 self._fail(code)
+
+    def _may_retry(self) -> bool:
+        """Would a failed answer to the next replan be waited out (``on_reply``)?"""
+        p = self.ctrl.p if self.ctrl is not None else None
+        return p is not None and self.no_path_tries < p.no_path_retries and self.sensed_anything()
 
     def sensed_anything(self) -> bool:
         """Does the controller hold sensed obstacles (what may clear)?"""
@@ -533,6 +537,7 @@ class DWACore:
             blocked=blocked,
             freed=freed,
             replan=True,
+            retry=self._may_retry(),
             stamp_ns=odom.stamp_ns,
             reason="replan: blocked",
             mission_id=self._mission(),

@@ -107,8 +107,17 @@ def clearance_now(x: float, y: float, movers, cap: float) -> float:
     return float(min(cap, np.min(np.hypot(mv[:, 0] - x, mv[:, 1] - y) - mv[:, 4])))
 
 
-def braking_rollout(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarray, dt: float,
-                    dec_v: float, dec_w: float, vy: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def braking_rollout(
+    x: float,
+    y: float,
+    theta: float,
+    v: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    dec_v: float,
+    dec_w: float,
+    vy: np.ndarray | float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each candidate held for one cycle, then braked at the maximum decelerations to a stop.
 
     Returns ``xs, ys`` ``(M, K)`` [m] and ``moving`` ``(M, K)`` bool (the AGV still moves during
@@ -118,8 +127,11 @@ def braking_rollout(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarr
     v = np.asarray(v, dtype=float).reshape(-1)
     w = np.asarray(w, dtype=float).reshape(-1)
     vy = np.broadcast_to(np.asarray(vy, dtype=float).reshape(-1), v.shape)
-    stop = max(float(np.max(np.abs(v), initial=0.0)) / dec_v, float(np.max(np.abs(w), initial=0.0)) / dec_w,
-               float(np.max(np.abs(vy), initial=0.0)) / dec_v)
+    stop = max(
+        float(np.max(np.abs(v), initial=0.0)) / dec_v,
+        float(np.max(np.abs(w), initial=0.0)) / dec_w,
+        float(np.max(np.abs(vy), initial=0.0)) / dec_v,
+    )
     k = max(int(np.ceil(stop / dt - 1e-9)) + 1, 1)
     after = np.arange(k, dtype=float)[None, :] * dt  # time braked at the start of each step
     vv = np.sign(v)[:, None] * np.maximum(np.abs(v)[:, None] - dec_v * after, 0.0)
@@ -133,9 +145,20 @@ def braking_rollout(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarr
     return xs, ys, moving
 
 
-def brakes_clear_of_movers(x: float, y: float, theta: float, v: np.ndarray, w: np.ndarray, dt: float,
-                           dec_v: float, dec_w: float, movers, limit: float, cap: float,
-                           vy: np.ndarray | float = 0.0) -> np.ndarray:
+def brakes_clear_of_movers(
+    x: float,
+    y: float,
+    theta: float,
+    v: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    dec_v: float,
+    dec_w: float,
+    movers,
+    limit: float,
+    cap: float,
+    vy: np.ndarray | float = 0.0,
+) -> np.ndarray:
     """Eq. 7 against movers: ``(M,)`` bool, the AGV can hold each candidate for one cycle and then
     brake to a stop without coming closer than ``limit`` to where a mover may be meanwhile.
 

@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from services.core._line_kernels import EPS, cell_blocked, point_blocked, segment_free
+
 from .common import QSX, QSY, first_crossing, pa, taut_at
 from .shadows import gaps, iv_full, iv_insert, iv_inside, iv_near_end, no_windows, ring_ranges
 

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from services.core._line_kernels import cell_blocked, segment_free
+
 from .build import begin_node, emit, grow
 from .common import QSX, QSY, first_crossing, node_pos, pa, taut_at, taut_quadrants
 from .scan import scan_visible

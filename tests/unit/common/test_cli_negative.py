@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from services import cli
-from services.demo import simulator_args
 from services.core.grid import Grid
+from services.demo import simulator_args
 from services.global_planner.maps import save_ros_map
 
 ROOT = Path(__file__).resolve().parents[3]

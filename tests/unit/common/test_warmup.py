@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from services import warmup
-from services.global_planner import improved
 from services.core.jitcache import CompileWatch, kernels_cached
+from services.global_planner import improved
 
 _n = itertools.count()
 

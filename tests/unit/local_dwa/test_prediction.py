@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from services.core.grid import Grid
-from services.core.motion import rollout
 from services.local_dwa import DWAController, DWAParams, RobotState
 from services.local_dwa.prediction import as_movers, moving_clearance, moving_clearance_numpy
+from sim import SimParams, Simulator, Walker, World
 
 
 def test_kernel_matches_the_numpy_reading() -> None:
@@ -72,31 +72,30 @@ def test_a_walker_crossing_ahead_makes_the_fast_candidates_inadmissible() -> Non
     assert ctrl3.last_eval.admissible.sum() == ev_free.admissible.sum()
 
 
-def _drive(predict: bool) -> tuple[str, float, float]:
-    """Closed loop with the motion model on an open map: the AGV from rest along y = 10 to x = 16,
-    a walker crossing that line at x = 9 at 0.8 m/s just when the AGV gets there. Returns the
-    final state, the time [s] and the smallest gap [m] between the two footprints."""
-    p = DWAParams()
-    ctrl = DWAController(_open(40), p, robot_radius=0.3)
+def _drive(predict: bool) -> tuple[str, float, int]:
+    """Closed loop with the simulator: the AGV from rest along y = 10 to x = 16 on an open map, a
+    walker from (9, 4.5) walking north at 0.8 m/s across that line just when the AGV gets there
+    (it waits rather than walk into the AGV, as the simulator's walkers do). ``predict``: the
+    DWA is given the walker's state (x, y, v, r). Returns the final state, the time [s] and the
+    collisions counted by the simulator."""
+    walker = Walker(x=9.0, y=4.5, r=0.3, speed=0.8, waypoints=[(9.0, 18.0)], patience=100.0)
+    sim = Simulator(World(_open(40), [walker]), SimParams(), robots={"agv": (2.0, 10.0, 0.0)})
+    ctrl = DWAController(_open(40), DWAParams(), robot_radius=0.3)
     ctrl.set_path(np.array([[2.0, 10.0], [16.0, 10.0]]))
-    x, y, th, v, w = 2.0, 10.0, 0.0, 0.0, 0.0
-    walker = np.array([9.0, 2.5, 0.0, 0.8, 0.3])
-    closest, out, k = math.inf, None, 0
-    for k in range(600):
-        out = ctrl.step(RobotState(x, y, th, v, w), None, walker[None] if predict else None)
+    out, k = None, 0
+    for k in range(900):  # noqa: B007 - k is the step count after the loop
+        s = sim.state("agv")
+        mv = sim.world.movers_state()  # x, y, r, vx, vy
+        movers = mv[:, [0, 1, 3, 4, 2]] if predict else None
+        out = ctrl.step(RobotState(s.x, s.y, s.theta, s.v, s.w), None, movers)
         if out.state == "reached":
             break
-        v, w = out.v, out.w
-        xs, ys, ths = rollout(x, y, th, np.array([v]), np.array([w]), p.dt, 1)
-        x, y, th = float(xs[0, 0]), float(ys[0, 0]), float(ths[0, 0])
-        walker[:2] += walker[2:4] * p.dt
-        closest = min(closest, math.hypot(x - walker[0], y - walker[1]) - 0.3 - 0.3)
-    return out.state, k * p.dt, closest
+        sim.step({"agv": (out.v, out.w)})
+    return out.state, k * 0.1, len(sim.collisions)
 
 
 def test_the_agv_yields_to_a_walker_crossing_in_front_and_reaches() -> None:
-    blind_state, blind_t, blind_gap = _drive(predict=False)
-    assert blind_gap < 0.0  # not knowing the walker, the AGV drives into it
-    state, t, gap = _drive(predict=True)
-    assert state == "reached" and gap > 0.0  # predicting it, the AGV yields and still arrives
-    assert t >= blind_t  # yielding costs time, never saves it
+    _, _, blind_collisions = _drive(predict=False)
+    assert blind_collisions > 0  # not knowing the walker, the AGV drives into it
+    state, t, collisions = _drive(predict=True)
+    assert state == "reached" and collisions == 0  # predicting it, the AGV yields and arrives

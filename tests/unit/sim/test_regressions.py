@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 
 from services.global_planner import load_map
-from sim.obstacles import load_scenario
 from services.runner import run_mission
+from sim.obstacles import load_scenario
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 

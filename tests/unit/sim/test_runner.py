@@ -5,8 +5,8 @@ import pytest
 
 from services.cli import build_parser
 from services.global_planner import load_map
-from sim import CellObstacle, Trace
 from services.runner import main, run_mission
+from sim import CellObstacle, Trace
 
 
 @pytest.fixture(scope="module")

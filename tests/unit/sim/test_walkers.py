@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.global_planner import load_map
 from services.core.grid import Grid
+from services.global_planner import load_map
 from sim import MovingDisc, RangeSensor, Scenario, SensorParams, SimParams, Simulator, Walker, World
 from sim.obstacles import ScenarioError, load_scenario, random_walkers, save_scenario
 from sim.walkers import PERSONAL_SPACE
