@@ -318,6 +318,16 @@ def _say(out: TextIO, text: str) -> None:
     out.flush()
 
 
+def _dwa_options(args: argparse.Namespace) -> list[str]:
+    """``--moving-world`` for a scenario with moving obstacles (the DWA clears, tracks, predicts)."""
+    if not getattr(args, "scenario", None):
+        return []
+    from services.scenario import moving_world
+    from sim.obstacles import load_scenario
+
+    return ["--moving-world"] if moving_world(load_scenario(args.scenario).obstacles) else []
+
+
 def simulator_args(args: argparse.Namespace, robot: str) -> list[str]:
     """The ``agv-nav sim`` command line of the demo's mission (negative coordinates included:
     ``--goal -3.0,-4.0`` parses, see ``services.cli.ArgumentParser``)."""
@@ -386,7 +396,7 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
                 "planner", "planner", "--algorithm", args.planner, "--heuristic", args.heuristic,
                 *(["--keypoints", args.keypoints] if getattr(args, "keypoints", None) else []),
             ),
-            f"dwa.{robot}": stack.start("dwa", "dwa", "--robot", robot),
+            f"dwa.{robot}": stack.start("dwa", "dwa", "--robot", robot, *_dwa_options(args)),
             "simulator": stack.start("sim", *sim_args),
         }
         session = client_session(endpoint)

@@ -189,7 +189,7 @@ def run_mission(
     per-step samples.
     """
     from services.global_planner import PlanningError
-    from services.scenario import heading_along, route
+    from services.scenario import heading_along, moving_world, route
 
     wall0 = time.perf_counter()
     sp = sim_params or SimParams()
@@ -206,6 +206,10 @@ def run_mission(
         return Metrics(reached=False, status="failed", reason=exc.code, wall_time_s=wall, **base)
     if theta0 is None:
         theta0 = heading_along(first)
+    if dwa_params is None and moving_world(obstacles):  # as agv-nav demo does for its DWA
+        from services.local_dwa import DWAParams
+
+        dwa_params = DWAParams(moving_world=True)
     stack = InProcessStack(
         grid, [RobotSpec(robot, float(start[0]), float(start[1]), float(theta0))], obstacles=obstacles,
         planner=planner, heuristic=heuristic, keypoints=keypoints, tolerance=tolerance, sim_params=sp,

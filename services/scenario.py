@@ -90,6 +90,13 @@ class WorldSpec:
         )
 
 
+def moving_world(obstacles: Sequence[Obstacle]) -> bool:
+    """Does the world hold moving obstacles (the DWA then clears, tracks and predicts)?"""
+    from sim.obstacles import MovingDisc, Walker
+
+    return any(isinstance(o, MovingDisc | Walker) for o in obstacles)
+
+
 def route(
     grid: Any, start: Sequence[float], goal: Sequence[float], robot_radius: float, **planner: Any
 ) -> np.ndarray:

@@ -164,7 +164,7 @@ class DWAController:
         points never become map obstacles. Without it every sensed point is kept for good.
         """
         self.t += self.p.dt
-        if beams is not None:
+        if beams is not None and self.p.moving_world:
             cells, tracked = self._perceive(s, obstacles_xy, beams)
             if len(tracked):
                 movers = tracked if movers is None or len(movers) == 0 else np.vstack([movers, tracked])

@@ -557,6 +557,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--params", metavar="FILE", help="DWA parameters (TOML/JSON, see docs/dwa.md)")
     parser.add_argument(
+        "--moving-world",
+        action="store_true",
+        help="clear and expire sensed points, track and predict movers (issue 11; DWAParams.moving_world)",
+    )
+    parser.add_argument(
         "--debug-every",
         type=int,
         default=5,
@@ -613,6 +618,12 @@ def _main(args: argparse.Namespace) -> int:
     if not valid_robot_id(robot):
         raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
     params = _load_params(args.params)
+    if getattr(args, "moving_world", False):
+        import msgspec
+
+        from services.local_dwa import DWAParams
+
+        params = msgspec.structs.replace(params or DWAParams(), moving_world=True)
     # the compiled kernels load (about 0.3 s) while the session opens; the controller is only
     # built on the first map, after the warm-up: no kernel loading inside the first mission
     warm = warm_up_in_background("dwa-warm-up", services.local_dwa.warm_up, params, args.radius)

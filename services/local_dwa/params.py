@@ -105,10 +105,13 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     replan_period: Pos = 1.0  # [s] at most one path-blocked replan request per period (Nav2: 1 Hz)
     sensed_spacing: Pos = 0.05  # [m] sensed points closer than this are merged in the obstacle memory
     sensed_range: Pos = 8.0  # [m] sensed points farther than this from the robot are ignored
-    # issue 11, a world that moves (docs/dwa.md, "Clearing and tracking"); both need the scan's
-    # beams, so they apply where the controller is given them (the DWA service, agv-nav run)
+    # issue 11, a world that moves (docs/dwa.md, "Clearing and tracking"): off by default, on for
+    # worlds with moving obstacles (agv-nav run/demo turn it on then; agv-nav dwa --moving-world).
+    # In static worlds it still costs reached missions (paper suite: 297/303 with it, 303/303
+    # without), so it waits for its suite (issue 11) before it becomes the default
+    moving_world: bool = False  # clear and expire sensed points, track movers (needs the beams)
     sensed_decay: Pos = 5.0  # [s] a sensed point no beam hit again for this long is forgotten
-    track_movers: bool = True  # cluster and track the new sensed points; moving tracks are predicted
+    track_movers: bool = True  # with moving_world: cluster and track the new sensed points
     # a replan that finds no way while what blocks it was sensed (it may move on): stand and ask
     # again every no_path_wait seconds, at most no_path_retries times, then fail
     no_path_wait: Pos = 2.0  # [s]

@@ -240,7 +240,9 @@ def test_the_simulated_agv_does_not_move_from_an_intruders_commands(secure_route
     )
     with as_user("operator", endpoint, ca) as op, as_user("dwa", endpoint, ca) as dwa:
         _, odom = subscribe_latest(op.session, op.keys.odom("agv1"), Odometry, op.rejections, keys=op.keys)
-        start = odom.wait_for(lambda o: True, timeout=60.0)
+        # the first test of a clean clone: the simulator compiles the planner's kernels for its
+        # start heading first (minutes on a loaded 2-core machine); slowness is not the failure here
+        start = odom.wait_for(lambda o: True, timeout=300.0)
         assert start is not None, launcher.dump()
         intruder = declare_publisher(op.session, op.keys.cmd_vel("agv1"), Twist, LATEST)
         t_end = time.monotonic() + 3.0
