@@ -227,7 +227,7 @@ class DWACore:
         always here (in process too), which keeps a fleet run a pure function of its scenario.
         """
         rows = []
-        dt = self.params.dt if self.params is not None else 0.1
+        dt = self.ctrl.p.dt  # called within a control cycle: the controller exists
         for hist in self.peers.values():
             if odom.step >= 0:
                 past = [o for o in hist if 0 <= o.step < odom.step]

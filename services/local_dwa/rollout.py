@@ -126,7 +126,7 @@ class ObstacleModel:
     def __init__(self, grid: Grid, spacing: float = 0.05, static: StaticField | None = None) -> None:
         self.static = static if static is not None else StaticField(grid)
         self.spacing = float(spacing)  # [m]
-        self._keys: set[tuple[int, int]] = set()
+        self._keys: set[tuple[int, int]] | None = set()
         self._points = np.zeros((0, 2))
 
     @property
@@ -144,6 +144,8 @@ class ObstacleModel:
         xy = xy[np.isfinite(xy).all(axis=1)]
         if xy.size == 0:
             return np.zeros((0, 2))
+        if self._keys is None:
+            self._keys = set(map(tuple, np.round(self._points / self.spacing).astype(np.int64).tolist()))
         keys = np.round(xy / self.spacing).astype(np.int64)
         keys, first = np.unique(keys, axis=0, return_index=True)
         new = [n for n, k in enumerate(map(tuple, keys.tolist())) if k not in self._keys]
@@ -158,11 +160,11 @@ class ObstacleModel:
         """Replace the remembered points by ``xy`` (K, 2) [m] (a memory that also forgets)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         self._points = np.ascontiguousarray(xy[np.isfinite(xy).all(axis=1)])
-        self._keys = set(map(tuple, np.round(self._points / self.spacing).astype(np.int64).tolist()))
+        self._keys = None  # the lattice keys are derived when add_points needs them (not every cycle)
 
     def clear_points(self) -> None:
         """Forget every sensed point."""
-        self._keys.clear()
+        self._keys = set()
         self._points = np.zeros((0, 2))
 
     def clearance(self, x: np.ndarray, y: np.ndarray, cap: float = np.inf) -> np.ndarray:
