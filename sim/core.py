@@ -171,9 +171,6 @@ class SimCore:
         self._clear: dict[str, float] = {}
 
     # -- inputs (any thread) ------------------------------------------------------------------
-    def knows(self, robot: str) -> bool:
-        return robot in self._plan_seq
-
     def on_twist(self, t: Twist) -> None:
         with self.cond:
             self._twists[t.robot_id] = t
