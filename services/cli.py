@@ -34,6 +34,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "paper": ("services.bench.paper", "the paper's Tables 4 and 5, with figures"),
     "dwa": ("services.bench.dwa", "DWA control-cycle time against a plain-loop baseline"),
     "e2e": ("services.bench.e2e", "multi-process lockstep speed and real-time latency"),
+    "dynamic": ("services.bench.dynamic", "the hybrid among walkers, in process and through the stack"),
 }
 
 

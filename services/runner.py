@@ -14,7 +14,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import msgspec
 
@@ -28,7 +28,7 @@ from services.global_planner import registry
 from services.global_planner.registry import add_tolerance_argument
 from services.scenario import DEFAULT_GOAL, DEFAULT_START, add_world_arguments, world_from_args
 from sim.core import RobotSpec, SimCore
-from sim.metrics import Metrics, Trace
+from sim.metrics import TRACE_FIELDS, Metrics, Trace
 from sim.obstacles import Obstacle
 from sim.params import SimParams
 
@@ -155,9 +155,9 @@ class InProcessStack:
             Goal(stamp_ns=0, robot_id=robot, x=float(xy[0]), y=float(xy[1]), mission_id=mission_id),
         )
 
-    def drive(self) -> None:
-        """Run the lockstep clock until no mission runs."""
-        drive(self.sim)
+    def drive(self, on_step: Callable[[SimCore], None] | None = None) -> None:
+        """Run the lockstep clock until no mission runs; ``on_step(core)`` after every step."""
+        drive(self.sim, on_step)
 
 
 def run_mission(
@@ -223,13 +223,14 @@ def run_mission(
     tr = res.trace
     tr.cycle_ms[:] = stack.dwa[robot].cycle_ms
     if trace is not None:
-        for name in ("t", "x", "y", "theta", "v", "w", "clearance", "cycle_ms", "paths"):
+        for name in (*TRACE_FIELDS, "cycle_ms", "paths"):
             getattr(trace, name)[:] = getattr(tr, name)
     return msgspec.structs.replace(res.metrics, wall_time_s=time.perf_counter() - wall0, planner=planner)
 
 
-def drive(core: SimCore) -> None:
-    """The lockstep loop in process: every answer to step ``k`` is in when ``publish`` returns."""
+def drive(core: SimCore, on_step: Callable[[SimCore], None] | None = None) -> None:
+    """The lockstep loop in process: every answer to step ``k`` is in when ``publish`` returns.
+    ``on_step(core)``: called after each step (a figure's extra samples, say)."""
     while True:
         core.handle_events()
         act = core.active()
@@ -239,6 +240,8 @@ def drive(core: SimCore) -> None:
         if late:
             raise StackError(f"no command for step {core.k} from {', '.join(late)}")
         core.advance(core.take_commands(lockstep=True))
+        if on_step is not None:
+            on_step(core)
 
 
 # -- command line ------------------------------------------------------------------------------

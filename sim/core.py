@@ -32,7 +32,7 @@ import numpy as np
 from messages.map import MapUpdate
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
-from sim.metrics import Metrics, Trace, compute_metrics
+from sim.metrics import TRACE_FIELDS, Metrics, Trace, compute_metrics
 from sim.obstacles import MOVING, CellObstacle, Obstacle, goal_reachable
 from sim.params import SimParams
 from sim.simulator import Simulator
@@ -152,6 +152,8 @@ class SimCore:
         self.clock = clock
         poses = {r.robot_id: (r.x, r.y, r.theta or 0.0) for r in self.robots}
         self.sim = Simulator(World(grid, self.obstacles), sp, robots=poses, seed=seed)
+        # the clearance to moving things is traced when something moves: walkers, discs, robots
+        self._moving = self.sim.world.moves or len(poses) > 1
         self.dt_ns = int(round(sp.dt * 1e9))
         self.missions: dict[str, _Mission] = {}
         self.results: list[MissionResult] = []
@@ -357,7 +359,8 @@ class SimCore:
             clear = self._clear[r] = sim.clearance(r)
             m = self.missions.get(r)
             if r in stepped and m is not None:
-                m.trace.add((sim.k - m.k0) * self.params.dt, sim.state(r), clear)  # mission time
+                moving = sim.mover_clearance(r) if self._moving else math.inf
+                m.trace.add((sim.k - m.k0) * self.params.dt, sim.state(r), clear, moving)  # mission time
                 if (sim.k - m.k0) * self.params.dt >= self.max_time - 1e-9 and m.end is None:
                     self._finish(r, m, "timeout", f"no arrival within {self.max_time:g} s")
 
@@ -419,7 +422,8 @@ class SimCore:
         m = self.missions[r] = _Mission(
             goal=goal, k0=self.sim.k, wall0=self.clock(), trace=tr, reachable=reach
         )
-        tr.add(0.0, self.sim.state(r), self.sim.clearance(r))
+        tr.add(0.0, self.sim.state(r), self.sim.clearance(r),
+               self.sim.mover_clearance(r) if self._moving else math.inf)  # fmt: skip
         self._event(r, f"{how} ({goal.x:.2f}, {goal.y:.2f})")
         return m
 
@@ -508,7 +512,7 @@ class SimCore:
         if k_end is None or not (m.k0 <= k_end <= sim.k):
             k_end = sim.k
         n = k_end - m.k0 + 1
-        for name in ("t", "x", "y", "theta", "v", "w", "clearance"):
+        for name in TRACE_FIELDS:
             del getattr(m.trace, name)[n:]
         wall = self.clock() - m.wall0
         metrics = compute_metrics(

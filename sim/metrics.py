@@ -7,6 +7,7 @@ once per step. The heading is unwrapped first, so crossing +-pi does not read as
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import msgspec
@@ -22,7 +23,7 @@ __all__ = [
     "load_trace",
 ]
 
-TRACE_FIELDS = ("t", "x", "y", "theta", "v", "w", "clearance")
+TRACE_FIELDS = ("t", "x", "y", "theta", "v", "w", "clearance", "moving_clearance")
 
 
 class Metrics(msgspec.Struct, kw_only=True):
@@ -48,6 +49,8 @@ class Metrics(msgspec.Struct, kw_only=True):
     var_v: float = float("nan")  # [(m/s)^2] Table 5
     var_w: float = float("nan")  # [(rad/s)^2] Table 5
     min_clearance: float = float("nan")  # [m] footprint edge to the nearest true obstacle
+    # [m] footprint edge to the nearest moving obstacle or other robot (nan: nothing moved)
+    min_clearance_moving: float = float("nan")
     wall_time_s: float = 0.0  # [s] the whole run on the wall clock (the paper's "planning time")
     planner: str = ""  # global planner algorithm
     seed: int | None = None
@@ -66,10 +69,12 @@ class Trace:
     v: list[float] = field(default_factory=list)
     w: list[float] = field(default_factory=list)
     clearance: list[float] = field(default_factory=list)
+    # [m] to the nearest moving obstacle or other robot (inf: none in the world)
+    moving_clearance: list[float] = field(default_factory=list)
     cycle_ms: list[float] = field(default_factory=list)
     paths: list[np.ndarray] = field(default_factory=list)  # global path, then each replan
 
-    def add(self, t: float, state, clearance: float) -> None:
+    def add(self, t: float, state, clearance: float, moving_clearance: float = math.inf) -> None:
         self.t.append(t)
         self.x.append(state.x)
         self.y.append(state.y)
@@ -77,6 +82,7 @@ class Trace:
         self.v.append(state.v)
         self.w.append(state.w)
         self.clearance.append(clearance)
+        self.moving_clearance.append(moving_clearance)
 
 
 def path_length(xy: np.ndarray) -> float:
@@ -97,6 +103,12 @@ def count_turning_points(xy: np.ndarray, tol: float = 1e-6) -> int:
     return int(np.count_nonzero(np.abs(np.arctan2(cross, dot)) > tol))
 
 
+def _finite_min(values) -> float:
+    a = np.asarray(values, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(a.min()) if len(a) else float("nan")
+
+
 def compute_metrics(trace: Trace, **outcome) -> Metrics:
     """Fill the trajectory-derived fields of ``Metrics`` from a trace; ``outcome`` gives the rest."""
     xy = np.column_stack([trace.x, trace.y]) if trace.x else np.zeros((0, 2))
@@ -111,6 +123,7 @@ def compute_metrics(trace: Trace, **outcome) -> Metrics:
         var_v=float(np.var(v)) if len(v) else nan,
         var_w=float(np.var(w)) if len(w) else nan,
         min_clearance=float(np.min(trace.clearance)) if trace.clearance else nan,
+        min_clearance_moving=_finite_min(trace.moving_clearance),
         dwa_cycle_median_ms=float(np.median(cyc)) if len(cyc) else nan,
         dwa_cycle_p95_ms=float(np.percentile(cyc, 95)) if len(cyc) else nan,
         steps=max(len(trace.t) - 1, 0),

@@ -122,6 +122,15 @@ class Simulator:
         )
         return float(d[0]) - r
 
+    def mover_clearance(self, robot_id: str) -> float:
+        """Distance [m] from the footprint's edge to the nearest moving obstacle (moving discs,
+        walkers, other robots) where they are now; ``inf`` when nothing else moves."""
+        s = self._robot(robot_id).state
+        m = np.vstack([self.world.movers_state()[:, :3], self._discs(exclude=robot_id)])
+        if not len(m):
+            return math.inf
+        return float(np.min(np.hypot(m[:, 0] - s.x, m[:, 1] - s.y) - m[:, 2])) - self.params.robot_radius
+
     def braking(self, robot_id: str) -> bool:
         """True while the watchdog brakes the robot (no command for longer than cmd_timeout)."""
         return self._robot(robot_id).braking
@@ -209,6 +218,11 @@ class Simulator:
         for k, b in self._robots.items():
             if k != rid and math.hypot(b.state.x - pt[0], b.state.y - pt[1]) < 2 * r:
                 return k
+        m = self.world.movers_state()
+        if len(m):
+            d = np.hypot(m[:, 0] - pt[0], m[:, 1] - pt[1]) - m[:, 2]
+            if float(d.min()) < r + self.params.collision_step:
+                return "mover"
         return "world"
 
     def _noisy(self, s: State) -> State:

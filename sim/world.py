@@ -241,7 +241,7 @@ def _walker_moves(xy, stay, others, base, truth, ox, oy, res, lox, loy, hix, hiy
     """Which walkers may take their proposed step ``xy`` (W, 2), in order: the new position
     must keep its radius from the static world (``_distance`` with the static ``discs``) and
     from every other disc in ``others`` (walker k is row ``base + k``; a walker that moves is
-    updated there at once)."""
+    updated there at once), unless it is already closer and the step takes it farther away."""
     n = xy.shape[0]
     ok = np.zeros(n, dtype=np.bool_)
     p = np.empty((1, 2))
@@ -250,10 +250,16 @@ def _walker_moves(xy, stay, others, base, truth, ox, oy, res, lox, loy, hix, hiy
             continue
         me = base + k
         x, y = xy[k, 0], xy[k, 1]
+        x0, y0 = others[me, 0], others[me, 1]
         r = others[me, 2]
         free = True
         for q in range(others.shape[0]):
-            if q != me and math.hypot(others[q, 0] - x, others[q, 1] - y) - others[q, 2] < r:
+            if q == me:
+                continue
+            d = math.hypot(others[q, 0] - x, others[q, 1] - y)
+            # too close, and closer than before: a walker already inside a disc's margin (a robot
+            # drove up to it) may still step away from it, never toward it
+            if d - others[q, 2] < r and d < math.hypot(others[q, 0] - x0, others[q, 1] - y0):
                 free = False
                 break
         if not free:

@@ -174,38 +174,19 @@ def _run_task(task: tuple) -> tuple:
 def _run_task_stack(task: tuple, folder: Path) -> tuple:
     """One mission through the multi-process stack (``agv-nav demo --scenario``, lockstep):
     router, planner, DWA and simulator as four processes over Zenoh."""
-    from services import demo
-    from sim.metrics import Trace, load_trace
-    from sim.obstacles import Obstacle, Scenario, save_scenario
+    from services.bench.stack import error_record, run_scenario
+    from sim.obstacles import Obstacle, Scenario
 
     key, map_name, planner, obs_json, seed, max_time, keep = task
     obstacles = msgspec.json.decode(obs_json, type=list[Obstacle])
     env, _, sd = key
     name = f"{'free' if sd is None else f'seed{sd}'}-{planner}"
-    sc_file, tr_file = folder / f"{name}.json", folder / f"{name}.trace.json"
-    save_scenario(sc_file, Scenario(map=map_name, start=START, goal=GOAL, seed=seed, obstacles=obstacles))
-    parser = argparse.ArgumentParser()
-    demo.add_arguments(parser)
-    args = parser.parse_args(
-        ["--scenario", str(sc_file), "--planner", planner, "--heuristic", HEURISTIC, "--keypoints", KEYPOINTS,
-         "--max-time", str(max_time), "--timeout", "900", "--trace", str(tr_file)]
-    )  # fmt: skip
-    logdir = folder / f"{name}.logs"
-    logdir.mkdir(parents=True, exist_ok=True)
-    with open(logdir / "demo.log", "w") as out:
-        code, summary, _ = demo.run_demo(args, logdir, out)
-    if not tr_file.exists():
-        return key, {"reached": False, "status": "error", "reason": f"stack exit {code}, logs in {logdir}",
-                     "collisions": 0, "planner": planner, "seed": seed, "obstacles": len(obstacles),
-                     "goal_reachable": None}, None, keep  # fmt: skip
-    doc = load_trace(tr_file)
-    tr = Trace()
-    for f, vals in doc["trace"].items():
-        getattr(tr, f)[:] = vals
-    tr.paths[:] = [np.asarray(p, dtype=float) for p in doc["paths"]]
-    out_m = dict(doc["metrics"])
-    if summary is not None:
-        out_m["sim_speed"] = summary.metrics.get("sim_speed")
+    sc = Scenario(map=map_name, start=START, goal=GOAL, seed=seed, obstacles=obstacles)
+    opts = ["--planner", planner, "--heuristic", HEURISTIC, "--keypoints", KEYPOINTS,
+            "--max-time", str(max_time)]  # fmt: skip
+    out_m, tr, why = run_scenario(sc, folder, name, opts)
+    if out_m is None:
+        return key, error_record(why, planner=planner, seed=seed, obstacles=len(obstacles)), None, keep
     return key, out_m, tr, keep
 
 
