@@ -346,7 +346,7 @@ class DWAController:
                     self._moved.add(k.id)
             mv = [k for k in tracks if (not k.static and k.speed > tp.moving_speed) or k.id in self._moved]
             if mv:
-                moving = np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv])
+                moving = cover_hits(np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv]), new_xy)
                 discs = moving[:, [0, 1, 4]]
         else:
             self._tracks = ()
@@ -428,3 +428,29 @@ def warm_up(params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS)
         ctrl.debug = debug
         ctrl.step(state, pts)
     ctrl.step(state, None)
+
+
+_COVER_REACH = 0.3  # [m] hits this far outside a mover's disc are still taken as its own
+_COVER_PAD = 0.02  # [m] a covered hit lies this far inside the grown disc
+
+
+def cover_hits(movers: np.ndarray, hits: np.ndarray) -> np.ndarray:
+    """Movers ``(M, 5)`` with each radius grown to cover this cycle's hits on it.
+
+    A disc fitted to a short near-side arc can sit a few centimetres to decimetres too far
+    from the sensor (a walker seen from 0.7 m, another one beside it), and the AGV would then
+    drive into the part it sees. Each hit goes to its nearest mover when it lies within
+    ``_COVER_REACH`` of that disc's surface; a mover's radius becomes at least the distance to
+    its farthest such hit (plus ``_COVER_PAD``): whatever was seen of it is inside its disc.
+    """
+    if len(movers) == 0 or len(hits) == 0:
+        return movers
+    out = movers.copy()
+    d = np.hypot(hits[:, None, 0] - out[None, :, 0], hits[:, None, 1] - out[None, :, 1])  # (N, M)
+    own = d.argmin(axis=1)
+    dn = d[np.arange(len(hits)), own]
+    near = dn <= out[own, 4] + _COVER_REACH
+    need = np.zeros(len(out))
+    np.maximum.at(need, own[near], dn[near] + _COVER_PAD)
+    out[:, 4] = np.maximum(out[:, 4], need)
+    return out
