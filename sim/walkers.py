@@ -88,9 +88,29 @@ class WalkGraph:
         j, i = divmod(int(cell), g.width)
         return g.origin_x + (i + 0.5) * g.resolution, g.origin_y + (j + 0.5) * g.resolution
 
-    def search(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
-        """Path lengths [m] from ``cell`` to every cell (inf: unreachable) and the predecessors."""
-        d, pred = csgraph.dijkstra(self.graph, directed=False, indices=int(cell), return_predecessors=True)
+    def search(
+        self, cell: int, avoid: np.ndarray | None = None, r: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Path lengths [m] from ``cell`` to every cell (inf: unreachable) and the predecessors.
+
+        ``avoid`` (K, 3) discs ``x, y, r`` [m]: cells whose centre lies within a disc's radius
+        plus ``r`` are left out (not ``cell`` itself), so the routes go around them."""
+        graph = self.graph
+        if avoid is not None and len(avoid):
+            g = self.grid
+            h, w = self.free.shape
+            jj, ii = np.divmod(np.arange(h * w), w)
+            cx = g.origin_x + (ii + 0.5) * g.resolution
+            cy = g.origin_y + (jj + 0.5) * g.resolution
+            a = np.asarray(avoid, dtype=float).reshape(-1, 3)
+            near = (
+                np.hypot(cx[:, None] - a[None, :, 0], cy[:, None] - a[None, :, 1]) < a[None, :, 2] + r
+            ).any(axis=1)
+            near[int(cell)] = False
+            keep = sparse.diags((~near).astype(float))
+            graph = (keep @ graph @ keep).tocsr()
+            graph.eliminate_zeros()
+        d, pred = csgraph.dijkstra(graph, directed=False, indices=int(cell), return_predecessors=True)
         return d, pred
 
     def cells_to(self, pred: np.ndarray, goal: int) -> list[int]:
@@ -117,14 +137,15 @@ class WalkerMotion:
         self._new_leg()
 
     # -- routes ----------------------------------------------------------------------------
-    def _new_leg(self) -> None:
-        """The route to the next waypoint (explicit or drawn); none when nothing is reachable."""
+    def _new_leg(self, avoid: np.ndarray | None = None) -> None:
+        """The route to the next waypoint (explicit or drawn); none when nothing is reachable.
+        ``avoid`` (K, 3): discs the route keeps out of (the robots a walker gave up waiting for)."""
         g, w = self.graph, self.w
         src = g.cell_of(*self.pos)
         self.route = []
         if src < 0:
             return
-        d, pred = g.search(src)
+        d, pred = g.search(src, avoid, w.r)
         if w.waypoints:
             tx, ty = w.waypoints[self.next_wp % len(w.waypoints)]
             self.next_wp = (self.next_wp + 1) % len(w.waypoints)
@@ -195,10 +216,12 @@ class WalkerMotion:
         del self.route[:passed]
         self.waited = 0.0
 
-    def wait(self, dt: float) -> None:
-        """Stand still this step; after ``patience`` seconds give the waypoint up."""
+    def wait(self, dt: float, avoid: np.ndarray | None = None) -> None:
+        """Stand still this step; after ``patience`` seconds give the waypoint up and take a new
+        one by a route around the discs ``avoid`` (K, 3), the robots it waited for: a person who
+        waited for a vehicle walks around it or turns back, rather than wait for it again."""
         self.vel = (0.0, 0.0)
         self.waited += dt
         if self.waited >= self.w.patience - 1e-9:
             self.waited = 0.0
-            self._new_leg()
+            self._new_leg(avoid)

@@ -116,7 +116,7 @@ class World:
             if ok[k]:
                 w.commit(props[k][0], props[k][1], props[k][2], dt)
             else:
-                w.wait(dt)
+                w.wait(dt, near)
         self._walker_discs = others[base : base + nw].copy()
 
     def _static_args(self) -> tuple:

@@ -88,6 +88,7 @@ class DWAController:
         self._tracks: tuple = ()
         self._moved: set[int] = set()  # ids of the tracks seen moving for _WALKER_TIME
         self._moving_since: dict[int, float] = {}  # track id -> controller time it began to move
+        self._candidates: dict[tuple[int, int], float] = {}  # sensed cell -> time it became blocked
         self._hold: tuple[float, str] | None = None  # (until [s], why): standing, then replanning
         self.sub: SubTargets | None = None
         self.monitor = ProgressMonitor(self.p)
@@ -114,6 +115,7 @@ class DWAController:
         frame = (grid.resolution, grid.origin_x, grid.origin_y)
         if frame != (self.memory._res, *map(float, self.memory._origin)):
             self.memory = SensedMemory(grid, self.memory.p)  # other cells: start the memory anew
+            self._candidates.clear()
 
     def set_path(self, waypoints: np.ndarray) -> None:
         """A new key-point path ``(N, 2)`` [m]: start, turning points, goal. Resets progress."""
@@ -355,8 +357,20 @@ class DWAController:
         self._reported.difference_update(map(tuple, self._freed.tolist()))
         self.obstacles.set_points(self.memory.static_points)
         own = g.world_to_cell(s.x, s.y)
-        # news only: a cell the memory forgot for a while and sees again is no news to the planner
-        new = [c for c in map(tuple, added.tolist()) if c not in self._reported and c != own]
+        # news only: a cell the memory forgot for a while and sees again is no news to the planner;
+        # and a cell is news once it stayed blocked for report_delay (a walker just seen is not yet
+        # told from a wall)
+        cand = self._candidates
+        for c in map(tuple, added.tolist()):
+            cand.setdefault(c, self.t)
+        if cand:
+            blocked = set(map(tuple, self.memory.cells.tolist()))
+            for c in [c for c in cand if c not in blocked]:
+                del cand[c]
+        ready = [c for c, t0 in cand.items() if self.t - t0 >= self.p.report_delay - 1e-9]
+        for c in ready:
+            del cand[c]
+        new = sorted(c for c in ready if c not in self._reported and c != own)
         self._reported.update(new)
         return np.array(new, dtype=np.int64).reshape(-1, 2), moving
 

@@ -112,6 +112,11 @@ class DWAParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     moving_world: bool = False  # clear and expire sensed points, track movers (needs the beams)
     sensed_decay: Pos = 5.0  # [s] a sensed point no beam hit again for this long is forgotten
     track_movers: bool = True  # with moving_world: cluster and track the new sensed points
+    # with moving_world: a sensed cell goes to the planner (and counts as blocking the path) once
+    # it stayed blocked this long; the rollouts avoid its points at once. A walker coming into
+    # view is a tentative, then unclassified track for its first few cycles: without the wait
+    # its points reached the planner's map as a wall, and every new walker cost a detour
+    report_delay: NonNeg = 1.0  # [s]
     # a replan that finds no way while what blocks it was sensed (it may move on): stand and ask
     # again every no_path_wait seconds, at most no_path_retries times, then fail
     no_path_wait: Pos = 2.0  # [s]
