@@ -535,6 +535,7 @@ def compare_stacks(process: list[dict], stack: list[dict]) -> dict:
                 out["identical"] += 1
                 continue
         out["differ"].append((r["env"], r["planner"], r["seed"], r["status"], p["status"]))
+        out.setdefault("warnings", []).extend(r.get("_stack_warnings") or [])
     return out
 
 
@@ -556,6 +557,11 @@ def agreement(cmp: dict, process_s: float, stack_s: float) -> str:
     if cmp["differ"]:
         L.append("Missions whose traces differ: " + ", ".join(
             f"{e} {p} seed {sd} (stack {a}, in process {b})" for e, p, sd, a, b in cmp["differ"]) + ".")
+        warn = cmp.get("warnings") or []
+        L += ["", "A wall-clock limit decided in those runs (a node waited too long for another on the "
+              "loaded machine):", "", *[f"    {w}" for w in warn[:10]]] if warn else [
+              "", "None of their nodes logged a wall-clock fallback (a dead-node timeout, a failed query, "
+              "a late scan)."]  # fmt: skip
     else:
         L.append("They agree: the two transports gave the same trace for every mission.")
     return "\n".join(L) + "\n"

@@ -16,7 +16,7 @@ import numpy as np
 from sim.metrics import TRACE_FIELDS, Trace, load_trace
 from sim.obstacles import Scenario, save_scenario
 
-__all__ = ["run_scenario", "error_record"]
+__all__ = ["run_scenario", "error_record", "wall_clock_warnings"]
 
 
 def error_record(reason: str, **base) -> dict:
@@ -49,6 +49,7 @@ def run_scenario(
         code, summary, _ = demo.run_demo(args, logdir, out)
     if not tr_file.exists():
         return None, None, f"stack exit {code}, logs in {logdir}"
+    warnings = wall_clock_warnings(logdir)
     doc = load_trace(tr_file)
     tr = Trace()
     for f in TRACE_FIELDS:
@@ -57,4 +58,23 @@ def run_scenario(
     out_m = dict(doc["metrics"])
     if summary is not None:
         out_m["sim_speed"] = summary.metrics.get("sim_speed")
+    if warnings:
+        out_m["_stack_warnings"] = warnings
     return out_m, tr, ""
+
+
+# what the nodes log when a wall-clock limit made a lockstep run leave its virtual clock
+_WALL_CLOCK = ("no longer reproducible", "replan request failed", "no scan of step")
+
+
+def wall_clock_warnings(logdir: Path, limit: int = 5) -> list[str]:
+    """The log lines of a stack run in which a wall-clock limit decided (a node waited too long
+    for another): such a run may differ from the in-process one, and these lines say why."""
+    out: list[str] = []
+    for f in sorted(Path(logdir).glob("*.log")):
+        try:
+            lines = f.read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        out += [f"{f.stem}: {ln.strip()}" for ln in lines if any(w in ln for w in _WALL_CLOCK)]
+    return out[:limit]

@@ -73,6 +73,10 @@ class PlannerCore:
     missions: dict[str, _Mission] = field(default_factory=dict)
     seq: dict[str, int] = field(default_factory=dict)
     plans_made: int = 0
+    # per robot: the last stamped request and its reply. A requester whose query timed out on a
+    # loaded machine sends the same request again; it gets the same answer, and the map update,
+    # the plan and its sequence number are not made twice (a lockstep run stays reproducible)
+    answered: dict[str, tuple[bytes, PlanReply]] = field(default_factory=dict)
 
     # -- inputs -----------------------------------------------------------------------------
     def on_odom(self, msg: Odometry) -> None:
@@ -156,7 +160,20 @@ class PlannerCore:
         return True
 
     def on_request(self, req: PlanRequest) -> PlanReply:
-        """Answer a ``PlanRequest``; with ``replan`` it also becomes the robot's current plan."""
+        """Answer a ``PlanRequest``; with ``replan`` it also becomes the robot's current plan.
+        The same stamped request again (a retry) gets the same reply and changes nothing."""
+        import msgspec
+
+        key = msgspec.msgpack.encode(req) if req.stamp_ns else b""
+        last = self.answered.get(req.robot_id)
+        if key and last is not None and last[0] == key:
+            return last[1]
+        reply = self._answer(req)
+        if key:
+            self.answered[req.robot_id] = (key, reply)
+        return reply
+
+    def _answer(self, req: PlanRequest) -> PlanReply:
         from services.global_planner import PlanningError
 
         if self.planner is None:
@@ -243,7 +260,10 @@ class PlannerCore:
         )
 
     def _plan(
-        self, start: tuple[float, float], goal: tuple[float, float], robot_at_start: bool = True,
+        self,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        robot_at_start: bool = True,
         algorithm: str = "",
     ) -> Any:
         """Plan. For a robot standing at ``start`` (goals, replans) a start inside the

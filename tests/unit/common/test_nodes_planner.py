@@ -88,6 +88,22 @@ def test_replan_request_applies_sensed_cells_and_publishes_the_other_way(bus) ->
     assert max(y for _, y in plans[-1].waypoints) > 2.5  # around the island, by the upper corridor
 
 
+def test_a_retried_request_gets_the_same_reply_and_changes_nothing(bus) -> None:
+    core, plans, _, _ = bus
+    core.on_odom(_odom(0.75, 0.75))
+    core.on_goal(Goal(stamp_ns=2, robot_id="r1", x=4.25, y=0.75))
+    req = PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), blocked=[(5, 1)], replan=True,
+                      stamp_ns=17)  # fmt: skip
+    first = core.on_request(req)
+    n_plans, made = len(plans), core.plans_made
+    again = core.on_request(req)  # the requester's query timed out and it asked again
+    assert again == first and len(plans) == n_plans and core.plans_made == made
+    # the same content at another step is a new request: planned (and published) again
+    later = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), replan=True,
+                                        stamp_ns=18))  # fmt: skip
+    assert later.ok and len(plans) == n_plans + 1 and plans[-1].seq == first.path.seq + 1
+
+
 def test_map_update_from_elsewhere_replans_a_cut_path_only(bus) -> None:
     core, plans, _, _ = bus
     core.on_odom(_odom(0.75, 0.75))
