@@ -111,11 +111,16 @@ def _grid(name: str):
     return _GRIDS[name]
 
 
-def _warm_up(map_name: str = "paper25") -> None:
+_MOVING = [False]  # --moving-world: this process's missions run the DWA's moving-world perception
+
+
+def _warm_up(map_name: str = "paper25", moving: bool = False) -> None:
     """Compile the numba kernels of every planner, the DWA and the sensor once per process, so
     that no mission's planning time includes a JIT compilation."""
     from services.global_planner.improved import WARM_PARTS, warm_up
     from services.runner import run_mission
+
+    _MOVING[0] = bool(moving)
 
     warm_up(WARM_PARTS)  # the map-update kernels too: the random-obstacle missions replan
     for p in PLANNERS:
@@ -143,11 +148,17 @@ def _run_task(task: tuple) -> tuple:
     key, map_name, planner, obs_json, seed, max_time, keep = task
     obstacles = msgspec.json.decode(obs_json, type=list[Obstacle])
     tr = Trace()
+    dwa = None
+    if _MOVING[0]:
+        from services.local_dwa import DWAParams
+
+        dwa = DWAParams(moving_world=True)
     try:
         m = run_mission(
             _grid(map_name),
             START,
             GOAL,
+            dwa_params=dwa,
             obstacles=obstacles,
             planner=planner,
             heuristic=HEURISTIC,
@@ -246,6 +257,7 @@ def run_suite(
     figure_seed: int = 0,
     progress: bool = True,
     stack: str = "process",
+    moving_world: bool = False,
 ):
     """Run every mission; returns ``(records, traces, scenarios)``.
 
@@ -273,12 +285,12 @@ def run_suite(
                     _collect(res, records, traces, bar)
     elif workers > 1:
         ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_warm_up, initargs=(map_name,)) as pool:
+        with ctx.Pool(workers, initializer=_warm_up, initargs=(map_name, moving_world)) as pool:
             results = pool.imap_unordered(_run_task, tasks, chunksize=1)
             for res in results:
                 _collect(res, records, traces, bar)
     else:
-        _warm_up(map_name)
+        _warm_up(map_name, moving_world)
         for t in tasks:
             _collect(_run_task(t), records, traces, bar)
     bar.close()
@@ -555,8 +567,11 @@ def agreement(cmp: dict, process_s: float, stack_s: float) -> str:
         "",
     ]
     if cmp["differ"]:
-        L.append("Missions whose traces differ: " + ", ".join(
-            f"{e} {p} seed {sd} (stack {a}, in process {b})" for e, p, sd, a, b in cmp["differ"]) + ".")
+        L.append(
+            "Missions whose traces differ: "
+            + ", ".join(f"{e} {p} seed {sd} (stack {a}, in process {b})" for e, p, sd, a, b in cmp["differ"])
+            + "."
+        )
         warn = cmp.get("warnings") or []
         L += ["", "A wall-clock limit decided in those runs (a node waited too long for another on the "
               "loaded machine):", "", *[f"    {w}" for w in warn[:10]]] if warn else [
@@ -691,6 +706,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="process: the cores over the in-memory bus (default); zenoh: also every mission through the "
         "multi-process stack in lockstep (agv-nav demo), with the tables of both and their agreement",
     )
+    parser.add_argument(
+        "--moving-world",
+        action="store_true",
+        help="in process: run the DWA with its moving-world perception (clearing, tracking, prediction) "
+        "in this static suite too, as a DWA started with --moving-world would (does it cost missions?)",
+    )
     parser.add_argument("--json", action="store_true", help="print every mission's metrics as JSON lines")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -760,6 +781,7 @@ def main(args: argparse.Namespace) -> int:
         max_time=args.max_time,
         figure_seed=args.figure_seed,
         progress=not args.no_progress,
+        moving_world=args.moving_world,
     )
     elapsed = time.perf_counter() - t0
     stack_part = ""
@@ -804,6 +826,17 @@ def main(args: argparse.Namespace) -> int:
         else f"agv-nav bench paper --seeds {args.seeds} --obstacles {args.obstacles}"
     )
     text = report(summary, scen, command.strip(), args.seeds, lo, hi, bound, figures, elapsed)
+    if args.moving_world:
+        head, sep, tail = text.partition("## Targets")
+        text = (
+            head
+            + (
+                "The DWA ran with its moving-world perception on (`--moving-world`: clearing, tracking "
+                "and prediction of the sensed points), in this world with no moving obstacle.\n\n"
+            )
+            + sep
+            + tail
+        )
     if stack_part:
         head, sep, tail = text.partition("## Table 4")
         text = head + stack_part + "\n" + sep + tail
