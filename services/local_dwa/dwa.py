@@ -348,7 +348,8 @@ class DWAController:
                     self._moved.add(k.id)
             mv = [k for k in tracks if (not k.static and k.speed > tp.moving_speed) or k.id in self._moved]
             if mv:
-                moving = cover_hits(np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv]), new_xy)
+                fitted = np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv])
+                moving = cover_hits(fitted, new_xy, (s.x, s.y))
                 discs = moving[:, [0, 1, 4]]
         else:
             self._tracks = ()
@@ -448,14 +449,17 @@ _COVER_REACH = 0.3  # [m] hits this far outside a mover's disc are still taken a
 _COVER_PAD = 0.02  # [m] a covered hit lies this far inside the grown disc
 
 
-def cover_hits(movers: np.ndarray, hits: np.ndarray) -> np.ndarray:
-    """Movers ``(M, 5)`` with each radius grown to cover this cycle's hits on it.
+def cover_hits(movers: np.ndarray, hits: np.ndarray, sensor: tuple[float, float]) -> np.ndarray:
+    """Movers ``(M, 5)`` with each radius grown to cover this cycle's hits on its near side.
 
     A disc fitted to a short near-side arc can sit a few centimetres to decimetres too far
     from the sensor (a walker seen from 0.7 m, another one beside it), and the AGV would then
-    drive into the part it sees. Each hit goes to its nearest mover when it lies within
-    ``_COVER_REACH`` of that disc's surface; a mover's radius becomes at least the distance to
-    its farthest such hit (plus ``_COVER_PAD``): whatever was seen of it is inside its disc.
+    drive into the part it sees. A hit goes to its nearest mover when it lies within
+    ``_COVER_REACH`` of that disc's surface and no farther from the sensor than the disc's
+    centre (the side it is seen from: a neighbour's hits behind or beside it are not its
+    own); a mover's radius becomes at least the distance to its farthest such hit (plus
+    ``_COVER_PAD``), never more than ``_COVER_REACH`` above the fitted one: whatever was seen of
+    it is inside its disc.
     """
     if len(movers) == 0 or len(hits) == 0:
         return movers
@@ -463,8 +467,10 @@ def cover_hits(movers: np.ndarray, hits: np.ndarray) -> np.ndarray:
     d = np.hypot(hits[:, None, 0] - out[None, :, 0], hits[:, None, 1] - out[None, :, 1])  # (N, M)
     own = d.argmin(axis=1)
     dn = d[np.arange(len(hits)), own]
-    near = dn <= out[own, 4] + _COVER_REACH
+    sx, sy = sensor
+    near_side = np.hypot(hits[:, 0] - sx, hits[:, 1] - sy) <= np.hypot(out[own, 0] - sx, out[own, 1] - sy)
+    near = (dn <= out[own, 4] + _COVER_REACH) & near_side
     need = np.zeros(len(out))
     np.maximum.at(need, own[near], dn[near] + _COVER_PAD)
-    out[:, 4] = np.maximum(out[:, 4], need)
+    out[:, 4] = np.maximum(out[:, 4], np.minimum(need, out[:, 4] + _COVER_REACH))
     return out

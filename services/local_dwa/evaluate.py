@@ -14,7 +14,7 @@ from services.core.motion import rollout
 
 from .critics import Leg, make_context, score
 from .params import DWAParams
-from .prediction import as_movers, brakes_clear_of_movers, clearance_now, moving_clearance
+from .prediction import as_movers, brakes_clear_of_movers, moving_clearance
 from .rollout import ObstacleModel, clearance_along
 from .window import Window, braking_admissible, sample_window
 
@@ -56,6 +56,19 @@ def collision_limit(c0: float, radius: float, p: DWAParams) -> float:
     return max(c0 - 1e-3, 0.0)
 
 
+def collision_limits(c0: np.ndarray, radius: float, p: DWAParams) -> np.ndarray:
+    """``collision_limit`` for many clearances at once (one per mover)."""
+    eps = 0.01
+    limit = radius + p.safety_margin
+    hard = radius + 0.5 * p.safety_margin
+    c0 = np.asarray(c0, dtype=float)
+    return np.where(
+        c0 >= limit + eps,
+        limit,
+        np.where(c0 > hard + eps, np.maximum(np.minimum(limit, c0 - eps), hard), np.maximum(c0 - 1e-3, 0.0)),
+    )
+
+
 def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window,
              leg: Leg, obstacles: ObstacleModel, radius: float, p: DWAParams, vy0: float = 0.0,
              movers: np.ndarray | None = None) -> Evaluation:
@@ -76,11 +89,16 @@ def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window
     clear = obstacles.clearance(xs, ys, cap)
     mv = as_movers(movers)
     if len(mv):
-        # each kind keeps its own limit: a walker close by must not relax the margin to the walls
-        cm = moving_clearance(xs, ys, p.dt, mv, cap)
-        limit_m = collision_limit(clearance_now(x, y, mv, cap), radius, p)
-        _, first_hit = clearance_along(np.minimum(clear - limit, cm - limit_m), 0.0)
-        min_clear = np.minimum(clear, cm).min(axis=1)
+        # each kind keeps its own limit (a walker close by must not relax the margin to the walls),
+        # and so does each mover: the AGV inside one walker's margin must not relax it to another.
+        # A mover's radius grows by its limit, so its clearance is the distance to that limit
+        lim = collision_limits(np.hypot(mv[:, 0] - x, mv[:, 1] - y) - mv[:, 4], radius, p)
+        grown = mv.copy()
+        grown[:, 4] += lim
+        cm = moving_clearance(xs, ys, p.dt, grown, cap)  # [m] beyond each mover's own limit
+        _, first_hit = clearance_along(np.minimum(clear - limit, cm), 0.0)
+        limit_m = radius + p.safety_margin
+        min_clear = np.minimum(clear, cm + limit_m).min(axis=1)
     else:
         min_clear, first_hit = clearance_along(clear, limit)
     collides = first_hit < T
@@ -92,7 +110,7 @@ def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window
     ang = np.where(collides, np.abs(w) * ahead, np.inf)
     admissible = braking_admissible(speed, w, dist, ang, p)
     if len(mv):  # eq. 7 against movers: they keep moving while the AGV brakes
-        admissible &= brakes_clear_of_movers(x, y, theta, v, w, p.dt, p.dec_v, p.dec_w, mv, limit_m, cap, vy)
+        admissible &= brakes_clear_of_movers(x, y, theta, v, w, p.dt, p.dec_v, p.dec_w, grown, 0.0, cap, vy)
     if p.strict_horizon:
         admissible &= ~collides
     ctx = make_context(v, w, xs, ys, ths, min_clear - radius, x, y, leg, p)

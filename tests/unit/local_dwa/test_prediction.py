@@ -99,3 +99,42 @@ def test_the_agv_yields_to_a_walker_crossing_in_front_and_reaches() -> None:
     assert blind_collisions > 0  # not knowing the walker, the AGV drives into it
     state, t, collisions = _drive(predict=True)
     assert state == "reached" and collisions == 0  # predicting it, the AGV yields and arrives
+
+
+def test_a_walker_right_behind_does_not_relax_the_margin_to_one_ahead() -> None:
+    # the AGV stands 1 cm from a walker behind it (inside its margin) and drives at 0.3 m/s toward
+    # one standing 0.3 m ahead; every admissible command must still stop the margin short of that one
+    from services.local_dwa.evaluate import evaluate
+    from services.local_dwa.prediction import braking_rollout
+    from services.local_dwa.rollout import ObstacleModel
+    from services.local_dwa.subtargets import SubTargets
+    from services.local_dwa.window import dynamic_window
+
+    p, r = DWAParams(), 0.3
+    x0 = 5.0
+    behind = [x0 - (r + 0.3 + 0.01), 7.5, 0.0, 0.0, 0.3]
+    ahead = [x0 + r + 0.3 + 0.3, 7.5, 0.0, 0.0, 0.3]
+    grid = _open()
+    movers = np.array([behind, ahead])
+    leg = SubTargets(np.array([[x0, 7.5], [13.0, 7.5]]), p).leg()
+    win = dynamic_window(0.3, 0.0, p)
+    ev = evaluate(x0, 7.5, 0.0, 0.3, 0.0, win, leg, ObstacleModel(grid), r, p, 0.0, movers)
+    adm = np.flatnonzero(ev.admissible)
+    xs, ys, moving = braking_rollout(x0, 7.5, 0.0, ev.v[adm], ev.w[adm], p.dt, p.dec_v, p.dec_w)
+    gap = moving_clearance(xs, ys, p.dt, movers[1:], 5.0) - r  # to the walker ahead only
+    assert (np.where(moving, gap, np.inf) >= p.safety_margin - 1e-9).all()
+    assert (ev.v[adm] < 0.3).any()  # braking is admissible: the AGV is not stuck between them
+
+
+def test_a_movers_disc_covers_what_was_seen_of_it_but_not_its_neighbours() -> None:
+    from services.local_dwa.dwa import cover_hits
+
+    sensor = (0.0, 0.0)
+    fitted = np.array([[2.2, 0.0, 0.0, 0.0, 0.3]])  # fitted 0.2 m too far: the walker is at (2.0, 0)
+    arc = np.array([[2.0 - 0.3 * math.cos(a), 0.3 * math.sin(a)] for a in np.linspace(-1.0, 1.0, 9)])
+    out = cover_hits(fitted, arc, sensor)
+    d = np.hypot(arc[:, 0] - out[0, 0], arc[:, 1] - out[0, 1])
+    assert (d < out[0, 4]).all() and out[0, 4] <= 0.3 + 0.3  # every hit inside, growth bounded
+    # a neighbour beside and behind it (farther from the sensor than the centre) is not its own
+    neighbour = np.array([[2.55, 0.3], [2.6, 0.25]])  # within reach of its surface
+    assert cover_hits(fitted, neighbour, sensor)[0, 4] == 0.3
