@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from services.core.grid import Grid
-from services.local_dwa.clearing import Beams, ClearingParams, SensedMemory, cleared_by_scan
+from services.local_dwa.clearing import (
+    Beams,
+    ClearingParams,
+    SensedMemory,
+    cleared_by_scan,
+    cleared_by_scan_numpy,
+)
 from services.local_dwa.rollout import ObstacleModel
 from services.local_dwa.sensing import classify_hits
 from sim.obstacles import CellObstacle, MovingDisc
@@ -162,3 +168,84 @@ def test_cells_a_beam_proved_empty_are_told_apart_from_cells_that_aged_out():
     mem.observe(blind, 3.0, points=np.array([[12.1, 10.2]]))
     _, freed = mem.observe(through, 3.1)  # every beam passes through it now
     assert freed.tolist() == mem.freed_by_beams.tolist() == [[24, 20]]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_cleared_by_scan_matches_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    b = int(rng.choice([1, 2, 5, 12, 180]))
+    kind = seed % 3
+    if kind == 0:  # a full circle, evenly spaced, starting anywhere
+        ang = rng.uniform(-4, 4) + np.arange(b) * (2 * math.pi / b)
+    elif kind == 1:  # a wedge
+        ang = np.linspace(-0.7, 0.7, b) + rng.uniform(-3, 3)
+    else:  # uneven, unsorted
+        ang = rng.uniform(-math.pi, math.pi, b)
+    if seed % 5 == 4 and b > 1:
+        ang[1] = ang[0]  # two beams on one bearing
+    ranges = rng.uniform(0.2, 6.0, b)  # some beyond max_range
+    ranges[rng.random(b) < 0.1] = np.inf
+    hit = rng.random(b) < 0.6
+    beams = Beams(float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), ang, ranges, hit, 5.0)
+    pts = rng.uniform(-6, 6, (int(rng.integers(0, 300)), 2))
+    if len(pts) > 20:  # points on the beams' own bearings, the sensor's position, a NaN
+        k = rng.integers(0, b, 10)
+        d = rng.uniform(0.5, 5.5, 10)
+        pts[:10] = np.column_stack([beams.x + d * np.cos(ang[k]), beams.y + d * np.sin(ang[k])])
+        pts[10] = beams.x, beams.y
+        pts[11] = np.nan, 1.0
+    for tol in (0.1, 0.375):  # twice per beams: the second call reuses the beams' brackets
+        got = cleared_by_scan(pts, beams, tol)
+        assert np.array_equal(got, cleared_by_scan_numpy(pts, beams, tol))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_merge_kernel_matches_the_reference(seed):
+    from services.local_dwa.clearing import _merge_kernel, _merge_numpy, _pack
+
+    rng = np.random.default_rng(seed)
+    n, k = int(rng.integers(0, 60)), int(rng.integers(1, 80))
+    codes = np.unique(rng.integers(0, 120, n)).astype(np.int64)
+    n = len(codes)
+    state = (
+        codes,
+        rng.uniform(0, 9, (n, 2)),
+        rng.integers(-3, 40, (n, 2)),
+        rng.integers(0, 9, n),
+        rng.uniform(0, 5, n),
+        rng.random(n) < 0.5,
+    )
+    state = (*state[:3], _pack(state[2]), *state[4:])
+    new = (rng.integers(0, 140, k).astype(np.int64), rng.uniform(0, 9, (k, 2)), rng.integers(-3, 40, (k, 2)))
+    a = _merge_kernel(*(x.copy() for x in state), *new, 7.5)
+    b = _merge_numpy(*(x.copy() for x in state), *new, 7.5)
+    for x, y in zip(a, b, strict=True):
+        assert x.dtype == y.dtype and np.array_equal(x, y)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_flag_and_take_kernels_match_numpy(seed):
+    from services.local_dwa.clearing import _flag_kernel, _flag_numpy, _take_kernel
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(0, 200))
+    pts = rng.uniform(0, 10, (n, 2))
+    discs = np.column_stack([rng.uniform(0, 10, (6, 2)), rng.uniform(0.1, 0.8, 6)])
+    discs[0, :2] = pts[0] + [0.4, 0.0] if n else discs[0, :2]  # on the edge: 0.4 = r + margin
+    discs[0, 2] = 0.3
+    m0 = rng.random(n) < 0.2
+    a, b = m0.copy(), m0.copy()
+    _flag_kernel(pts, discs, 0.1, a)
+    _flag_numpy(pts, discs, 0.1, b)
+    assert np.array_equal(a, b)
+    state = (
+        rng.integers(0, 99, n),
+        pts,
+        rng.integers(0, 9, (n, 2)),
+        rng.integers(0, 99, n),
+        rng.random(n),
+        m0,
+    )
+    keep = rng.random(n) < 0.6
+    for x, y in zip(_take_kernel(*state, keep), (s[keep] for s in state), strict=True):
+        assert x.dtype == y.dtype and np.array_equal(x, y)
