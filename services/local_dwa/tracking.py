@@ -258,6 +258,8 @@ class Tracker:
         self._structure = np.zeros(0, dtype=bool)
         self._static = np.zeros(0, dtype=bool)
         self._slow_since = np.zeros(0)  # [s] start of the current run below static_speed (inf: not slow)
+        self._motion: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # dt, F, F^T, Q
+        self._r = self.p.measurement_noise**2 * np.eye(2)  # measurement covariance R
 
     def __len__(self) -> int:
         return len(self._ids)
@@ -280,47 +282,57 @@ class Tracker:
             fits = fit_clusters(xy, segment_points(xy, sensor_xy, p), sensor_xy, p)
         structure = fits[:, 3] > p.max_object_radius
         rows, cols = self._associate(fits, structure)
-        matched = np.zeros(len(self._ids), dtype=bool)
-        matched[rows] = True
-        self._correct(rows, self._with_track_radius(rows, fits[cols], sensor_xy), structure[cols])
-        self._conf[matched] += p.hit_gain * (1 - self._conf[matched])
-        self._conf[~matched] *= 1 - p.miss_loss
-        self._hits[rows] += 1
-        self._confirmed |= self._conf >= p.confirm_confidence
-        self._classify(float(t))
-        self._drop(self._conf >= p.delete_confidence)
-        fresh = np.setdiff1d(np.arange(len(fits)), cols)
-        self._birth(fits[fresh], structure[fresh], float(t))
+        if len(rows):
+            matched = np.zeros(len(self._ids), dtype=bool)
+            matched[rows] = True
+            self._correct(rows, self._with_track_radius(rows, fits[cols], sensor_xy), structure[cols])
+            self._conf[matched] += p.hit_gain * (1 - self._conf[matched])
+            self._conf[~matched] *= 1 - p.miss_loss
+            self._hits[rows] += 1
+        else:
+            self._conf *= 1 - p.miss_loss
+        if len(self._ids):
+            self._confirmed |= self._conf >= p.confirm_confidence
+            self._classify(float(t))
+            keep = self._conf >= p.delete_confidence
+            if not keep.all():
+                self._drop(keep)
+        if len(cols) < len(fits):
+            fresh = np.ones(len(fits), dtype=bool)  # the clusters no track took
+            fresh[cols] = False
+            self._birth(fits[fresh], structure[fresh], float(t))
         return self.tracks(confirmed_only)
 
     def tracks(self, confirmed_only: bool = True) -> list[Track]:
         """The current tracks (confirmed ones only, unless asked)."""
         t = 0.0 if self._t is None else self._t
-        out = []
-        for k in range(len(self._ids)):
-            if confirmed_only and not self._confirmed[k]:
-                continue
-            x, y, vx, vy = self._x[k]
-            out.append(Track(id=int(self._ids[k]), x=float(x), y=float(y), vx=float(vx), vy=float(vy),
-                             radius=float(self._radius[k]), static=bool(self._static[k]),
-                             confidence=float(self._conf[k]), t=t, confirmed=bool(self._confirmed[k]),
-                             structure=bool(self._structure[k]), hits=int(self._hits[k])))
-        return out
+        if len(self._ids) == 0:
+            return []
+        rows = zip(self._ids.tolist(), self._x.tolist(), self._radius.tolist(), self._static.tolist(),
+                   self._conf.tolist(), self._confirmed.tolist(), self._structure.tolist(),
+                   self._hits.tolist(), strict=True)  # fmt: skip
+        return [Track(id=i, x=x[0], y=x[1], vx=x[2], vy=x[3], radius=r, static=st, confidence=c, t=t,
+                      confirmed=cf, structure=sr, hits=h)
+                for i, x, r, st, c, cf, sr, h in rows if cf or not confirmed_only]  # fmt: skip
 
     # -- steps ---------------------------------------------------------------------------------
     def _predict(self, dt: float) -> None:
         """CV prediction of every track: ``x <- F x``, ``P <- F P F^T + Q`` (white acceleration)."""
         if len(self._ids) == 0 or dt <= 0:
             return
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        q1 = self.p.accel_noise**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-        q = np.zeros((4, 4))
-        q[np.ix_([0, 2], [0, 2])] = q1
-        q[np.ix_([1, 3], [1, 3])] = q1
-        self._x = self._x @ f.T
-        self._P = f @ self._P @ f.T + q
-        self._x[self._structure, 2:] = 0.0  # structure does not move
+        if self._motion is None or self._motion[0] != dt:  # the scan period: the same every cycle
+            f = np.eye(4)
+            f[0, 2] = f[1, 3] = dt
+            q1 = self.p.accel_noise**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+            q = np.zeros((4, 4))
+            q[np.ix_([0, 2], [0, 2])] = q1
+            q[np.ix_([1, 3], [1, 3])] = q1
+            self._motion = (dt, f, f.T, q)
+        _, f, ft, q = self._motion
+        self._x = self._x @ ft
+        self._P = f @ self._P @ ft + q
+        if self._structure.any():
+            self._x[self._structure, 2:] = 0.0  # structure does not move
 
     def _associate(self, fits: np.ndarray, structure: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Hungarian matching of tracks to clusters within the gate; structure only to structure."""
@@ -354,14 +366,14 @@ class Tracker:
             return
         p = self.p
         x, P = self._x[rows], self._P[rows]
-        r = p.measurement_noise**2 * np.eye(2)
-        s = P[:, :2, :2] + r  # H P H^T + R, H = [I 0]
+        s = P[:, :2, :2] + self._r  # H P H^T + R, H = [I 0]
         k = P[:, :, :2] @ np.linalg.inv(s)  # (n, 4, 2)
         innov = z[:, :2] - x[:, :2]
         x = x + (k @ innov[:, :, None])[:, :, 0]
         P = P - k @ P[:, :2, :]
-        x[structure, :2] = z[structure, :2]  # a wall's centre is where its visible part is
-        x[structure, 2:] = 0.0
+        if structure.any():
+            x[structure, :2] = z[structure, :2]  # a wall's centre is where its visible part is
+            x[structure, 2:] = 0.0
         self._x[rows], self._P[rows] = x, P
         fitted = z[:, 4] > 0
         rad = self._radius[rows]
