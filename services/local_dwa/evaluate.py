@@ -14,7 +14,7 @@ from services.core.motion import rollout
 
 from .critics import Leg, make_context, score
 from .params import DWAParams
-from .prediction import as_movers, brakes_clear_of_movers, moving_clearance
+from .prediction import _brakes_clear, _moving_clearance, as_movers
 from .rollout import ObstacleModel, clearance_along
 from .window import Window, braking_admissible, sample_window
 
@@ -95,7 +95,7 @@ def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window
         lim = collision_limits(np.hypot(mv[:, 0] - x, mv[:, 1] - y) - mv[:, 4], radius, p)
         grown = mv.copy()
         grown[:, 4] += lim
-        cm = moving_clearance(xs, ys, p.dt, grown, cap)  # [m] beyond each mover's own limit
+        cm = _moving_clearance(xs, ys, float(p.dt), grown, float(cap))  # [m] beyond each own limit
         _, first_hit = clearance_along(np.minimum(clear - limit, cm), 0.0)
         limit_m = radius + p.safety_margin
         min_clear = np.minimum(clear, cm + limit_m).min(axis=1)
@@ -110,7 +110,7 @@ def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window
     ang = np.where(collides, np.abs(w) * ahead, np.inf)
     admissible = braking_admissible(speed, w, dist, ang, p)
     if len(mv):  # eq. 7 against movers: they keep moving while the AGV brakes
-        admissible &= brakes_clear_of_movers(x, y, theta, v, w, p.dt, p.dec_v, p.dec_w, grown, 0.0, cap, vy)
+        admissible &= _brakes_clear(x, y, theta, v, w, p.dt, p.dec_v, p.dec_w, grown, 0.0, cap, vy)
     if p.strict_horizon:
         admissible &= ~collides
     ctx = make_context(v, w, xs, ys, ths, min_clear - radius, x, y, leg, p)

@@ -14,6 +14,8 @@ then uses the distance to the first predicted contact.
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -24,6 +26,7 @@ __all__ = [
     "moving_clearance_numpy",
     "clearance_now",
     "braking_rollout",
+    "braking_rollout_numpy",
     "brakes_clear_of_movers",
 ]
 
@@ -101,7 +104,10 @@ def moving_clearance_numpy(xs: np.ndarray, ys: np.ndarray, dt: float, movers, ca
 
 def clearance_now(x: float, y: float, movers, cap: float) -> float:
     """[m] from the point ``(x, y)`` to the nearest mover's surface now (``cap`` if none nearer)."""
-    mv = as_movers(movers)
+    return _clearance_now(x, y, as_movers(movers), cap)
+
+
+def _clearance_now(x: float, y: float, mv: np.ndarray, cap: float) -> float:
     if len(mv) == 0:
         return float(cap)
     return float(min(cap, np.min(np.hypot(mv[:, 0] - x, mv[:, 1] - y) - mv[:, 4])))
@@ -122,8 +128,70 @@ def braking_rollout(
 
     Returns ``xs, ys`` ``(M, K)`` [m] and ``moving`` ``(M, K)`` bool (the AGV still moves during
     step ``k``), with ``K`` the steps of the longest stop. Column ``k - 1`` is the pose after ``k``
-    steps, as in ``motion.rollout``, so ``moving_clearance`` checks it at ``t = k dt``.
+    steps, as in ``motion.rollout``, so ``moving_clearance`` checks it at ``t = k dt``. Compiled:
+    the operations of ``braking_rollout_numpy`` in the same order (cos/sin are the C library's).
     """
+    v = np.ascontiguousarray(v, dtype=np.float64).reshape(-1)
+    w = np.ascontiguousarray(w, dtype=np.float64).reshape(-1)
+    vy = np.ascontiguousarray(np.broadcast_to(np.asarray(vy, dtype=np.float64).reshape(-1), v.shape))
+    return _braking_rollout(float(x), float(y), float(theta), v, w, vy, float(dt), float(dec_v), float(dec_w))
+
+
+@numba.njit(cache=True)
+def _brake(a, dec, t):  # pragma: no cover - compiled
+    """``sign(a) * maximum(|a| - dec t, 0)``, numpy's way (``maximum`` keeps its first argument on a tie)."""
+    r = abs(a) - dec * t
+    return np.sign(a) * (r if r >= 0.0 else 0.0)
+
+
+@numba.njit(cache=True)
+def _braking_rollout(x, y, theta, v, w, vy, dt, dec_v, dec_w):  # pragma: no cover - compiled
+    m = v.shape[0]
+    av = aw = ay = 0.0  # np.max(np.abs(.), initial=0.0)
+    for i in range(m):
+        av = max(av, abs(v[i]))
+        aw = max(aw, abs(w[i]))
+        ay = max(ay, abs(vy[i]))
+    stop = max(av / dec_v, aw / dec_w, ay / dec_v)
+    k = max(int(math.ceil(stop / dt - 1e-9)) + 1, 1)
+    xs = np.empty((m, k))
+    ys = np.empty((m, k))
+    moving = np.empty((m, k), dtype=np.bool_)
+    for i in range(m):
+        cw = 0.0  # cumsum(ww dt) of the steps before
+        cx = 0.0
+        cy = 0.0
+        for j in range(k):
+            after = j * dt
+            vv = _brake(v[i], dec_v, after)
+            ww = _brake(w[i], dec_w, after)
+            vyy = _brake(vy[i], dec_v, after)
+            tb = theta + cw
+            c = math.cos(tb)
+            s_ = math.sin(tb)
+            dx = (vv * c - vyy * s_) * dt
+            dy = (vv * s_ + vyy * c) * dt
+            cx = dx if j == 0 else cx + dx
+            cy = dy if j == 0 else cy + dy
+            xs[i, j] = x + cx
+            ys[i, j] = y + cy
+            moving[i, j] = abs(vv) > 0 or abs(vyy) > 0
+            cw = ww * dt if j == 0 else cw + ww * dt
+    return xs, ys, moving
+
+
+def braking_rollout_numpy(
+    x: float,
+    y: float,
+    theta: float,
+    v: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    dec_v: float,
+    dec_w: float,
+    vy: np.ndarray | float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``braking_rollout`` in plain numpy (the reference the tests hold the kernel to)."""
     v = np.asarray(v, dtype=float).reshape(-1)
     w = np.asarray(w, dtype=float).reshape(-1)
     vy = np.broadcast_to(np.asarray(vy, dtype=float).reshape(-1), v.shape)
@@ -165,10 +233,14 @@ def brakes_clear_of_movers(
     Once the AGV stands, what reaches it is the mover's doing (people and robots stop for a
     standing AGV), so only the steps in which it still moves count.
     """
-    mv = as_movers(movers)
+    return _brakes_clear(x, y, theta, v, w, dt, dec_v, dec_w, as_movers(movers), limit, cap, vy)
+
+
+def _brakes_clear(x, y, theta, v, w, dt, dec_v, dec_w, mv: np.ndarray, limit, cap, vy) -> np.ndarray:
+    """``brakes_clear_of_movers`` for movers ``mv`` already checked by ``as_movers``."""
     v = np.asarray(v, dtype=float).reshape(-1)
     if len(mv) == 0:
         return np.ones(len(v), dtype=bool)
     xs, ys, moving = braking_rollout(x, y, theta, v, w, dt, dec_v, dec_w, vy)
-    cm = moving_clearance(xs, ys, dt, mv, cap)
+    cm = _moving_clearance(xs, ys, float(dt), mv, float(cap))
     return ~((cm < limit) & moving).any(axis=1)

@@ -175,9 +175,13 @@ class ObstacleModel:
         """
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
-        shape = np.broadcast_shapes(x.shape, y.shape)
-        xf = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
-        yf = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
+        if x.shape == y.shape:  # the rollouts' case: no broadcasting to do
+            shape = x.shape
+            xf, yf = np.ascontiguousarray(x).ravel(), np.ascontiguousarray(y).ravel()
+        else:
+            shape = np.broadcast_shapes(x.shape, y.shape)
+            xf = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
+            yf = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
         pts = self._points
         if len(pts) and xf.size:
             reach = min(cap, 1e6)

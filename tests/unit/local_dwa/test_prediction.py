@@ -138,3 +138,20 @@ def test_a_movers_disc_covers_what_was_seen_of_it_but_not_its_neighbours() -> No
     # a neighbour beside and behind it (farther from the sensor than the centre) is not its own
     neighbour = np.array([[2.55, 0.3], [2.6, 0.25]])  # within reach of its surface
     assert cover_hits(fitted, neighbour, sensor)[0, 4] == 0.3
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_braking_rollout_equals_the_numpy_reading(seed):
+    from services.local_dwa.prediction import braking_rollout, braking_rollout_numpy
+
+    rng = np.random.default_rng(seed)
+    v, w = rng.uniform(-0.5, 1.5, 33), rng.uniform(-1.2, 1.2, 33)
+    v[:3] = 0.0, 1.0, -0.2  # standing, and speeds that stop on a step boundary
+    vy = rng.uniform(-0.3, 0.3, 33) if seed % 2 else 0.0
+    args = (rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-4, 4), v, w, 0.1, 2.0, 3.0, vy)
+    a, b = braking_rollout(*args), braking_rollout_numpy(*args)
+    assert a[0].shape == b[0].shape and np.array_equal(a[2], b[2])
+    for x, y in zip(a[:2], b[:2], strict=True):
+        # the same operations in the same order; only cos/sin may differ in the last bit
+        # where numpy uses its own SIMD versions
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
