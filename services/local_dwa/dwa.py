@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import msgspec
 import numpy as np
 
 from messages.navigation import NAV_STATES
@@ -443,6 +444,25 @@ def warm_up(params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS)
         ctrl.debug = debug
         ctrl.step(state, pts)
     ctrl.step(state, None)
+    # the moving-world path (issue 11): tracking, clearing and prediction kernels, with a disc
+    # walking past a scanning sensor and another robot announced as a mover
+    mw = DWAController(grid, msgspec.structs.replace(params or DWAParams(), moving_world=True),
+                       robot_radius=robot_radius)  # fmt: skip
+    mw.set_path(np.array([[1.5, 5.5], [5.5, 9.5], [10.5, 5.5]]))
+    angles = np.linspace(-math.pi, math.pi, 180, endpoint=False)
+    peer = np.array([[9.0, 2.0, 0.0, 0.5, robot_radius]])
+    for k in range(8):
+        cx, cy, r = 4.0, 3.0 + 0.08 * k, 0.3
+        dx, dy = np.cos(angles), np.sin(angles)
+        fx, fy = state.x - cx, state.y - cy
+        b = fx * dx + fy * dy
+        disc = b * b - (fx * fx + fy * fy - r * r)
+        rng = np.where(disc >= 0, -b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+        hit = np.isfinite(rng) & (rng > 0) & (rng < 8.0)
+        ranges = np.where(hit, rng, 8.0)
+        beams = Beams(state.x, state.y, angles, ranges, hit, 8.0)
+        xy = np.column_stack([state.x + ranges * dx, state.y + ranges * dy])[hit]
+        mw.step(state, xy, peer, beams)
 
 
 _COVER_REACH = 0.3  # [m] hits this far outside a mover's disc are still taken as its own
