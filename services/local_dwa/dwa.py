@@ -37,7 +37,12 @@ __all__ = ["DWAController", "DWAOutput", "RobotState", "STATES"]
 # the controller's states: the wire's (messages.navigation.NAV_STATES) but "planning", which only
 # the node knows (a plan is awaited)
 STATES: tuple[str, ...] = tuple(s for s in NAV_STATES if s != "planning")
-_WALKER_TIME = 1.0  # [s] a track moving this long is a walker for good (its stops included)
+_WALKER_TIME = 1.0  # [s] a track moving this long is a walker (its short stops included)
+# [s] a walker that stood still this long is an obstacle again, for the memory and the planner:
+# a person who waits a while blocks the way like a box does, and the planner may route around;
+# and a box whose visible face slid as the AGV drove past (a velocity that was never there)
+# must not stay a mover for good, unknown to the planner, in the AGV's way
+_STILL_TIME = 3.0
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
@@ -88,6 +93,7 @@ class DWAController:
         self._freed = _NO_CELLS
         self._tracks: tuple = ()
         self._moved: set[int] = set()  # ids of the tracks seen moving for _WALKER_TIME
+        self._still_since: dict[int, float] = {}  # walker track id -> controller time it stopped
         self._moving_since: dict[int, float] = {}  # track id -> controller time it began to move
         self._candidates: dict[tuple[int, int], float] = {}  # sensed cell -> time it became blocked
         self._hold: tuple[float, str] | None = None  # (until [s], why): standing, then replanning
@@ -347,6 +353,12 @@ class DWAController:
                     self._moving_since.pop(k.id, None)
                 elif self.t - self._moving_since.setdefault(k.id, self.t) >= _WALKER_TIME - 1e-9:
                     self._moved.add(k.id)
+                if k.id in self._moved:
+                    if not k.static:
+                        self._still_since.pop(k.id, None)
+                    elif self.t - self._still_since.setdefault(k.id, self.t) >= _STILL_TIME - 1e-9:
+                        self._moved.discard(k.id)
+                        self._still_since.pop(k.id, None)
             mv = [k for k in tracks if (not k.static and k.speed > tp.moving_speed) or k.id in self._moved]
             if mv:
                 fitted = np.array([[k.x, k.y, k.vx, k.vy, k.radius] for k in mv])

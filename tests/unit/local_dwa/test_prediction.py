@@ -155,3 +155,29 @@ def test_compiled_braking_rollout_equals_the_numpy_reading(seed):
         # the same operations in the same order; only cos/sin may differ in the last bit
         # where numpy uses its own SIMD versions
         np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
+
+
+def test_a_walker_that_stood_still_for_a_while_becomes_an_obstacle_for_the_planner() -> None:
+    # a walker crosses in view of a standing AGV and then stands at its waypoint: while it walks
+    # and just after, none of its cells goes to the planner; once it stood still for a few
+    # seconds it blocks the way as a box would, and its cells are reported
+    from services.local_dwa.clearing import Beams
+    from sim.params import SensorParams
+    from sim.sensors import RangeSensor
+
+    walker = Walker(x=8.0, y=4.0, r=0.3, speed=1.0, waypoints=[(8.0, 7.0)], patience=1000.0)
+    world = World(_open(40), [walker])
+    sensor = RangeSensor(SensorParams(max_range=8.0))
+    ctrl = DWAController(_open(40), DWAParams(moving_world=True), robot_radius=0.3)
+    ctrl.set_path(np.array([[5.0, 5.5], [5.5, 5.5]]))
+    s = RobotState(5.0, 5.5, 0.0, 0.0, 0.0)
+    reported_at = []
+    for k in range(100):
+        scan = sensor.scan(world, s.x, s.y, s.theta)
+        out = ctrl.step(s, scan.points_xy, None, Beams.from_scan(scan, s.x, s.y, 8.0))
+        if len(out.obstacle_cells):
+            reported_at.append(round(0.1 * k, 1))
+        world.move_obstacles(0.1, np.array([[s.x, s.y, 0.3]]))
+    # it arrives after 3 s; still then for 3 s (a walker again: its points were moving), plus the
+    # static classification and the report delay: about 8 s; nothing before
+    assert reported_at and 6.0 <= reported_at[0] <= 9.0
