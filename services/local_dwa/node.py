@@ -550,7 +550,12 @@ class DWACore:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from services.common.config import add_zenoh_arguments
 
-    parser.add_argument("--robot", default="agv1", help="robot id to control (default: agv1)")
+    parser.add_argument(
+        "--robot",
+        action="append",
+        default=None,
+        help="robot id to control (default: agv1); repeat it to serve several robots in this process",
+    )
     parser.add_argument(
         "--radius", type=float, default=ROBOT_RADIUS,
         help=f"robot radius [m] (default: {ROBOT_RADIUS}, the simulator's AGV)"
@@ -600,7 +605,7 @@ def _load_params(path: str | None) -> Any:
 def _main(args: argparse.Namespace) -> int:
     import services.local_dwa  # heavy imports before the health token says "ready"
     from messages.keys import valid_robot_id
-    from services.common.health import HealthMonitor
+    from services.common.health import HealthMonitor, declare_health_token
     from services.common.pubsub import (
         BEST_EFFORT,
         LATEST,
@@ -614,9 +619,10 @@ def _main(args: argparse.Namespace) -> int:
     from services.common.session import Service, warm_up_in_background
 
     sys.setswitchinterval(_SWITCH_INTERVAL)  # hand the GIL to a waiting Zenoh callback sooner
-    robot = args.robot
-    if not valid_robot_id(robot):
-        raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
+    robots = list(dict.fromkeys(args.robot or ["agv1"]))  # one process may serve several robots
+    for robot in robots:
+        if not valid_robot_id(robot):
+            raise SystemExit(f"agv-nav dwa: invalid robot id {robot!r}")
     params = _load_params(args.params)
     if getattr(args, "moving_world", False):
         import msgspec
@@ -627,135 +633,150 @@ def _main(args: argparse.Namespace) -> int:
     # the compiled kernels load (about 0.3 s) while the session opens; the controller is only
     # built on the first map, after the warm-up: no kernel loading inside the first mission
     warm = warm_up_in_background("dwa-warm-up", services.local_dwa.warm_up, params, args.radius)
-    with Service(f"dwa.{robot}", args) as svc:
+    with Service(f"dwa.{robots[0]}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
-        cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
-        cmd_lock = declare_publisher(s, keys.cmd_vel(robot), Twist, LOCKSTEP)  # never dropped: awaited
-
-        def publish_cmd(t: Twist) -> None:
-            (cmd_lock if t.step >= 0 else cmd_pub).put(t)
-
-        # the priority of the commands: a status goes out before its step's command and so arrives
-        # first (one priority queue keeps order), and the step that ends a mission is its last
-        status_pub = declare_publisher(s, keys.status(robot), NavStatus, LOCKSTEP)
-        debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
-        update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
-        tracks_pub = declare_publisher(s, keys.tracks(robot), Tracks, BEST_EFFORT)
         health = HealthMonitor(s, keys)
-        requests: list[tuple[PlanRequest, _Ask | None]] = []
-        req_cond = threading.Condition()
 
-        def request_plan(req: PlanRequest, ask: _Ask | None = None) -> None:
-            with req_cond:
-                requests.append((req, ask))
-                req_cond.notify()
+        def serve(robot: str) -> None:
+            """One robot's controller: its core, publishers, replan requester and subscriptions."""
+            cmd_pub = declare_publisher(s, keys.cmd_vel(robot), Twist, LATEST)
+            cmd_lock = declare_publisher(s, keys.cmd_vel(robot), Twist, LOCKSTEP)  # never dropped: awaited
 
-        def ask_plan(req: PlanRequest) -> PlanReply | None:
-            """Lockstep: the request's answer, however long a live planner takes. Without a live
-            planner the step does not wait (a dead node must not freeze the clock): the request
-            stays queued and its answer comes to the core whenever a planner answers."""
-            ask = _Ask()
-            request_plan(req, ask)
-            while svc.running:
-                if ask.done.wait(0.05):
-                    return ask.reply
-                if not health.is_alive("planner"):
-                    with ask.lock:
-                        if ask.done.is_set():
-                            return ask.reply
-                        ask.abandoned = True
-                    log.warning(
-                        "%s: no planner for the replan of step %d: driving on without it; this run is no "
-                        "longer reproducible",
-                        robot,
-                        req.stamp_ns,
-                    )
-                    return None
-            return None
+            def publish_cmd(t: Twist) -> None:
+                (cmd_lock if t.step >= 0 else cmd_pub).put(t)
 
-        core = DWACore(
-            robot,
-            publish_cmd,
-            status_pub.put,
-            debug_pub.put,
-            update_pub.put,
-            request_plan,
-            robot_radius=args.radius,
-            params=params,
-            debug_every=max(0, args.debug_every),
-            plan_wait=args.plan_wait,
-            rejected=rej.counts,
-            reject_error=rej.reject_error,
-            ask_plan=ask_plan,
-            publish_tracks=tracks_pub.put,
-        )
+            # the priority of the commands: a status goes out before its step's command and so arrives
+            # first (one priority queue keeps order), and the step that ends a mission is its last
+            status_pub = declare_publisher(s, keys.status(robot), NavStatus, LOCKSTEP)
+            debug_pub = declare_publisher(s, keys.dwa_debug(robot), DWADebug, BEST_EFFORT)
+            update_pub = declare_publisher(s, keys.map_updates(), MapUpdate)
+            tracks_pub = declare_publisher(s, keys.tracks(robot), Tracks, BEST_EFFORT)
+            requests: list[tuple[PlanRequest, _Ask | None]] = []
+            req_cond = threading.Condition()
 
-        def requester() -> None:
-            """Send replan requests; while no planner answers, wait for its token and retry."""
-            while svc.running:
+            def request_plan(req: PlanRequest, ask: _Ask | None = None) -> None:
                 with req_cond:
-                    if not requests:
-                        req_cond.wait(0.1)
-                        continue
-                    req, ask = requests.pop(0)
-                reply = None
+                    requests.append((req, ask))
+                    req_cond.notify()
+
+            def ask_plan(req: PlanRequest) -> PlanReply | None:
+                """Lockstep: the request's answer, however long a live planner takes. Without a live
+                planner the step does not wait (a dead node must not freeze the clock): the request
+                stays queued and its answer comes to the core whenever a planner answers."""
+                ask = _Ask()
+                request_plan(req, ask)
                 while svc.running:
+                    if ask.done.wait(0.05):
+                        return ask.reply
                     if not health.is_alive("planner"):
-                        health.wait_for(["planner"], timeout=0.5, stop=svc.stop)
-                        continue
-                    try:
-                        reply = query(s, keys.planner_plan(), req, PlanReply, timeout=5.0)
-                    except Exception as exc:  # timeout or an undecodable reply: try again
-                        log.warning("%s: replan request failed: %s", robot, exc)
-                        time.sleep(0.2)
-                        continue
-                    if reply is None:  # the planner vanished between the check and the query
-                        time.sleep(0.05)
-                        continue
-                    break
-                late = ask is None
-                if ask is not None:
-                    with ask.lock:
-                        late = ask.abandoned
-                        ask.reply = reply
-                        ask.done.set()  # the control cycle that asked applies it, unless it gave up
-                if late:
-                    core.on_reply(reply)
+                        with ask.lock:
+                            if ask.done.is_set():
+                                return ask.reply
+                            ask.abandoned = True
+                        log.warning(
+                            "%s: no planner for the replan of step %d: driving on without it; this run is no "
+                            "longer reproducible",
+                            robot,
+                            req.stamp_ns,
+                        )
+                        return None
+                return None
 
-        threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
-        _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys, direct=True)
+            core = DWACore(
+                robot,
+                publish_cmd,
+                status_pub.put,
+                debug_pub.put,
+                update_pub.put,
+                request_plan,
+                robot_radius=args.radius,
+                params=params,
+                debug_every=max(0, args.debug_every),
+                plan_wait=args.plan_wait,
+                rejected=rej.counts,
+                reject_error=rej.reject_error,
+                ask_plan=ask_plan,
+                publish_tracks=tracks_pub.put,
+            )
 
-        def on_odom(odom: Odometry) -> None:
-            """One control cycle, run on the odometry subscriber's own thread.
+            def requester() -> None:
+                """Send replan requests; while no planner answers, wait for its token and retry."""
+                while svc.running:
+                    with req_cond:
+                        if not requests:
+                            req_cond.wait(0.1)
+                            continue
+                        req, ask = requests.pop(0)
+                    reply = None
+                    while svc.running:
+                        if not health.is_alive("planner"):
+                            health.wait_for(["planner"], timeout=0.5, stop=svc.stop)
+                            continue
+                        try:
+                            reply = query(s, keys.planner_plan(), req, PlanReply, timeout=5.0)
+                        except Exception as exc:  # timeout or an undecodable reply: try again
+                            log.warning("%s: replan request failed: %s", robot, exc)
+                            time.sleep(0.2)
+                            continue
+                        if reply is None:  # the planner vanished between the check and the query
+                            time.sleep(0.05)
+                            continue
+                        break
+                    late = ask is None
+                    if ask is not None:
+                        with ask.lock:
+                            late = ask.abandoned
+                            ask.reply = reply
+                            ask.done.set()  # the control cycle that asked applies it, unless it gave up
+                    if late:
+                        core.on_reply(reply)
 
-            Running here instead of handing the sample to the main thread saves one thread
-            wake-up per cycle on the lockstep's critical path. Samples of one subscriber are
-            delivered one after the other, so cycles never overlap.
-            """
-            while core.holding(odom) and svc.running:
-                if core.plan_arrived.wait(0.005):
-                    time.sleep(0.001)  # a plan came but not the one this step names (or no map yet)
-            scan = None
-            if odom.step >= 0:  # lockstep: the scan of this very step (published just before)
-                deadline = time.monotonic() + _LOCKSTEP_SCAN_WAIT
-                while scan is None and svc.running and time.monotonic() < deadline:
-                    scan = scan_slot.wait_for(lambda m, k=odom.step: m.step >= k, timeout=0.1, stop=svc.stop)
-                if scan is None and svc.running:
-                    log.warning("%s: no scan of step %d within %g s", robot, odom.step, _LOCKSTEP_SCAN_WAIT)
-            core.step(odom, scan or scan_slot.get())
+            threading.Thread(target=requester, name="dwa-replan", daemon=True).start()
+            _, scan_slot = subscribe_latest(s, keys.scan(robot), Scan, rej, keys=keys, direct=True)
 
-        def on_map(msg: OccupancyGrid) -> None:
-            warm.join()
-            core.on_map(msg)
+            def on_odom(odom: Odometry) -> None:
+                """One control cycle, run on the odometry subscriber's own thread.
 
-        subscribe_latched(s, keys.map(), OccupancyGrid, on_map, rej)
-        subscribe_latched(s, keys.plan(robot), Path, core.on_plan, rej, keys=keys)
-        subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
-        subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
-        subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
-        subscribe(s, keys.odom("*"), Odometry, core.on_peer_odom, rej, keys=keys, direct=True)
-        log.info("dwa for %s ready", robot)
+                Running here instead of handing the sample to the main thread saves one thread
+                wake-up per cycle on the lockstep's critical path. Samples of one subscriber are
+                delivered one after the other, so cycles never overlap.
+                """
+                while core.holding(odom) and svc.running:
+                    if core.plan_arrived.wait(0.005):
+                        time.sleep(0.001)  # a plan came but not the one this step names (or no map yet)
+                scan = None
+                if odom.step >= 0:  # lockstep: the scan of this very step (published just before)
+                    deadline = time.monotonic() + _LOCKSTEP_SCAN_WAIT
+                    while scan is None and svc.running and time.monotonic() < deadline:
+                        scan = scan_slot.wait_for(
+                            lambda m, k=odom.step: m.step >= k, timeout=0.1, stop=svc.stop
+                        )
+                    if scan is None and svc.running:
+                        log.warning(
+                            "%s: no scan of step %d within %g s", robot, odom.step, _LOCKSTEP_SCAN_WAIT
+                        )
+                core.step(odom, scan or scan_slot.get())
+
+            def on_map(msg: OccupancyGrid) -> None:
+                warm.join()
+                core.on_map(msg)
+
+            subscribe_latched(s, keys.map(), OccupancyGrid, on_map, rej)
+            subscribe_latched(s, keys.plan(robot), Path, core.on_plan, rej, keys=keys)
+            subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
+            subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
+            subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
+            subscribe(s, keys.odom("*"), Odometry, core.on_peer_odom, rej, keys=keys, direct=True)
+            log.info("dwa for %s ready", robot)
+
+        # every robot after the first announces itself with its own health token, as a DWA
+        # process of its own would: the simulator waits for the commands of the live ones
+        tokens = [declare_health_token(s, keys, f"dwa.{r}") for r in robots[1:]]
+        for robot in robots:
+            serve(robot)
         svc.wait()
+        for tok in tokens:
+            tok.undeclare()
         health.undeclare()
     return 0
 

@@ -1,0 +1,26 @@
+"""Several AGVs over a real router: one DWA process serving two robots (issue #12)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+
+def test_one_dwa_process_drives_two_agvs_at_once(stack) -> None:
+    # two missions along the map's bottom and top rows: no coordination needed (a head-on swap
+    # in a passage is the traffic layer's job, issue #12, not yet built)
+    stack.start("planner", "planner")
+    stack.start("dwa", "dwa", "--robot", "agv1", "--robot", "agv2")
+    stack.start("sim", "sim", "--robot", "agv1:1.5,0.5", "--robot", "agv2:1.5,24.5")
+    # one process, but each robot announces itself: the simulator waits for both commands
+    stack.wait_ready("planner", "dwa.agv1", "dwa.agv2", "simulator")
+    m1 = stack.goal(23.5, 0.5, robot="agv1")
+    m2 = stack.goal(23.5, 24.5, robot="agv2")
+    s1, s2 = stack.summary(m1, timeout=180.0), stack.summary(m2, timeout=180.0)
+    for s in (s1, s2):
+        assert s.reached, (s.robot_id, s.reason, s.events[-5:])
+        assert s.collisions == 0
+        assert s.metrics["driven_length"] > 20.0  # each really crossed the map
+    # each robot was driven by its own controller: their commands' robots are their own
+    assert {st.robot_id for st in stack.statuses if st.source.startswith("dwa")} == {"agv1", "agv2"}
