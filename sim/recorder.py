@@ -41,6 +41,15 @@ _FREE = (235, 235, 235)
 _WALL = (40, 40, 40)
 _PATH = (30, 110, 230)
 _AGV = (230, 120, 20)
+# a fleet: each further robot its own body and plan colour (the first keeps _AGV and _PATH)
+_FLEET = (
+    ((230, 120, 20), (30, 110, 230)),
+    ((200, 40, 160), (120, 60, 200)),
+    ((20, 160, 120), (20, 120, 90)),
+    ((200, 170, 0), (150, 120, 0)),
+    ((220, 50, 50), (160, 30, 30)),
+    ((90, 90, 90), (40, 40, 40)),
+)
 _CAND = (160, 160, 160, 90)
 _CHOSEN = (0, 170, 0)
 _OBST = (150, 150, 150)
@@ -198,12 +207,19 @@ class Recorder:
             rr.Boxes2D(centers=c, half_sizes=np.full_like(c, size / 2.0), colors=[_SENSED], draw_order=-4.0),
         )
 
+    def colours(self, robot: str) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+        """``(body, plan)`` colours of ``robot``: by its place among the recorded robots."""
+        robots = list(self.robots)
+        k = robots.index(robot) if robot in robots else len(robots) + sum(map(ord, robot))
+        return _FLEET[k % len(_FLEET)]
+
     def log_plan(self, k: int, t: float, robot: str, waypoints: np.ndarray) -> None:
         """The global key-point path (start, turning points, goal) and its key points."""
         wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
         self._time(k, t)
-        self._log(entity(robot, "plan"), rr.LineStrips2D([wp], colors=[_PATH], radii=0.05))
-        self._log(entity(robot, "plan/keypoints"), rr.Points2D(wp, colors=[_PATH], radii=0.15))
+        path = self.colours(robot)[1]
+        self._log(entity(robot, "plan"), rr.LineStrips2D([wp], colors=[path], radii=0.05))
+        self._log(entity(robot, "plan/keypoints"), rr.Points2D(wp, colors=[path], radii=0.15))
 
     def log_state(
         self,
@@ -220,15 +236,16 @@ class Recorder:
     ) -> None:
         """One simulation step of one robot: pose, footprint, heading, trajectory, scan, plots."""
         self._time(k, t)
-        self._log(entity(robot, "pose"), rr.Points2D([[x, y]], radii=0.08, colors=[_AGV], labels=[robot]))
+        body = self.colours(robot)[0]
+        self._log(entity(robot, "pose"), rr.Points2D([[x, y]], radii=0.08, colors=[body], labels=[robot]))
         self._log(
-            entity(robot, "footprint"), rr.Points2D([[x, y]], radii=self.robot_radius, colors=[(*_AGV, 70)])
+            entity(robot, "footprint"), rr.Points2D([[x, y]], radii=self.robot_radius, colors=[(*body, 70)])
         )
         arrow = max(self.robot_radius, 0.3) * 1.6
         self._log(
             entity(robot, "direction"),
             rr.Arrows2D(
-                origins=[[x, y]], vectors=[[arrow * math.cos(theta), arrow * math.sin(theta)]], colors=[_AGV]
+                origins=[[x, y]], vectors=[[arrow * math.cos(theta), arrow * math.sin(theta)]], colors=[body]
             ),
         )
         traj = self._traj.setdefault(robot, [])
@@ -250,7 +267,8 @@ class Recorder:
         traj = self._traj.get(robot) or []
         if len(traj) >= 2:
             self._log(
-                entity(robot, "trajectory"), rr.LineStrips2D([np.asarray(traj)], colors=[_AGV], radii=0.03)
+                entity(robot, "trajectory"),
+                rr.LineStrips2D([np.asarray(traj)], colors=[self.colours(robot)[0]], radii=0.03),
             )
 
     def log_debug(

@@ -97,3 +97,15 @@ def test_close_is_idempotent_and_later_logs_are_dropped(tmp_path: Path) -> None:
 def test_recorder_needs_a_sink() -> None:
     with pytest.raises(ValueError, match="file path, spawn"):
         Recorder(["agv1"])
+
+
+def test_each_robot_of_a_fleet_has_its_own_colour(tmp_path: Path) -> None:
+    robots = [f"agv{k}" for k in range(1, 6)]
+    with Recorder(robots, path=str(tmp_path / "fleet.rrd")) as rec:
+        bodies = [rec.colours(r)[0] for r in robots]
+        plans = [rec.colours(r)[1] for r in robots]
+        assert len(set(bodies)) == len(robots) and len(set(plans)) == len(robots)
+        assert rec.colours("agv1") == ((230, 120, 20), (30, 110, 230))  # one robot looks as before
+        assert rec.colours("stranger") == rec.colours("stranger")  # an unlisted robot: stable too
+        for k, r in enumerate(robots):
+            rec.log_state(0, 0.0, r, float(k), 1.0, 0.0, 0.0, 0.0)
