@@ -129,6 +129,9 @@ class PlanRequest(msgspec.Struct, frozen=True, kw_only=True):
     freed: Cells = []  # raw cells (i, j) the requester saw free again; applied before planning
     # the requester judges a failure itself (it may wait and ask again): no "failed" status then
     retry: bool = False
+    # raw cells (i, j) to keep out of this plan only, never written to the map: where another
+    # robot with the right of way stands (issue #12)
+    avoid: Cells = []
 
 
 class PlanReply(msgspec.Struct, frozen=True, kw_only=True):

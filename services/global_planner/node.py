@@ -186,6 +186,11 @@ class PlannerCore:
                 blocked=_inside(np.asarray(req.blocked, dtype=np.int64).reshape(-1, 2), self.planner.grid),
                 freed=_inside(np.asarray(req.freed, dtype=np.int64).reshape(-1, 2), self.planner.grid),
             )
+        # cells kept out of this plan only: blocked for it, then given back exactly as they were
+        avoid = _inside(np.asarray(req.avoid, dtype=np.int64).reshape(-1, 2), self.planner.grid)
+        if len(avoid):
+            avoid = avoid[~self.planner.raw_blocked(avoid)]
+            self.planner.update(blocked=avoid)
         try:
             res = self._plan(
                 (float(req.start[0]), float(req.start[1])),
@@ -200,6 +205,9 @@ class PlannerCore:
                 log.info("%s: replan found no way (%s), the requester retries: %s", req.robot_id, exc.code,
                          exc)  # fmt: skip
             return PlanReply(ok=False, code=_code(exc.code), reason=str(exc)[:256], stamp_ns=time.time_ns())
+        finally:
+            if len(avoid):
+                self.planner.update(freed=avoid)
         path = self._path(req.robot_id, res, req.mission_id)
         if req.replan:
             m = self.missions.get(req.robot_id)

@@ -318,6 +318,11 @@ class GlobalPlanner:
         return f"is closer than the robot radius {self.robot_radius:g} m to an obstacle (cell {ij})"
 
     # -- map updates ----------------------------------------------------------------------------
+    def raw_blocked(self, cells: np.ndarray) -> np.ndarray:
+        """``(K,)`` bool: is each raw cell ``(i, j)`` (on the grid) blocked now, sensed ones included?"""
+        c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        return self._raw[c[:, 1], c[:, 0]].copy()
+
     def update(self, blocked: Any = None, freed: Any = None) -> np.ndarray:
         """Apply raw cells ``(i, j)`` that became blocked / free; re-inflate locally.
 

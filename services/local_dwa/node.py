@@ -50,6 +50,8 @@ _LOCKSTEP_SCAN_WAIT = 10.0
 # [m] a sensed point this close to an announced robot's footprint is that robot: one step of
 # its motion (1 m/s x 0.1 s) plus the sensor's half-cell tolerance
 _PEER_MATCH = 0.15
+# [m] a replan keeps out of the cells of robots with the right of way within this distance
+_YIELD_RANGE = 3.0
 
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
@@ -529,6 +531,9 @@ class DWACore:
         log.info(
             "%s: replan requested at (%.2f, %.2f), %d sensed cells", self.robot, odom.x, odom.y, len(blocked)
         )
+        avoid = self._right_of_way(odom)
+        if avoid:
+            log.info("%s: replan around %d cells of robots with the right of way", self.robot, len(avoid))
         return PlanRequest(
             robot_id=self.robot,
             start=(odom.x, odom.y),
@@ -541,7 +546,41 @@ class DWACore:
             stamp_ns=odom.stamp_ns,
             reason="replan: blocked",
             mission_id=self._mission(),
+            avoid=avoid,
         )
+
+    def _right_of_way(self, odom: Odometry) -> list[tuple[int, int]]:
+        """The raw cells under the robots near this one that have the right of way: those whose
+        id sorts before ours. A replan keeps out of them for that plan only (never on the map):
+        of two robots that block each other, the one that gives way takes another route, the
+        other keeps its own. Lockstep: their states of the step before, as ``_peer_movers``."""
+        if self.ctrl is None:
+            return []
+        g = self.ctrl.grid
+        res = g.resolution
+        own = g.world_to_cell(odom.x, odom.y)
+        out: set[tuple[int, int]] = set()
+        for rid, hist in self.peers.items():
+            if rid >= self.robot:
+                continue
+            past = [o for o in hist if 0 <= o.step < odom.step] if odom.step >= 0 else hist[-1:]
+            if not past:
+                continue
+            p = max(past, key=lambda o: o.step)
+            if math.hypot(p.x - odom.x, p.y - odom.y) > _YIELD_RANGE:
+                continue
+            reach = (p.radius or self.robot_radius) + 0.75 * res
+            i0, j0 = g.world_to_cell(p.x - reach, p.y - reach)
+            i1, j1 = g.world_to_cell(p.x + reach, p.y + reach)
+            for j in range(max(j0, 0), min(j1, g.height - 1) + 1):
+                for i in range(max(i0, 0), min(i1, g.width - 1) + 1):
+                    cx, cy = g.origin_x + (i + 0.5) * res, g.origin_y + (j + 0.5) * res
+                    # the cell's square within reach of the robot's centre
+                    dx = max(abs(cx - p.x) - 0.5 * res, 0.0)
+                    dy = max(abs(cy - p.y) - 0.5 * res, 0.0)
+                    if math.hypot(dx, dy) < reach - 0.75 * res + 1e-9 and (i, j) != own:
+                        out.add((i, j))
+        return sorted(out)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -8,8 +8,7 @@ pytestmark = pytest.mark.integration
 
 
 def test_one_dwa_process_drives_two_agvs_at_once(stack) -> None:
-    # two missions along the map's bottom and top rows: no coordination needed (a head-on swap
-    # in a passage is the traffic layer's job, issue #12, not yet built)
+    # two missions along the map's bottom and top rows: the robots never meet
     stack.start("planner", "planner")
     stack.start("dwa", "dwa", "--robot", "agv1", "--robot", "agv2")
     stack.start("sim", "sim", "--robot", "agv1:1.5,0.5", "--robot", "agv2:1.5,24.5")
@@ -24,3 +23,18 @@ def test_one_dwa_process_drives_two_agvs_at_once(stack) -> None:
         assert s.metrics["driven_length"] > 20.0  # each really crossed the map
     # each robot was driven by its own controller: their commands' robots are their own
     assert {st.robot_id for st in stack.statuses if st.source.startswith("dwa")} == {"agv1", "agv2"}
+
+
+def test_two_agvs_swapping_corners_give_way_by_right_of_way(stack) -> None:
+    # head-on across paper25, goals sent one after the other (so they meet wherever the wall
+    # clock puts the second start): they used to block each other until the time limit
+    stack.start("planner", "planner")
+    stack.start("dwa", "dwa", "--robot", "agv1", "--robot", "agv2")
+    stack.start("sim", "sim", "--robot", "agv1:1.5,1.5", "--robot", "agv2:23.5,23.5")
+    stack.wait_ready("planner", "dwa.agv1", "dwa.agv2", "simulator")
+    m1 = stack.goal(23.5, 23.5, robot="agv1")
+    m2 = stack.goal(1.5, 1.5, robot="agv2")
+    for m in (m1, m2):
+        s = stack.summary(m, timeout=180.0)
+        assert s.reached, (s.robot_id, s.reason, s.events[-5:])
+        assert s.collisions == 0

@@ -104,6 +104,24 @@ def test_a_retried_request_gets_the_same_reply_and_changes_nothing(bus) -> None:
     assert later.ok and len(plans) == n_plans + 1 and plans[-1].seq == first.path.seq + 1
 
 
+def test_avoided_cells_shape_one_plan_and_never_reach_the_map(bus) -> None:
+    core, plans, _, grid = bus
+    before = core.planner.grid.blocked.copy()
+    # the lower corridor's cell (5, 1) kept out of this plan only: it goes by the upper one
+    reply = core.on_request(
+        PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), avoid=[(5, 1)], stamp_ns=5)
+    )
+    assert reply.ok and max(y for _, y in reply.path.waypoints) > 2.5
+    assert np.array_equal(core.planner.grid.blocked, before)  # given back exactly
+    again = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), stamp_ns=6))
+    assert max(y for _, y in again.path.waypoints) < 1.0  # the next plan takes the short way again
+    # a cell that was blocked anyway stays blocked after an avoid that names it
+    core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), blocked=[(5, 1)]))
+    core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75), avoid=[(5, 1)],
+                                stamp_ns=7))  # fmt: skip
+    assert core.planner.grid.blocked[1, 5]
+
+
 def test_map_update_from_elsewhere_replans_a_cut_path_only(bus) -> None:
     core, plans, _, _ = bus
     core.on_odom(_odom(0.75, 0.75))
