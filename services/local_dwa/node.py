@@ -52,6 +52,21 @@ _LOCKSTEP_SCAN_WAIT = 10.0
 _PEER_MATCH = 0.15
 # [m] a replan keeps out of the cells of robots with the right of way within this distance
 _YIELD_RANGE = 3.0
+# a robot whose odometry stood still (|v|, |w| below _STILL_SPEED) for _STANDING [s] is in
+# everyone's way, right of way or not: a parked, failed or dead robot is planned around
+_STILL_SPEED = 0.01
+_STANDING = 2.0
+
+
+def _near_polyline(x: float, y: float, pts: np.ndarray) -> float:
+    """[m] from ``(x, y)`` to the polyline ``pts`` (N, 2)."""
+    if len(pts) == 1:
+        return float(math.hypot(x - pts[0, 0], y - pts[0, 1]))
+    a, b = pts[:-1], pts[1:]
+    d = b - a
+    l2 = np.maximum((d * d).sum(axis=1), 1e-12)
+    t = np.clip(((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]) / l2, 0.0, 1.0)
+    return float(np.min(np.hypot(a[:, 0] + t * d[:, 0] - x, a[:, 1] + t * d[:, 1] - y)))
 
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
@@ -148,6 +163,10 @@ class DWACore:
     reported: set = field(default_factory=set)  # cells (i, j) handed on as blocked and not freed since
     _told: bool = False  # the replan in flight carries sensed cells (see ReplanGuard.observe)
     peers: dict[str, list[Odometry]] = field(default_factory=dict)  # other robots' recent odometry
+    # other robots standing still: id -> stamp_ns [ns] since when (their odometry's own clock)
+    standing: dict[str, int] = field(default_factory=dict)
+    # the standing robots (id, cell) the current plan already goes around
+    _avoided: set = field(default_factory=set)
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -206,6 +225,7 @@ class DWACore:
             self.goal = goal
             self.cycle_ms.clear()  # cycle times are reported per mission
             self.guard.reset()
+            self._avoided.clear()  # a new mission plans around whoever stands in its way anew
             if goal.mission_id and self.path is not None and self.path.mission_id == goal.mission_id:
                 return  # its plan came first (another key, another callback thread): nothing to await
             self.awaiting_since = self.clock()
@@ -357,6 +377,9 @@ class DWACore:
             req = None
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
                 req = self._replan(odom)
+            in_the_way = out is not None and self._standing_in_the_way(odom)  # (updates who stands)
+            if req is None and in_the_way and not self.replan_inflight:
+                req = self._replan(odom)  # plan around a robot that stands (or died) on the path
         if req is not None:
             if odom.step >= 0 and self.ask_plan is not None:
                 reply = self.ask_plan(req)  # outside the lock: the answer takes it
@@ -549,6 +572,42 @@ class DWACore:
             avoid=avoid,
         )
 
+    @staticmethod
+    def _peer_state(hist: list[Odometry], odom: Odometry) -> Odometry | None:
+        """A peer's state for the cycle of ``odom``: lockstep, its latest of an earlier step."""
+        past = [o for o in hist if 0 <= o.step < odom.step] if odom.step >= 0 else hist[-1:]
+        return max(past, key=lambda o: o.step) if past else None
+
+    def _stood(self, rid: str, p: Odometry) -> bool:
+        """Has robot ``rid`` stood still for ``_STANDING`` s up to its state ``p``?"""
+        since = self.standing.get(rid)
+        return since is not None and p.stamp_ns - since >= _STANDING * 1e9 - 1
+
+    def _standing_in_the_way(self, odom: Odometry) -> bool:
+        """Update which robots stand still (for ``_STANDING`` s by their own odometry); True
+        when one of them, not yet planned around, stands within reach of the path ahead."""
+        if self.ctrl is None or self.ctrl.sub is None:
+            return False
+        g = self.ctrl.grid
+        hit = False
+        for rid, hist in self.peers.items():
+            p = self._peer_state(hist, odom)
+            if p is None:
+                continue
+            if abs(p.v) > _STILL_SPEED or abs(p.w) > _STILL_SPEED:
+                self.standing.pop(rid, None)
+                continue
+            self.standing.setdefault(rid, p.stamp_ns)
+            if not self._stood(rid, p) or (rid, g.world_to_cell(p.x, p.y)) in self._avoided:
+                continue
+            sub = self.ctrl.sub
+            pts = np.vstack([[odom.x, odom.y], sub.wp[sub.index :]])
+            reach = (p.radius or self.robot_radius) + self.robot_radius + 0.2
+            if _near_polyline(p.x, p.y, pts) < reach:
+                hit = True
+                self._avoided.add((rid, g.world_to_cell(p.x, p.y)))  # one replan per place it stands
+        return hit
+
     def _right_of_way(self, odom: Odometry) -> list[tuple[int, int]]:
         """The raw cells under the robots near this one that have the right of way: those whose
         id sorts before ours. A replan keeps out of them for that plan only (never on the map):
@@ -560,14 +619,16 @@ class DWACore:
         res = g.resolution
         own = g.world_to_cell(odom.x, odom.y)
         out: set[tuple[int, int]] = set()
+        goal = (self.goal.x, self.goal.y) if self.goal is not None else None
         for rid, hist in self.peers.items():
-            if rid >= self.robot:
+            p = self._peer_state(hist, odom)
+            if p is None:
                 continue
-            past = [o for o in hist if 0 <= o.step < odom.step] if odom.step >= 0 else hist[-1:]
-            if not past:
-                continue
-            p = max(past, key=lambda o: o.step)
-            if math.hypot(p.x - odom.x, p.y - odom.y) > _YIELD_RANGE:
+            if self._stood(rid, p):  # standing (or dead): in the way of anyone, wherever it is
+                if goal is not None and math.hypot(p.x - goal[0], p.y - goal[1]) < 2 * self.robot_radius:
+                    continue  # it stands at our goal: the planner's goal check says so, not an avoid
+                self._avoided.add((rid, g.world_to_cell(p.x, p.y)))
+            elif rid >= self.robot or math.hypot(p.x - odom.x, p.y - odom.y) > _YIELD_RANGE:
                 continue
             reach = (p.radius or self.robot_radius) + 0.75 * res
             i0, j0 = g.world_to_cell(p.x - reach, p.y - reach)

@@ -38,3 +38,15 @@ def test_two_agvs_swapping_corners_give_way_by_right_of_way(stack) -> None:
         s = stack.summary(m, timeout=180.0)
         assert s.reached, (s.robot_id, s.reason, s.events[-5:])
         assert s.collisions == 0
+
+
+def test_a_robot_without_a_live_controller_is_planned_around(stack) -> None:
+    # agv9 has no DWA (as after its controller died): it stands on agv1's route; the simulator
+    # waits only for live controllers, and agv1 plans around the robot standing in its way
+    stack.start("planner", "planner")
+    stack.start("dwa", "dwa", "--robot", "agv1")
+    stack.start("sim", "sim", "--robot", "agv1:1.5,1.5", "--robot", "agv9:12.0,2.4,0.0")
+    stack.wait_ready("planner", "dwa.agv1", "simulator")
+    s = stack.summary(stack.goal(23.5, 23.5, robot="agv1"), timeout=180.0)
+    assert s.reached, (s.reason, s.events[-5:])
+    assert s.collisions == 0 and s.metrics["replans"] >= 1

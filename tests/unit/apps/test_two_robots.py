@@ -65,3 +65,23 @@ def test_two_agvs_meeting_head_on_resolve_it_by_right_of_way(offset: int) -> Non
     assert res["agv2"].metrics.replans >= 1  # it gave way
     # the cells kept out of agv2's plans were for those plans only: the map is the static map
     assert np.array_equal(stack.planner.planner.grid.blocked, grid.blocked)
+
+
+@pytest.mark.parametrize("other", ["agv0", "agv9"])
+def test_a_robot_standing_on_the_route_is_planned_around_whatever_its_priority(other: str) -> None:
+    # a robot with no mission (parked, failed or with a dead controller) stands on agv1's
+    # route; agv1 drove up to it and stood there until the time limit, whichever had the right
+    # of way; now a robot that stood still for 2 s is in everyone's way and planned around
+    from services.scenario import heading_along, route
+
+    grid = load_map("paper25")
+    h1 = heading_along(route(grid, (1.5, 1.5), (23.5, 23.5), 0.3))
+    stack = InProcessStack(
+        grid, [RobotSpec("agv1", 1.5, 1.5, h1), RobotSpec(other, 12.0, 2.4, 0.0)], max_time=150.0
+    )
+    stack.goal("agv1", (23.5, 23.5), "m1")
+    stack.drive()
+    (res,) = stack.sim.results
+    assert res.metrics.reached, (res.metrics.status, res.metrics.reason)
+    assert res.metrics.collisions == 0 and res.metrics.replans >= 1
+    assert np.array_equal(stack.planner.planner.grid.blocked, grid.blocked)  # never on the map
