@@ -417,17 +417,8 @@ class DWAController:
         """True when a new cell lies within the footprint (+ margin + half a cell) of the path ahead."""
         assert self.sub is not None
         g = self.grid
-        pts = np.vstack([[s.x, s.y], self.sub.wp[self.sub.index:]])
-        centres = g.cells_to_world(cells)
         reach = self.radius + self.p.safety_margin + 0.75 * g.resolution
-        for a, b in zip(pts[:-1], pts[1:], strict=True):
-            d = b - a
-            l2 = float(d @ d)
-            t = np.clip(((centres - a) @ d) / l2, 0.0, 1.0) if l2 > 1e-12 else np.zeros(len(centres))
-            near = np.hypot(*(centres - (a + t[:, None] * d)).T)
-            if (near < reach).any():
-                return True
-        return False
+        return bool((self.sub.distance_ahead(s.x, s.y, g.cells_to_world(cells)) < reach).any())
 
 
 def _stop(s: RobotState, win) -> tuple[float, float]:

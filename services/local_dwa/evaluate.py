@@ -57,16 +57,8 @@ def collision_limit(c0: float, radius: float, p: DWAParams) -> float:
 
 
 def collision_limits(c0: np.ndarray, radius: float, p: DWAParams) -> np.ndarray:
-    """``collision_limit`` for many clearances at once (one per mover)."""
-    eps = 0.01
-    limit = radius + p.safety_margin
-    hard = radius + 0.5 * p.safety_margin
-    c0 = np.asarray(c0, dtype=float)
-    return np.where(
-        c0 >= limit + eps,
-        limit,
-        np.where(c0 > hard + eps, np.maximum(np.minimum(limit, c0 - eps), hard), np.maximum(c0 - 1e-3, 0.0)),
-    )
+    """``collision_limit`` of each clearance in ``c0`` (one per mover: a few)."""
+    return np.array([collision_limit(float(c), radius, p) for c in np.asarray(c0, dtype=float).ravel()])
 
 
 def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window,

@@ -57,17 +57,6 @@ _YIELD_RANGE = 3.0
 _STILL_SPEED = 0.01
 _STANDING = 2.0
 
-
-def _near_polyline(x: float, y: float, pts: np.ndarray) -> float:
-    """[m] from ``(x, y)`` to the polyline ``pts`` (N, 2)."""
-    if len(pts) == 1:
-        return float(math.hypot(x - pts[0, 0], y - pts[0, 1]))
-    a, b = pts[:-1], pts[1:]
-    d = b - a
-    l2 = np.maximum((d * d).sum(axis=1), 1e-12)
-    t = np.clip(((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]) / l2, 0.0, 1.0)
-    return float(np.min(np.hypot(a[:, 0] + t * d[:, 0] - x, a[:, 1] + t * d[:, 1] - y)))
-
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
 # DWAOutput.state -> NavStatus.state (the wire has no "blocked": it is recovering, reason blocked)
@@ -251,14 +240,10 @@ class DWACore:
         rows = []
         dt = self.ctrl.p.dt  # called within a control cycle: the controller exists
         for hist in self.peers.values():
-            if odom.step >= 0:
-                past = [o for o in hist if 0 <= o.step < odom.step]
-                if not past:
-                    continue
-                p = max(past, key=lambda o: o.step)
-                lead = (odom.step - p.step) * dt
-            else:
-                p, lead = hist[-1], 0.0
+            p = self._peer_state(hist, odom)
+            if p is None:
+                continue
+            lead = (odom.step - p.step) * dt if odom.step >= 0 else 0.0
             vx, vy = p.v * math.cos(p.theta), p.v * math.sin(p.theta)
             rows.append([p.x + vx * lead, p.y + vy * lead, vx, vy, p.radius or self.robot_radius])
         return np.array(rows, dtype=float).reshape(-1, 5)
@@ -600,10 +585,8 @@ class DWACore:
             self.standing.setdefault(rid, p.stamp_ns)
             if not self._stood(rid, p) or (rid, g.world_to_cell(p.x, p.y)) in self._avoided:
                 continue
-            sub = self.ctrl.sub
-            pts = np.vstack([[odom.x, odom.y], sub.wp[sub.index :]])
             reach = (p.radius or self.robot_radius) + self.robot_radius + 0.2
-            if _near_polyline(p.x, p.y, pts) < reach:
+            if self.ctrl.sub.distance_ahead(odom.x, odom.y, [[p.x, p.y]])[0] < reach:
                 hit = True
                 self._avoided.add((rid, g.world_to_cell(p.x, p.y)))  # one replan per place it stands
         return hit
@@ -630,17 +613,16 @@ class DWACore:
                 self._avoided.add((rid, g.world_to_cell(p.x, p.y)))
             elif rid >= self.robot or math.hypot(p.x - odom.x, p.y - odom.y) > _YIELD_RANGE:
                 continue
-            reach = (p.radius or self.robot_radius) + 0.75 * res
-            i0, j0 = g.world_to_cell(p.x - reach, p.y - reach)
-            i1, j1 = g.world_to_cell(p.x + reach, p.y + reach)
-            for j in range(max(j0, 0), min(j1, g.height - 1) + 1):
-                for i in range(max(i0, 0), min(i1, g.width - 1) + 1):
-                    cx, cy = g.origin_x + (i + 0.5) * res, g.origin_y + (j + 0.5) * res
-                    # the cell's square within reach of the robot's centre
-                    dx = max(abs(cx - p.x) - 0.5 * res, 0.0)
-                    dy = max(abs(cy - p.y) - 0.5 * res, 0.0)
-                    if math.hypot(dx, dy) < reach - 0.75 * res + 1e-9 and (i, j) != own:
-                        out.add((i, j))
+            r = p.radius or self.robot_radius
+            # the cells whose square lies within the robot's radius of its centre (inside its box)
+            i0, j0 = g.world_to_cell(p.x - r, p.y - r)
+            i1, j1 = g.world_to_cell(p.x + r, p.y + r)
+            ii, jj = np.meshgrid(np.arange(max(i0, 0), min(i1, g.width - 1) + 1),
+                                 np.arange(max(j0, 0), min(j1, g.height - 1) + 1))  # fmt: skip
+            dx = np.maximum(np.abs(g.origin_x + (ii + 0.5) * res - p.x) - 0.5 * res, 0.0)
+            dy = np.maximum(np.abs(g.origin_y + (jj + 0.5) * res - p.y) - 0.5 * res, 0.0)
+            under = np.hypot(dx, dy) < r + 1e-9
+            out.update(c for c in zip(ii[under].tolist(), jj[under].tolist(), strict=True) if c != own)
         return sorted(out)
 
 

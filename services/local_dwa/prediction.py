@@ -24,7 +24,6 @@ __all__ = [
     "as_movers",
     "moving_clearance",
     "moving_clearance_numpy",
-    "clearance_now",
     "braking_rollout",
     "braking_rollout_numpy",
     "brakes_clear_of_movers",
@@ -100,17 +99,6 @@ def moving_clearance_numpy(xs: np.ndarray, ys: np.ndarray, dt: float, movers, ca
         u = np.where(ee > 0, np.clip((qx * ex[:, None] + qy * ey[:, None]) / ee, 0.0, 1.0), 0.0)
     d = np.hypot(qx - u * ex[:, None], qy - u * ey[:, None]) - mv[:, 4, None, None]
     return np.minimum(d.min(axis=0), cap)
-
-
-def clearance_now(x: float, y: float, movers, cap: float) -> float:
-    """[m] from the point ``(x, y)`` to the nearest mover's surface now (``cap`` if none nearer)."""
-    return _clearance_now(x, y, as_movers(movers), cap)
-
-
-def _clearance_now(x: float, y: float, mv: np.ndarray, cap: float) -> float:
-    if len(mv) == 0:
-        return float(cap)
-    return float(min(cap, np.min(np.hypot(mv[:, 0] - x, mv[:, 1] - y) - mv[:, 4])))
 
 
 def braking_rollout(

@@ -120,6 +120,19 @@ class SubTargets:
         tx, ty = self.target
         return math.hypot(tx - x, ty - y) + float(self.tail[self.index])
 
+    def distance_ahead(self, x: float, y: float, points: np.ndarray) -> np.ndarray:
+        """``(K,)`` [m] from each of ``points`` (K, 2) to the path still ahead of ``(x, y)``: the
+        segment to the current sub-target, then the path on to the goal."""
+        pts = np.vstack([[x, y], self.wp[self.index :]])
+        q = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.full(len(q), np.inf)
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            d = b - a
+            l2 = float(d @ d)
+            t = np.clip(((q - a) @ d) / l2, 0.0, 1.0) if l2 > 1e-12 else np.zeros(len(q))
+            out = np.minimum(out, np.hypot(*(q - (a + t[:, None] * d)).T))
+        return out
+
     def speed_cap(self, x: float, y: float) -> float:
         """Highest speed [m/s] from which every corner ahead (and the goal) can be met by the profile.
 
