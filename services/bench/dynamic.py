@@ -30,6 +30,8 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
+from services.bench.paper import _grid  # one cache of the loaded maps per process
+
 __all__ = ["Mission", "missions", "run_suite", "summarise", "tables", "verdict", "add_arguments", "main"]
 
 MAPS = ("paper25", "warehouse")
@@ -55,17 +57,6 @@ class Mission:
     @property
     def key(self) -> tuple:
         return (self.map, self.env, self.seed)
-
-
-_GRIDS: dict = {}
-
-
-def _grid(name: str):
-    if name not in _GRIDS:
-        from services.global_planner import load_map
-
-        _GRIDS[name] = load_map(name)
-    return _GRIDS[name]
 
 
 def _query(map_name: str, seed: int) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -169,16 +169,10 @@ def _run_task(task: tuple) -> tuple:
         )
         out = msgspec.to_builtins(m)
     except Exception as exc:  # a broken planner or controller must not stop the suite: report it
-        out = {
-            "reached": False,
-            "status": "error",
-            "reason": f"{type(exc).__name__}: {exc}",
-            "collisions": 0,
-            "planner": planner,
-            "seed": seed,
-            "obstacles": len(obstacles),
-            "goal_reachable": None,
-        }
+        from services.bench.stack import error_record
+
+        why = f"{type(exc).__name__}: {exc}"
+        out = error_record(why, planner=planner, seed=seed, obstacles=len(obstacles))
     return key, out, tr, keep
 
 
