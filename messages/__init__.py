@@ -22,6 +22,7 @@ from .navigation import (
     PlanRequest,
 )
 from .perception import Track, Tracks
+from .traffic import Grant, TrafficState
 from .service import ServiceStats
 
 # Every message type, in the order of docs/messages.md.
@@ -44,6 +45,8 @@ MESSAGE_TYPES: tuple[type, ...] = (
 MESSAGE_BY_NAME: dict[str, type] = {t.__name__: t for t in MESSAGE_TYPES}
 
 __all__ = [
+    "Grant",
+    "TrafficState",
     "OccupancyGrid",
     "MapUpdate",
     "Goal",

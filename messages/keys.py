@@ -28,7 +28,7 @@ from dataclasses import dataclass
 DEFAULT_PREFIX = "agv"
 PREFIX_ENV = "AGV_NAV_PREFIX"
 LATEST = "latest"  # suffix of the queryable that answers a latched key with its newest sample
-RESERVED_ROBOT_IDS = ("map", "planner", "health", "stats")  # would collide with the fixed keys
+RESERVED_ROBOT_IDS = ("map", "planner", "health", "stats", "traffic")  # would collide with the fixed keys
 _CHUNK = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _PREFIX = re.compile(r"^[A-Za-z0-9_.-]{1,64}(/[A-Za-z0-9_.-]{1,64})*$")
 
@@ -100,6 +100,10 @@ class Keys:
     # -- services ------------------------------------------------------------------------------
     def planner_plan(self) -> str:
         return f"{self.prefix}/planner/plan"
+
+    def traffic(self) -> str:
+        """The traffic layer's reservations and directives (``TrafficState``, one per step)."""
+        return f"{self.prefix}/traffic/state"
 
     def health(self, service: str = "*") -> str:
         if service not in ("*", "**") and not _CHUNK.match(service):

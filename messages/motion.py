@@ -34,6 +34,9 @@ class Odometry(msgspec.Struct, frozen=True, kw_only=True):
     # answers the step only once it holds that plan (docs/services.md, the virtual clock)
     plan_seq: Count = 0
     radius: NonNegative = 0.0  # [m] the robot's disc footprint (0 = not announced)
+    # robots the simulator steps (each publishes one odometry per step; 0 = not announced): a
+    # fleet-wide consumer (the traffic layer) knows when it has a whole step
+    fleet: Count = 0
 
 
 class Twist(msgspec.Struct, frozen=True, kw_only=True):

@@ -348,6 +348,7 @@ class SimCore:
                     collided=bool(last is not None and last.robot == r and last.k == sim.k),
                     plan_seq=seq,
                     radius=float(sp.robot_radius),
+                    fleet=len(self.ids),
                 )
             )
 

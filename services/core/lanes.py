@@ -1,0 +1,140 @@
+"""Which cells a robot needs, and which cells are lanes: the geometry the traffic layer shares.
+
+Pure numpy on the project's ``Grid`` (services/core/grid.py). The traffic service reserves
+cells with it and every DWA computes its stop line with it, so both agree on what a cell of a
+route is without sending routes around.
+
+* ``footprint_cells``: the cells a disc robot overlaps now.
+* ``route_cells``: the cells a disc swept along a polyline overlaps, each with the path length
+  at which the disc first enters it and last leaves it.
+* ``lane_cells``: the free cells where two robots cannot pass each other (a one-cell aisle),
+  and the *controlled* cells: lanes plus the cells that open onto them (junctions and aisle
+  mouths). Elsewhere, in open space, robots pass each other by local avoidance alone.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["RouteCells", "footprint_cells", "route_cells", "lane_cells", "cell_ids", "polyline_points"]
+
+
+class RouteCells(NamedTuple):
+    """The cells of a route, in the order the robot enters them: one entry per visit (a route
+    through a bay and back enters some cells twice)."""
+
+    cells: np.ndarray  # (N, 2) int (i, j)
+    s_in: np.ndarray  # (N,) [m] path length where the footprint first touches the cell
+    s_out: np.ndarray  # (N,) [m] path length where it last touches it
+    length: float  # [m] of the polyline
+
+
+def cell_ids(cells: np.ndarray, width: int) -> np.ndarray:
+    """Flat ids ``i + j * width`` of ``(N, 2)`` cells (set operations on int arrays)."""
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    return c[:, 0] + c[:, 1] * int(width)
+
+
+def polyline_points(waypoints: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``step`` [m] along a polyline (the ends included) and their path lengths."""
+    wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    if len(wp) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    seg = np.hypot(*(wp[1:] - wp[:-1]).T) if len(wp) > 1 else np.zeros(0)
+    pts, ss = [wp[:1]], [np.zeros(1)]
+    s0 = 0.0
+    for a, b, L in zip(wp[:-1], wp[1:], seg, strict=True):
+        n = max(int(math.ceil(L / step)), 1)
+        t = np.arange(1, n + 1) / n
+        pts.append(a + t[:, None] * (b - a))
+        ss.append(s0 + t * L)
+        s0 += L
+    return np.concatenate(pts), np.concatenate(ss)
+
+
+def _near_cells(grid, pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each point, the cells whose square lies within ``radius`` of it: (point index, cell)."""
+    res = grid.resolution
+    n = int(math.ceil(radius / res)) + 1
+    off = np.arange(-n, n + 1)
+    oi, oj = np.meshgrid(off, off, indexing="xy")
+    oi, oj = oi.ravel(), oj.ravel()
+    ci = np.floor((pts[:, 0] - grid.origin_x) / res).astype(np.int64)
+    cj = np.floor((pts[:, 1] - grid.origin_y) / res).astype(np.int64)
+    ii = ci[:, None] + oi[None, :]
+    jj = cj[:, None] + oj[None, :]
+    # distance from the point to each candidate cell's square
+    dx = np.maximum(np.abs(grid.origin_x + (ii + 0.5) * res - pts[:, None, 0]) - 0.5 * res, 0.0)
+    dy = np.maximum(np.abs(grid.origin_y + (jj + 0.5) * res - pts[:, None, 1]) - 0.5 * res, 0.0)
+    ok = (np.hypot(dx, dy) < radius) & (ii >= 0) & (ii < grid.width) & (jj >= 0) & (jj < grid.height)
+    k, _ = np.nonzero(ok)
+    return k, np.column_stack([ii[ok], jj[ok]])
+
+
+def footprint_cells(grid, x: float, y: float, radius: float) -> np.ndarray:
+    """``(K, 2)`` cells whose square a disc of ``radius`` at ``(x, y)`` overlaps."""
+    _, cells = _near_cells(grid, np.array([[float(x), float(y)]]), float(radius))
+    return cells
+
+
+def route_cells(grid, waypoints: np.ndarray, radius: float, step: float | None = None) -> RouteCells:
+    """The free cells a disc of ``radius`` overlaps along ``waypoints``, ordered by where it
+    enters them.
+
+    ``step`` [m]: the sampling of the polyline (default a quarter cell, at most 0.1 m).
+    """
+    step = step or min(0.1, 0.25 * grid.resolution)
+    pts, s = polyline_points(waypoints, step)
+    if len(pts) == 0:
+        z = np.zeros(0)
+        return RouteCells(np.zeros((0, 2), dtype=np.int64), z, z, 0.0)
+    k, cells = _near_cells(grid, pts, float(radius))
+    free = ~np.asarray(grid.blocked, dtype=bool)[cells[:, 1], cells[:, 0]]
+    k, cells = k[free], cells[free]  # walls are nobody's to reserve
+    ids = cell_ids(cells, grid.width)
+    # one entry per visit: a route that comes back to a cell (by way of a bay) enters it twice
+    o = np.lexsort((k, ids))
+    ids, k = ids[o], k[o]
+    new = np.ones(len(ids), dtype=bool)
+    new[1:] = (ids[1:] != ids[:-1]) | (k[1:] - k[:-1] > 1)
+    starts = np.flatnonzero(new)
+    ends = np.append(starts[1:], len(ids)) - 1
+    visit, s_in, s_out = ids[starts], s[k[starts]], s[k[ends]]
+    order = np.lexsort((visit, s_in))
+    visit, s_in, s_out = visit[order], s_in[order], s_out[order]
+    out = np.column_stack([visit % grid.width, visit // grid.width]).astype(np.int64)
+    return RouteCells(out, s_in, s_out, float(s[-1]))
+
+
+def _runs(free: np.ndarray, axis: int) -> np.ndarray:
+    """Length (in cells) of the run of free cells along ``axis`` that each cell belongs to."""
+    f = np.moveaxis(free, axis, -1)
+    padded = np.concatenate([f, np.zeros(f.shape[:-1] + (1,), dtype=bool)], axis=-1).ravel()
+    label = np.cumsum(~padded)  # every blocked cell (and row end) starts a new label
+    counts = np.bincount(label[padded], minlength=int(label[-1]) + 1)
+    out = np.where(padded, counts[label], 0).reshape(f.shape[:-1] + (f.shape[-1] + 1,))[..., :-1]
+    return np.moveaxis(out, -1, axis)
+
+
+def lane_cells(grid, radius: float, margin: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """``(lane, controlled)``: boolean ``(height, width)`` masks of the free cells.
+
+    A *lane* cell lies in a passage too narrow for two robots side by side: the free run
+    through it, across the map's rows or columns, is shorter than ``2 * (2 radius) + margin``.
+    A *controlled* cell is a lane cell or a free cell next to one (a junction, an aisle's
+    mouth): the traffic layer reserves those; it leaves open space to local avoidance.
+    """
+    free = ~np.asarray(grid.blocked, dtype=bool)
+    need = (4.0 * float(radius) + float(margin)) / grid.resolution
+    across_x = _runs(free, axis=1)  # run along the row: the width of a vertical passage
+    across_y = _runs(free, axis=0)  # run along the column: the width of a horizontal passage
+    lane = free & ((across_x < need) | (across_y < need))
+    near = np.zeros_like(lane)
+    near[1:, :] |= lane[:-1, :]
+    near[:-1, :] |= lane[1:, :]
+    near[:, 1:] |= lane[:, :-1]
+    near[:, :-1] |= lane[:, 1:]
+    return lane, free & (lane | near)
