@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "planner": ("services.global_planner.node", "run the global-planner service"),
     "dwa": ("services.local_dwa.node", "run the local DWA service"),
     "sim": ("services.sim_service", "run the AGV simulator service"),
+    "traffic": ("services.traffic.node", "run the traffic layer (lane reservations, deadlocks) for a fleet"),
     "goal": ("services.common.goal", "publish a goal for a robot"),
     "demo": ("services.demo", "start router, planner, DWA and simulator; drive one mission"),
     "warm-up": ("services.warmup", "compile the numba kernels once (first run only), with progress"),

@@ -3,8 +3,8 @@ the transport (zenoh, services.common) nor the viewer (rerun); only node, record
 modules do. ``messages`` is the wire layer: its codec may name zenoh's encoding, nothing more.
 
 The layer order (lowest first, each importing only those below it): services/core, messages,
-{global planner, local DWA, simulator} (siblings: none imports another; their node.py may use
-services.common), services/common, apps."""
+{global planner, local DWA, simulator, traffic layer} (siblings: none imports another; their
+node.py may use services.common), services/common, apps."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PURE_PACKAGES = ("services/global_planner", "services/local_dwa", "sim")
+PURE_PACKAGES = ("services/global_planner", "services/local_dwa", "services/traffic", "sim")
 # modules of those packages that are allowed to do I/O
 IO_MODULES = {"node.py", "recorder.py"}
 FORBIDDEN = ("zenoh", "rerun", "services.common")
@@ -87,6 +87,7 @@ LAYERS: tuple[tuple[str, int, tuple[str, ...]], ...] = (
     ("planner", 2, ("services/global_planner/",)),
     ("dwa", 2, ("services/local_dwa/",)),
     ("sim", 2, ("sim/",)),
+    ("traffic", 2, ("services/traffic/",)),
     ("common", 3, ("services/common/",)),
     ("apps", 4, ("services/cli.py", "services/demo.py", "services/bench/", "services/runner.py",
                  "services/fuzz.py", "services/scenario.py", "services/sim_service.py", "services/bus.py",

@@ -1,0 +1,459 @@
+"""The traffic layer's decisions: cell reservations along routes, waiting, deadlocks, giving way.
+
+Pure (no transport). ``TrafficCore.update`` takes every robot's odometry of one step and the
+plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/fleet.md):
+
+1. **Only lanes are reserved.** Controlled cells (``services.core.lanes``: one-robot-wide lanes,
+   the junctions and mouths next to them) are reserved; open space is left to each DWA's local
+   avoidance of the other robots.
+2. **Reservations run ahead along the route, first come first served.** A robot holds the
+   controlled cells under its footprint, plus the cells of its route up to ``horizon`` metres
+   ahead, as far as no other robot holds them; cells behind it are given back. Robots are
+   served in id order, so two robots that reach a free cell in one step get it by id.
+3. **Nobody stops in a lane.** A stretch of lane cells is granted whole, together with every
+   cell the footprint touches until it has left the stretch (the junction, mouth or open space
+   at its end), or not at all. A robot therefore
+   waits only where another can get by or is not on its way: two robots never meet head-on
+   inside a one-cell aisle.
+4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
+   it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them, the one
+   with the lowest priority (the largest id) first: it *detours* (replans keeping out of the
+   route of the robot waiting for it, when such a way exists and is not much longer), or it
+   drives into a *bay* (the nearest free cell off that route) and waits there until the other
+   has passed it; then it plans on to its goal. The same cycle gets another directive, for the next robot in it, after
+   ``retry_time``.
+5. **Standing robots are driven around.** A robot that waits for ``standing_time`` on one that
+   stands still and waits for nothing (parked, failed, dead) is told to detour around it.
+
+Every decision is a function of the step's odometry and plans, so a fleet run is the same in
+process and through Zenoh.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from messages.motion import Odometry
+from messages.navigation import Path
+from messages.traffic import Grant
+from services.core.grid import inflate
+from services.core.lanes import RouteCells, cell_ids, footprint_cells, lane_cells, route_cells
+
+__all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
+
+# [m] a robot this close to its route's end stands there: it holds its footprint only (the
+# DWA stops within its goal tolerance, short of the end)
+_AT_END = 0.3
+
+
+class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
+    """The traffic layer's settings."""
+
+    horizon: float = 5.0  # [m] of route reserved ahead of a robot (>= its braking distance + a cell)
+    margin: float = 0.1  # [m] added to the robot radius for the cells of a route
+    deadlock_time: float = 1.0  # [s] a cycle of waiting robots lasts this long before it is broken
+    retry_time: float = 6.0  # [s] before the same cycle gets a directive for its next robot
+    standing_time: float = 3.0  # [s] waiting on a robot that stands still before driving around it
+    wait_distance: float = 1.0  # [m] a robot this close to its stop line ...
+    still_speed: float = 0.05  # [m/s] ... and this slow is waiting
+    yield_timeout: float = 90.0  # [s] longest wait in a bay
+    detour_factor: float = 1.5  # a detour is taken when not longer than this x the bay's way + detour_slack
+    detour_slack: float = 6.0  # [m]
+
+
+@dataclass
+class TrafficCounters:
+    """What the traffic layer did, over its life."""
+
+    deadlocks: int = 0  # cycles of waiting robots found
+    resolved: int = 0  # directives given to break one
+    detours: int = 0
+    bays: int = 0
+    standing: int = 0  # detours around a robot that stood still
+    waits: int = 0  # times a robot began to wait for another
+
+
+@dataclass
+class _Robot:
+    rid: str
+    radius: float
+    odom: Odometry | None = None
+    plans: list[Path] = field(default_factory=list)
+    route: RouteCells | None = None
+    route_key: tuple = ()
+    route_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    samples: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    sample_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    s: float = 0.0
+    held: set[int] = field(default_factory=set)
+    footprint: set[int] = field(default_factory=set)
+    waiting_for: str = ""
+    wait_s: float = math.inf  # [m] to the cell it may not enter
+    wait_since: float | None = None
+    still_since: float | None = None
+    # the directive to give way
+    yield_seq: int = 0
+    yield_kind: str = ""
+    yield_avoid: list[tuple[int, int]] = field(default_factory=list)
+    yield_via: list[tuple[float, float]] = field(default_factory=list)
+    yield_to: str = ""
+    yield_since: float = 0.0
+    yield_plan: int = 0  # the plan seq the directive was given under (a bay: until a newer one comes)
+    bay: int = -1  # the bay it was sent to, until the other robot has passed it
+
+
+class TrafficCore:
+    """Reservations and directives for a fleet on one static map; see the module docstring."""
+
+    def __init__(self, grid: Any, robot_radius: float, params: TrafficParams | None = None) -> None:
+        self.p = params or TrafficParams()
+        self.radius = float(robot_radius)
+        self.robots: dict[str, _Robot] = {}
+        self.counters = TrafficCounters()
+        self._cycles: dict[frozenset, dict] = {}  # live cycles: since, attempts, last directive time
+        self.set_map(grid)
+
+    # -- inputs -------------------------------------------------------------------------------
+    def set_map(self, grid: Any) -> None:
+        """The static map: lanes, controlled cells and where a robot fits."""
+        self.grid = grid
+        self.lane, self.controlled = lane_cells(grid, self.radius)
+        self._lane_f = self.lane.ravel()
+        self._ctl_f = self.controlled.ravel()
+        self._free_f = (~inflate(grid.blocked, self.radius, grid.resolution)).ravel()
+        for r in self.robots.values():
+            r.route, r.route_key, r.held = None, (), set()
+
+    def on_plan(self, path: Path) -> None:
+        r = self._robot(path.robot_id, 0.0)
+        if any(p.seq == path.seq and p.stamp_ns == path.stamp_ns for p in r.plans):
+            return
+        r.plans.append(path)
+        r.plans.sort(key=lambda p: p.seq)
+        del r.plans[:-6]
+
+    def has_plan(self, odom: Odometry) -> bool:
+        """Does the core hold the plan ``odom``'s step runs under (needed before ``update``)?"""
+        if odom.plan_seq == 0:
+            return True
+        r = self.robots.get(odom.robot_id)
+        return r is not None and any(p.seq >= odom.plan_seq for p in r.plans)
+
+    def _robot(self, rid: str, radius: float) -> _Robot:
+        r = self.robots.get(rid)
+        if r is None:
+            r = self.robots[rid] = _Robot(rid, radius or self.radius)
+        elif radius:
+            r.radius = radius
+        return r
+
+    # -- one step -----------------------------------------------------------------------------
+    def update(self, odoms: list[Odometry], t: float) -> list[Grant]:
+        """Every robot's grant after the odometry ``odoms`` of one step at time ``t`` [s]."""
+        W = self.grid.width
+        for o in sorted(odoms, key=lambda o: o.robot_id):
+            r = self._robot(o.robot_id, o.radius)
+            r.odom = o
+            self._follow(r)
+            fp = footprint_cells(self.grid, o.x, o.y, r.radius)
+            ids = cell_ids(fp, W)
+            r.footprint = {int(c) for c in ids[self._ctl_f[ids]]}
+            moving = abs(o.v) > self.p.still_speed or abs(o.w) > 2 * self.p.still_speed
+            r.still_since = None if moving else (r.still_since if r.still_since is not None else t)
+        live = [self.robots[o.robot_id] for o in sorted(odoms, key=lambda o: o.robot_id)]
+        for r in live:
+            self._release(r)
+        self._end_yields(live, t)
+        holder: dict[int, str] = {}
+        for r in live:
+            for c in r.footprint:
+                holder.setdefault(c, r.rid)
+        for r in live:
+            for c in r.held:
+                holder.setdefault(c, r.rid)
+        # robots backing into a bay first: the robot they make way for must not close it
+        for r in sorted(live, key=lambda r: (r.bay < 0, r.rid)):
+            self._extend(r, holder, t)
+        self._deadlocks(live, t)
+        return [self._grant(r) for r in live]
+
+    def _follow(self, r: _Robot) -> None:
+        """The route of the plan this step runs under, and the robot's progress along it."""
+        o = r.odom
+        plan = None
+        if o.plan_seq > 0:
+            under = [p for p in r.plans if p.seq <= o.plan_seq]
+            plan = under[-1] if under else None
+        if plan is None or len(plan.waypoints) < 2:
+            r.route, r.route_key = None, ()
+            r.route_ids = np.zeros(0, dtype=np.int64)
+            return
+        key = (plan.stamp_ns, plan.seq)
+        if key != r.route_key:
+            wp = plan.waypoints_array()
+            r.route = route_cells(self.grid, wp, r.radius + self.p.margin)
+            r.route_ids = cell_ids(r.route.cells, self.grid.width)
+            from services.core.lanes import polyline_points
+
+            r.samples, r.sample_s = polyline_points(wp, 0.1)
+            r.route_key, r.s = key, 0.0
+        # progress: the nearest sample not far behind the last progress (routes may cross themselves)
+        ok = r.sample_s >= r.s - 0.5
+        d = np.hypot(r.samples[:, 0] - o.x, r.samples[:, 1] - o.y)
+        d[~ok] = np.inf
+        r.s = float(r.sample_s[int(np.argmin(d))])
+
+    def _ahead(self, r: _Robot) -> np.ndarray:
+        """Indices of the route cells still ahead of (or under) the robot."""
+        if r.route is None:
+            return np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(r.route.s_out >= r.s - 1e-9)
+
+    def _release(self, r: _Robot) -> None:
+        keep = set(r.footprint)
+        if r.route is not None and r.held and r.route.length - r.s > _AT_END:
+            ahead = {int(c) for c in r.route_ids[self._ahead(r)]}
+            keep |= r.held & ahead
+        r.held = keep
+
+    def _extend(self, r: _Robot, holder: dict[int, str], t: float) -> None:
+        """Reserve ahead along the route (rules 2 and 3); note what the robot waits for."""
+        was = r.waiting_for
+        r.waiting_for, r.wait_s = "", math.inf
+        if r.route is None:
+            r.wait_since = None
+            return
+        idx = self._ahead(r)
+        cells, s_in = r.route_ids[idx], r.route.s_in[idx]
+        tentative: list[int] = []
+        first = 0.0  # [m] where the first cell of the tentative stretch is entered: the stop line
+        last = len(cells) - 1
+        s_out = r.route.s_out[idx]
+        behind = 0.3 * self.grid.resolution
+        need = -math.inf  # [m] the footprint leaves the lane stretch being granted only here
+        for n, (c, si) in enumerate(zip(cells.tolist(), s_in.tolist(), strict=True)):
+            if not tentative and si > r.s + self.p.horizon:
+                break  # the horizon, at a place where the robot may stop
+            if si <= r.s + 1e-9 and s_out[n] <= r.s + behind and c not in r.footprint:
+                continue  # touched only where the robot is now: behind it, not on its way
+            if self._ctl_f[c] and c not in r.held:
+                other = holder.get(c)
+                if other is not None and other != r.rid:
+                    r.waiting_for, r.wait_s = other, (first if tentative else si) - r.s
+                    break
+                if not tentative:
+                    first = si
+                tentative.append(c)
+            if self._lane_f[c]:
+                need = max(need, float(s_out[n]))
+            # a place to stop: every cell touched until the footprint has left the lane is in
+            if n == last or float(s_in[n + 1]) > need:
+                for k in tentative:
+                    r.held.add(k)
+                    holder[k] = r.rid
+                tentative = []
+        if r.waiting_for and r.waiting_for != was:
+            self.counters.waits += 1
+        o = r.odom
+        waiting = bool(r.waiting_for) and r.wait_s < self.p.wait_distance and abs(o.v) <= self.p.still_speed
+        if not waiting:
+            r.wait_since = None
+        elif r.wait_since is None:
+            r.wait_since = t
+
+    def _route_ahead(self, r: _Robot) -> set[int]:
+        """Every cell (controlled or not) of ``r``'s route still ahead, and its footprint."""
+        out = set(r.footprint)
+        if r.route is not None:
+            out |= {int(c) for c in r.route_ids[self._ahead(r)]}
+        return out
+
+    # -- giving way ---------------------------------------------------------------------------
+    def _end_yields(self, live: list[_Robot], t: float) -> None:
+        """A robot in a bay goes on once the other has passed it (or has no route, or after
+        ``yield_timeout``): none of the other's route ahead or footprint is next to the bay."""
+        W = self.grid.width
+        for r in live:
+            if r.bay < 0:
+                continue
+            other = self.robots.get(r.yield_to)
+            done = other is None or other.route is None or t - r.yield_since > self.p.yield_timeout
+            if not done:
+                bi, bj = r.bay % W, r.bay // W
+                near = {(bi + a) + (bj + b) * W for a in (-1, 0, 1) for b in (-1, 0, 1)}
+                done = not (near & self._route_ahead(other)) and not (near & self._fp_all(other))
+            if done:
+                r.yield_to, r.bay, r.yield_via = "", -1, []
+
+
+    def _deadlocks(self, live: list[_Robot], t: float) -> None:
+        by_id = {r.rid: r for r in live}
+        wait = {r.rid: r.waiting_for for r in live if r.wait_since is not None and r.waiting_for in by_id}
+        seen: set[frozenset] = set()
+        for start in sorted(wait):
+            path, node = [], start
+            while node in wait and node not in path:
+                path.append(node)
+                node = wait[node]
+            if node in path:
+                cyc = path[path.index(node):]
+                key = frozenset(cyc)
+                if key in seen:
+                    continue
+                seen.add(key)
+                self._cycle(key, cyc, by_id, wait, t)
+        for key in [k for k in self._cycles if k not in seen]:
+            del self._cycles[key]
+        # rule 5: waiting on a robot that stands still and waits for nothing
+        for rid, other in sorted(wait.items()):
+            r, o = by_id[rid], by_id[other]
+            if other in wait or o.still_since is None or r.bay >= 0 or o.bay >= 0:
+                continue
+            if t - r.wait_since >= self.p.standing_time - 1e-9 and t - o.still_since >= self.p.standing_time - 1e-9:
+                avoid = sorted(o.footprint | self._fp_all(o))
+                if self._reachable(r, set(avoid)) is not None:
+                    self._direct(r, "detour", avoid, [], other, t)
+                    self.counters.standing += 1
+                    r.wait_since = t  # judged again only after another standing_time
+
+    def _fp_all(self, r: _Robot) -> set[int]:
+        """All cells (controlled or not) under ``r``'s footprint."""
+        o = r.odom
+        return {int(c) for c in cell_ids(footprint_cells(self.grid, o.x, o.y, r.radius), self.grid.width)}
+
+    def _cycle(self, key: frozenset, cyc: list[str], by_id: dict, wait: dict, t: float) -> None:
+        st = self._cycles.get(key)
+        if st is None:
+            st = self._cycles[key] = {"since": t, "attempts": 0, "last": -math.inf}
+            self.counters.deadlocks += 1
+        if t - st["since"] < self.p.deadlock_time - 1e-9 or t - st["last"] < self.p.retry_time - 1e-9:
+            return
+        order = sorted(cyc, reverse=True)  # the lowest priority (the largest id) gives way first
+        n = len(order)
+        for k in range(n):
+            y = by_id[order[(st["attempts"] + k) % n]]
+            w = by_id[next(a for a in cyc if wait[a] == y.rid)]
+            if self._give_way(y, w, by_id, t):
+                st["attempts"] += k + 1
+                st["last"] = t
+                self.counters.resolved += 1
+                return
+        st["last"] = t  # nobody can give way now: try again after retry_time
+
+    def _give_way(self, y: _Robot, w: _Robot, by_id: dict, t: float) -> bool:
+        """Direct ``y`` out of ``w``'s way: a detour or a bay, whichever is shorter."""
+        if y.route is None:
+            return False
+        others = set()
+        for r in by_id.values():
+            if r.rid != y.rid:
+                others |= self._fp_all(r)
+        w_route = self._route_ahead(w) | self._fp_all(w)
+        mine = self._fp_all(y)
+        goal = self._cell_of(y.route.cells[-1])
+        detour = self._reachable(y, (w_route | others) - mine, goal)
+        bay, to_bay = self._bay(y, others - mine, w_route)
+        via_cost = math.inf
+        if bay is not None:
+            back = self._bfs_dist(bay, goal, set())  # the others move on: the static map
+            via_cost = to_bay + back if back is not None else math.inf
+        if detour is not None and detour <= self.p.detour_factor * via_cost + self.p.detour_slack:
+            avoid = sorted((w_route | others) - mine)
+            self._direct(y, "detour", avoid, [], w.rid, t)
+            self.counters.detours += 1
+            return True
+        if bay is not None and math.isfinite(via_cost):
+            i, j = bay % self.grid.width, bay // self.grid.width
+            x, yy = self.grid.cell_center(i, j)
+            self._direct(y, "bay", sorted(others - mine), [(float(x), float(yy))], w.rid, t)
+            y.bay = bay
+            self.counters.bays += 1
+            # the cells it held ahead (towards the other robot) are given back at once
+            y.held = set(y.footprint)
+            return True
+        return False
+
+    def _direct(self, r: _Robot, kind: str, avoid: Any, via: list, to: str, t: float) -> None:
+        W = self.grid.width
+        r.yield_seq += 1
+        r.yield_kind, r.yield_to, r.yield_since = kind, to, t
+        r.yield_avoid = [(int(c) % W, int(c) // W) for c in avoid]
+        r.yield_via = via
+        r.yield_plan = r.odom.plan_seq
+        if kind == "detour":
+            r.yield_to = ""  # a detour needs no waiting afterwards
+
+    def _cell_of(self, cell: np.ndarray) -> int:
+        return int(cell[0]) + int(cell[1]) * self.grid.width
+
+    def _neighbours(self, c: int):
+        W, H = self.grid.width, self.grid.height
+        i, j = c % W, c // W
+        if i > 0:
+            yield c - 1
+        if i < W - 1:
+            yield c + 1
+        if j > 0:
+            yield c - W
+        if j < H - 1:
+            yield c + W
+
+    def _bfs(self, start: int, blocked: set[int]) -> dict[int, float]:
+        """4-connected distances [m] over cells a robot fits in, around ``blocked``."""
+        res = self.grid.resolution
+        dist = {start: 0.0}
+        q = deque([start])
+        while q:
+            c = q.popleft()
+            for n in self._neighbours(c):
+                if n not in dist and self._free_f[n] and n not in blocked:
+                    dist[n] = dist[c] + res
+                    q.append(n)
+        return dist
+
+    def _bfs_dist(self, a: int, b: int, blocked: set[int]) -> float | None:
+        return self._bfs(a, blocked - {a}).get(b)
+
+    def _reachable(self, r: _Robot, blocked: set[int], goal: int | None = None) -> float | None:
+        """Length [m] of a way from ``r`` to ``goal`` (its route's end) around ``blocked``."""
+        if r.route is None:
+            return None
+        o = r.odom
+        start = self._cell_of(np.array(self.grid.world_to_cell(o.x, o.y)))
+        goal = self._cell_of(r.route.cells[-1]) if goal is None else goal
+        if goal in blocked:
+            return None
+        return self._bfs(start, blocked - {start}).get(goal)
+
+    def _bay(self, y: _Robot, blocked: set[int], w_route: set[int]) -> tuple[int | None, float]:
+        """The nearest cell ``y`` can reach, around ``blocked``, that is off ``w_route``."""
+        o = y.odom
+        start = self._cell_of(np.array(self.grid.world_to_cell(o.x, o.y)))
+        dist = self._bfs(start, blocked - {start})
+        best = None
+        for c, d in dist.items():
+            if c in w_route or c == start:
+                continue
+            if best is None or (d, c) < best:
+                best = (d, c)
+        return (best[1], best[0]) if best is not None else (None, math.inf)
+
+    # -- output -------------------------------------------------------------------------------
+    def _grant(self, r: _Robot) -> Grant:
+        W = self.grid.width
+        return Grant(
+            robot_id=r.rid,
+            cells=[(c % W, c // W) for c in sorted(r.held)],
+            waiting_for=r.waiting_for,
+            yield_seq=r.yield_seq,
+            yield_kind=r.yield_kind if r.yield_seq else "",
+            yield_avoid=r.yield_avoid,
+            yield_via=r.yield_via,
+            yield_to=r.yield_to,
+        )
