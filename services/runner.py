@@ -22,6 +22,7 @@ from messages.keys import Keys
 from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, NavStatus, Path, PlanReply, PlanRequest
+from messages.traffic import TrafficState
 from services.bus import InMemoryBus
 from services.core.args import xy_arg
 from services.global_planner import registry
@@ -64,6 +65,8 @@ class InProcessStack:
         seed: int = 0,
         max_time: float = 200.0,
         check_reachable: bool = True,
+        traffic: bool = False,
+        traffic_params=None,
     ) -> None:
         from services.global_planner.node import PlannerCore
         from services.local_dwa.node import DWACore
@@ -100,6 +103,18 @@ class InProcessStack:
         bus.subscribe(keys.status("*"), NavStatus, score.on_status)
         bus.subscribe(keys.plan("*"), Path, score.on_plan)
         bus.subscribe(keys.map_updates(), MapUpdate, score.on_update)
+        self.traffic = None
+        if traffic:  # before the DWAs: a step's odometry reaches the traffic layer first, as the
+            # node's direct subscription does; either way the DWAs drive under the step before
+            from services.traffic.node import TrafficService
+
+            self.traffic = TrafficService(
+                lambda m: bus.publish(keys.traffic(), m), robot_radius=r, params=traffic_params,
+                dt=sp.dt,
+            )  # fmt: skip
+            bus.subscribe(keys.map(), OccupancyGrid, self.traffic.on_map, latched=True)
+            bus.subscribe(keys.plan("*"), Path, self.traffic.on_plan, latched=True)
+            bus.subscribe(keys.odom("*"), Odometry, self.traffic.on_odom)
         self.dwa: dict[str, DWACore] = {}
         for spec in robots:
             self.dwa[spec.robot_id] = self._dwa(DWACore, spec.robot_id, r, dwa_params)
@@ -137,6 +152,8 @@ class InProcessStack:
                 raise StackError(
                     f"step {odom.step} runs under plan #{odom.plan_seq}, which {robot} never got"
                 )
+            if core.traffic_behind(odom):
+                raise StackError(f"step {odom.step}: the traffic layer did not decide step {odom.step - 1}")
             core.step(odom, scans.get(robot))
 
         bus.subscribe(keys.map(), OccupancyGrid, core.on_map, latched=True)
@@ -145,6 +162,7 @@ class InProcessStack:
         bus.subscribe(keys.status(robot), NavStatus, core.on_planner_status)
         bus.subscribe(keys.scan(robot), Scan, lambda m: scans.__setitem__(robot, m))
         bus.subscribe(keys.odom("*"), Odometry, core.on_peer_odom)  # before its own: as the node does
+        bus.subscribe(keys.traffic(), TrafficState, core.on_traffic)
         bus.subscribe(keys.odom(robot), Odometry, on_odom)
         return core
 

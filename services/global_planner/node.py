@@ -192,12 +192,20 @@ class PlannerCore:
             avoid = avoid[~self.planner.raw_blocked(avoid)]
             self.planner.update(blocked=avoid)
         try:
-            res = self._plan(
-                (float(req.start[0]), float(req.start[1])),
-                (float(req.goal[0]), float(req.goal[1])),
-                robot_at_start=req.replan,
-                algorithm=req.algorithm,
-            )
+            start = (float(req.start[0]), float(req.start[1]))
+            goal = (float(req.goal[0]), float(req.goal[1]))
+            try:
+                res = self._plan(start, goal, robot_at_start=req.replan, algorithm=req.algorithm)
+            except PlanningError:
+                if not len(avoid):
+                    raise
+                # no way keeps out of them: the avoided cells are robots, which move on; plan on
+                # the map alone rather than fail the mission
+                log.info("%s: no way around %d avoided cells: planned through them", req.robot_id,
+                         len(avoid))  # fmt: skip
+                self.planner.update(freed=avoid)
+                avoid = avoid[:0]
+                res = self._plan(start, goal, robot_at_start=req.replan, algorithm=req.algorithm)
         except PlanningError as exc:
             if req.replan and not req.retry:
                 self._status(req.robot_id, "failed", exc.code, str(exc), req.mission_id)

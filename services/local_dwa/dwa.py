@@ -57,6 +57,13 @@ class RobotState(NamedTuple):
     vy: float = 0.0
 
 
+# [m] the traffic layer's stop line is met this far short of the first cell not granted
+_TRAFFIC_MARGIN = 0.05
+# [m] closer than this to the stop line, at rest: waiting for the traffic layer (no progress
+# check, no blocked count)
+_TRAFFIC_WAIT = 0.3
+
+
 class DWAOutput(NamedTuple):
     v: float  # [m/s] command, within the limits and the dynamic window
     w: float  # [rad/s]
@@ -108,6 +115,10 @@ class DWAController:
         self._last_replan = -math.inf
         self._pending = False  # a path-blocking sensed cell waits for the replan period
         self.last_eval: Evaluation | None = None
+        # the traffic layer's stop line: path length [m] ahead to the first cell not granted
+        # (None: no traffic layer, or nothing withheld within reach), and why
+        self.traffic_stop: float | None = None
+        self.traffic_reason = ""
 
     # -- inputs --------------------------------------------------------------------------------
     @property
@@ -212,22 +223,31 @@ class DWAController:
                              freed_cells=self._freed, tracks=self._tracks)
 
         replan, reason = False, ""
+        cap = sub.speed_cap(s.x, s.y)
+        held = False  # standing at the traffic layer's stop line: waiting, not stuck
+        if self.traffic_stop is not None:
+            room = max(self.traffic_stop - _TRAFFIC_MARGIN, 0.0)
+            cap = min(cap, math.sqrt(2.0 * self.p.profile_decel * room))
+            held = room < _TRAFFIC_WAIT and abs(s.v) <= self.p.dec_v * self.p.dt
+        if held:
+            self.monitor.reset(self.t)
         if len(cells) and self._path_blocked(s, cells):
             self._pending = True  # deferred, not dropped, while the replan period runs
         if self._pending and self.t - self._last_replan >= self.p.replan_period - 1e-9:
             replan, reason = True, "sensed obstacle on the path"
         if self.t < self._recover_until:
             self.monitor.reset(self.t)  # the manoeuvre is judged by its own end, not by progress
-        elif self.monitor.update(self.t, sub.remaining(s.x, s.y)):
+        elif not held and self.monitor.update(self.t, sub.remaining(s.x, s.y)):
             replan, reason = True, "no progress"
             self._start_recovery()
 
-        cap = sub.speed_cap(s.x, s.y)
         ev = evaluate(s.x, s.y, s.theta, s.v, s.w, dynamic_window(s.v, s.w, self.p, cap), sub.leg(),
                       self.obstacles, self.radius, self.p, s.vy, movers)
         self.last_eval = ev
         vy = 0.0
-        if ev.best >= 0 and abs(s.v) <= self.p.dec_v * self.p.dt and ev.v[ev.best] <= 0.0 \
+        if held:
+            self._blocked = 0
+        elif ev.best >= 0 and abs(s.v) <= self.p.dec_v * self.p.dt and ev.v[ev.best] <= 0.0 \
                 and self.t >= self._recover_until:
             self._blocked += 1  # standing (or turning on the spot) by choice counts as blocked too
         elif ev.best < 0 and abs(s.v) <= self.p.dec_v * self.p.dt:
@@ -252,6 +272,8 @@ class DWAController:
         b = ev.best
         v, w = float(ev.v[b]), float(ev.w[b])
         vy = float(ev.vy[b])
+        if held and not reason:
+            reason = self.traffic_reason or "waiting for traffic"
         return self._out(v, w, vy, "following", reason, replan, cells, ev, b)
 
     # -- helpers -------------------------------------------------------------------------------

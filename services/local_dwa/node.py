@@ -34,6 +34,7 @@ from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import NAV_STATES, Goal, NavStatus, Path, PlanReply, PlanRequest
 from messages.perception import MAX_TRACKS, Tracks
+from messages.traffic import Grant, TrafficState
 from messages.perception import Track as WireTrack
 from services.core.limits import ROBOT_RADIUS
 from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
@@ -47,6 +48,8 @@ _SWITCH_INTERVAL = 0.0005
 # [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
 # (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
 _LOCKSTEP_SCAN_WAIT = 10.0
+# [s] wall clock: lockstep waits this long for the traffic layer's state of the step before
+_LOCKSTEP_TRAFFIC_WAIT = 5.0
 # [m] a sensed point this close to an announced robot's footprint is that robot: one step of
 # its motion (1 m/s x 0.1 s) plus the sensor's half-cell tolerance
 _PEER_MATCH = 0.15
@@ -56,6 +59,10 @@ _YIELD_RANGE = 3.0
 # everyone's way, right of way or not: a parked, failed or dead robot is planned around
 _STILL_SPEED = 0.01
 _STANDING = 2.0
+# [m] the traffic layer's cells are looked up this far along the path ahead (its horizon, the
+# braking distance and a cell), with the footprint grown by _ROUTE_MARGIN as the layer does
+_TRAFFIC_REACH = 8.0
+_ROUTE_MARGIN = 0.1
 
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
@@ -156,6 +163,12 @@ class DWACore:
     standing: dict[str, int] = field(default_factory=dict)
     # the standing robots (id, cell) the current plan already goes around
     _avoided: set = field(default_factory=set)
+    # the traffic layer's states by step (lockstep: step k drives under the state of step k - 1)
+    traffic: dict[int, TrafficState] = field(default_factory=dict)
+    _controlled: Any = None  # (grid, flat mask of the controlled cells) of the static map
+    _yield_seen: int = 0  # the newest directive to give way acted on
+    traffic_arrived: threading.Event = field(default_factory=threading.Event)
+    _bay: tuple | None = None  # ((x, y), robot): the bay we were sent to, and for whom
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -215,6 +228,7 @@ class DWACore:
             self.cycle_ms.clear()  # cycle times are reported per mission
             self.guard.reset()
             self._avoided.clear()  # a new mission plans around whoever stands in its way anew
+            self._bay = None
             if goal.mission_id and self.path is not None and self.path.mission_id == goal.mission_id:
                 return  # its plan came first (another key, another callback thread): nothing to await
             self.awaiting_since = self.clock()
@@ -228,6 +242,55 @@ class DWACore:
                 hist.append(odom)
                 if len(hist) > 4:
                     del hist[0]
+
+    def on_traffic(self, msg: TrafficState) -> None:
+        """The traffic layer's reservations and directives of one step."""
+        with self._lock:
+            self.traffic[msg.step] = msg
+            if len(self.traffic) > 8:
+                del self.traffic[min(self.traffic)]
+        self.traffic_arrived.set()
+
+    def traffic_behind(self, odom: Odometry) -> bool:
+        """Lockstep: must the cycle of ``odom`` wait for the traffic layer's state of the step before?
+        (Only once the layer has been heard from: without one, robots drive on their own.)"""
+        with self._lock:
+            if odom.step < 1 or not self.traffic:
+                return False
+            return max(self.traffic) < odom.step - 1
+
+    def _grant(self, odom: Odometry) -> Grant | None:
+        """This robot's grant for the cycle of ``odom`` (lockstep: of the latest earlier step)."""
+        if not self.traffic:
+            return None
+        steps = [k for k in self.traffic if k < odom.step] if odom.step >= 0 else list(self.traffic)
+        return self.traffic[max(steps)].grant(self.robot) if steps else None
+
+    def _traffic_stop(self, odom: Odometry, grant: Grant | None) -> float | None:
+        """Path length [m] ahead to the first controlled cell this robot was not granted."""
+        from services.core.lanes import cell_ids, footprint_cells, lane_cells, route_cells
+
+        sub = self.ctrl.sub if self.ctrl is not None else None
+        if grant is None or sub is None:
+            return None
+        g = self.ctrl.grid
+        if self._controlled is None or self._controlled[0] is not g:
+            self._controlled = (g, lane_cells(g, self.robot_radius)[1].ravel())
+        ctl = self._controlled[1]
+        pts = np.vstack([[odom.x, odom.y], sub.wp[sub.index :]])
+        seg = np.hypot(*(pts[1:] - pts[:-1]).T)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        n = int(np.searchsorted(cum, _TRAFFIC_REACH)) + 1
+        rc = route_cells(g, pts[: max(n, 2)], self.robot_radius + _ROUTE_MARGIN)
+        ids = cell_ids(rc.cells, g.width)
+        here = cell_ids(footprint_cells(g, odom.x, odom.y, self.robot_radius), g.width)
+        granted = cell_ids(np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2), g.width)
+        # a cell the grown footprint touches only where the robot stands is behind it (one it
+        # drives into is touched on for a while)
+        behind = (rc.s_in <= 1e-9) & (rc.s_out <= 0.3 * g.resolution)
+        ok = ~ctl[ids] | np.isin(ids, granted) | np.isin(ids, here) | behind
+        bad = np.flatnonzero(~ok)
+        return float(rc.s_in[bad[0]]) if len(bad) else None
 
     def _peer_movers(self, odom: Odometry) -> np.ndarray:
         """``(N, 5)`` x, y, vx, vy, r of the other robots (their announced radius, else ours).
@@ -337,6 +400,9 @@ class DWACore:
                 movers = self._peer_movers(odom)
                 if len(movers):  # a robot seen by the sensor is the announced robot, not a wall
                     obstacles = drop_near(obstacles, movers, _PEER_MATCH)
+                grant = self._grant(odom)
+                self.ctrl.traffic_stop = self._traffic_stop(odom, grant)
+                self.ctrl.traffic_reason = f"waiting for {grant.waiting_for}" if grant and grant.waiting_for else ""
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
                 t0 = time.perf_counter()
@@ -352,6 +418,9 @@ class DWACore:
                 if beams is not None and self.reported:
                     self._seen_free(beams)
                 self._send_tracks(odom, out.tracks)
+            if out is not None and self._bay is not None and out.state == "reached":
+                # in the bay the traffic layer sent us to: standing by, the mission goes on
+                out = out._replace(state="following", reason=f"waiting in a bay for {self._bay[1] or 'traffic'}")
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
                 v, w = 0.0, 0.0
@@ -362,9 +431,13 @@ class DWACore:
             req = None
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
                 req = self._replan(odom)
-            in_the_way = out is not None and self._standing_in_the_way(odom)  # (updates who stands)
+            # (updates who stands) the traffic layer, where it runs, judges standing robots itself
+            in_the_way = out is not None and self._standing_in_the_way(odom) and self._grant(odom) is None
             if req is None and in_the_way and not self.replan_inflight:
                 req = self._replan(odom)  # plan around a robot that stands (or died) on the path
+            grant = self._grant(odom) if out is not None else None
+            if grant is not None and req is None and not self.replan_inflight:
+                req = self._give_way(odom, grant, out)
         if req is not None:
             if odom.step >= 0 and self.ask_plan is not None:
                 reply = self.ask_plan(req)  # outside the lock: the answer takes it
@@ -497,7 +570,29 @@ class DWACore:
             return
         self.publish_debug(msg)
 
-    def _replan(self, odom: Odometry) -> PlanRequest | None:
+    def _give_way(self, odom: Odometry, grant: Grant, out: Any) -> PlanRequest | None:
+        """Act on the traffic layer's directive: a detour (replan keeping out of the cells it
+        names), a bay (a plan to it; standing there until the layer lets us go, then a plan on to
+        the goal). Lockstep: the request is answered before the step's command goes out."""
+        if self._bay is not None and (not grant.yield_via or grant.yield_seq > self._yield_seen):
+            self._bay = None  # the other robot has passed (or a new directive came): on to the goal
+            if grant.yield_seq <= self._yield_seen:
+                log.info("%s: leaving the bay", self.robot)
+                return self._replan(odom)
+        if grant.yield_seq <= self._yield_seen or out.state in ("reached", "failed"):
+            return None
+        if grant.yield_kind == "bay" and not grant.yield_via:
+            self._yield_seen = grant.yield_seq  # a bay directive already over: nothing to do
+            return None
+        req = self._replan(odom, grant)
+        if req is not None:
+            self._yield_seen = grant.yield_seq
+            self.guard.reset()  # a plan the traffic layer asked for is no replan loop
+            if grant.yield_kind == "bay":
+                self._bay = (tuple(grant.yield_via[0]), grant.yield_to)
+        return req
+
+    def _replan(self, odom: Odometry, directive: Grant | None = None) -> PlanRequest | None:
         """The replan request of this cycle, with every cell sensed since the last one (also
         published on ``agv/map/updates`` for the other robots' planners and the recording)."""
         cells = (
@@ -542,6 +637,14 @@ class DWACore:
         avoid = self._right_of_way(odom)
         if avoid:
             log.info("%s: replan around %d cells of robots with the right of way", self.robot, len(avoid))
+        reason = "replan: blocked"
+        if directive is not None:
+            avoid = sorted(set(avoid) | {tuple(c) for c in directive.yield_avoid})
+            if directive.yield_kind == "bay" and directive.yield_via:
+                goal = tuple(directive.yield_via[0])  # to the bay; the mission's goal comes after
+            reason = f"traffic: {directive.yield_kind} for {directive.yield_to or 'a standing robot'}"
+            log.info("%s: giving way (%s) to %s: %d cells avoided, to (%.2f, %.2f)", self.robot,
+                     directive.yield_kind, directive.yield_to, len(avoid), *goal)  # fmt: skip
         return PlanRequest(
             robot_id=self.robot,
             start=(odom.x, odom.y),
@@ -552,7 +655,7 @@ class DWACore:
             replan=True,
             retry=self._may_retry(),
             stamp_ns=odom.stamp_ns,
-            reason="replan: blocked",
+            reason=reason,
             mission_id=self._mission(),
             avoid=avoid,
         )
@@ -837,6 +940,16 @@ def _main(args: argparse.Namespace) -> int:
                         log.warning(
                             "%s: no scan of step %d within %g s", robot, odom.step, _LOCKSTEP_SCAN_WAIT
                         )
+                    # and the traffic layer's state of the step before (it decides beside us)
+                    deadline = time.monotonic() + _LOCKSTEP_TRAFFIC_WAIT
+                    while core.traffic_behind(odom) and svc.running and health.is_alive("traffic"):
+                        if time.monotonic() > deadline:
+                            log.warning("%s: no traffic state of step %d within %g s: driving on the last one; "
+                                        "this run is no longer reproducible", robot, odom.step - 1,
+                                        _LOCKSTEP_TRAFFIC_WAIT)  # fmt: skip
+                            break
+                        core.traffic_arrived.wait(0.005)
+                        core.traffic_arrived.clear()
                 core.step(odom, scan or scan_slot.get())
 
             def on_map(msg: OccupancyGrid) -> None:
@@ -849,6 +962,7 @@ def _main(args: argparse.Namespace) -> int:
             subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
             subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
             subscribe(s, keys.odom("*"), Odometry, core.on_peer_odom, rej, keys=keys, direct=True)
+            subscribe(s, keys.traffic(), TrafficState, core.on_traffic, rej, direct=True)
             log.info("dwa for %s ready", robot)
 
         # every robot after the first announces itself with its own health token, as a DWA
