@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from sim.recorder import ENTITY_EVENTS, ENTITY_MAP, ENTITY_OBSTACLES, Recorder, entity
+from sim.recorder import ENTITY_EVENTS, ENTITY_MAP, ENTITY_OBSTACLES, Recorder, blueprint, entity
 
 
 def _rows(path: Path, ent: str) -> int:
@@ -109,3 +110,108 @@ def test_each_robot_of_a_fleet_has_its_own_colour(tmp_path: Path) -> None:
         assert rec.colours("stranger") == rec.colours("stranger")  # an unlisted robot: stable too
         for k, r in enumerate(robots):
             rec.log_state(0, 0.0, r, float(k), 1.0, 0.0, 0.0, 0.0)
+
+
+# -- a fleet: reservations, status, tasks, blueprint -----------------------------------------
+
+
+def _batches(path: Path, ent: str) -> list[dict]:
+    """Each non-static row of ``ent`` as a dict of its columns, in ``sim_step`` order."""
+    rows: list[dict] = []
+    for c in RrdReader(path).stream():
+        if c.entity_path == ent and not c.is_static:
+            d = c.to_record_batch().to_pydict()
+            rows += [{k: v[i] for k, v in d.items()} for i in range(c.num_rows)]
+    return sorted(rows, key=lambda r: r["sim_step"])
+
+
+def _rgba(packed: int) -> tuple[int, int, int, int]:
+    return (packed >> 24, (packed >> 16) & 255, (packed >> 8) & 255, packed & 255)
+
+
+def test_reservations_are_translucent_boxes_in_the_robots_colour_and_empty_clears(tmp_path: Path) -> None:
+    path = tmp_path / "fleet.rrd"
+    with Recorder(["agv1", "agv2"], path=str(path)) as rec:
+        body2 = rec.colours("agv2")[0]
+        rec.log_reservations(0, 0.0, "agv2", np.array([[1.25, 1.75], [1.75, 1.75]]), 0.5)
+        rec.log_reservations(1, 0.1, "agv2", np.zeros((0, 2)), 0.5)
+    rows = _batches(path, entity("agv2", "reservations"))
+    assert entity("agv2", "reservations") == "/world/agv2/reservations"
+    assert [r["sim_step"] for r in rows] == [0, 1]
+    assert rows[0]["Boxes2D:centers"] == [[1.25, 1.75], [1.75, 1.75]]
+    assert rows[0]["Boxes2D:half_sizes"] == [[0.25, 0.25], [0.25, 0.25]]
+    r, g, b, a = _rgba(rows[0]["Boxes2D:colors"][0])
+    assert (r, g, b) == body2 and 0 < a < 255  # its colour, translucent
+    assert rows[1]["Boxes2D:centers"] == []  # cleared
+    assert entity("agv1", "reservations") not in _entities(path)
+
+
+def test_status_is_a_text_log_per_robot_and_labels_its_pose(tmp_path: Path) -> None:
+    path = tmp_path / "fleet.rrd"
+    long = "to drop at (12.0, 4.5) via aisle 3, waiting for agv7 to clear cell 14,9"
+    with Recorder(["agv1", "agv2"], path=str(path)) as rec:
+        rec.log_state(0, 0.0, "agv1", 1.0, 1.0, 0.0, 0.0, 0.0)
+        rec.log_status(0, 0.0, "agv1", "idle")
+        rec.log_status(1, 0.1, "agv1", long)
+        rec.log_state(1, 0.1, "agv1", 1.0, 1.0, 0.0, 0.0, 0.0)
+        rec.log_state(1, 0.1, "agv2", 2.0, 1.0, 0.0, 0.0, 0.0)
+    status = _batches(path, entity("agv1", "status"))
+    assert entity("agv1", "status") == "/status/agv1"
+    assert [r["TextLog:text"] for r in status] == [["idle"], [long]]  # the whole text in the log
+    labels = [r["Points2D:labels"] for r in _batches(path, entity("agv1", "pose"))]
+    assert labels[0] == ["agv1"]  # no status yet
+    assert labels[1][0].startswith("agv1: to drop at (12.0, 4.5)") and len(labels[1][0]) < len(long)
+    assert _batches(path, entity("agv2", "pose"))[0]["Points2D:labels"] == ["agv2"]  # its own status
+
+
+def test_task_is_a_marker_in_the_robots_colour_and_none_clears_it(tmp_path: Path) -> None:
+    path = tmp_path / "fleet.rrd"
+    with Recorder(["agv1", "agv2", "agv3"], path=str(path)) as rec:
+        body3 = rec.colours("agv3")[0]
+        rec.log_task(0, 0.0, "agv3", (12.0, 4.5), "pick")
+        rec.log_task(5, 0.5, "agv3", (3.0, 20.0), "drop")
+        rec.log_task(9, 0.9, "agv3", None)
+    rows = _batches(path, entity("agv3", "task"))
+    assert [r["sim_step"] for r in rows[:2]] == [0, 5]
+    assert rows[0]["Points2D:positions"] == [[12.0, 4.5]] and rows[0]["Points2D:labels"] == ["agv3 pick"]
+    assert rows[1]["Points2D:labels"] == ["agv3 drop"]
+    assert _rgba(rows[0]["Points2D:colors"][0])[:3] == body3
+    assert rows[-1]["sim_step"] == 9 and any(k.startswith("Clear:") for k in rows[-1])
+
+
+def _views(node: rrb.Container | rrb.View) -> list[rrb.View]:
+    if not isinstance(node, rrb.Container):
+        return [node]
+    return [v for k in node.contents for v in _views(k)]
+
+
+def test_one_robot_keeps_the_single_layout() -> None:
+    root = blueprint(["agv1"]).root_container
+    assert isinstance(root, rrb.Horizontal)
+    names = [str(v.name) for v in _views(root)]
+    assert "Map" in names and "Events" in names
+    assert not any(isinstance(k, rrb.Tabs) for k in root.contents)
+
+
+def test_fleet_blueprint_has_the_map_and_one_tab_per_robot() -> None:
+    robots = [f"agv{k}" for k in range(1, 21)]
+    bp = blueprint(robots)
+    fleet, tabs = bp.root_container.contents
+    assert isinstance(tabs, rrb.Tabs) and [str(t.name) for t in tabs.contents] == robots
+    maps = [v for v in _views(fleet) if isinstance(v, rrb.Spatial2DView)]
+    assert len(maps) == 1  # one map shows every robot
+    logs = {str(v.name): v for v in _views(fleet) if isinstance(v, rrb.TextLogView)}
+    assert {"Fleet status", "Events"} <= set(logs)
+    for robot, tab in zip(robots, tabs.contents, strict=True):
+        series = [v for v in _views(tab) if isinstance(v, rrb.TimeSeriesView)]
+        assert len(series) == 4
+        for v in series:  # a robot's plots hold its series only, not 20 of them
+            assert str(v.origin) == f"/plots/{robot}"
+
+
+def test_fleet_recording_carries_its_blueprint(tmp_path: Path) -> None:
+    path = tmp_path / "fleet.rrd"
+    with Recorder([f"agv{k}" for k in range(12)], path=str(path)) as rec:
+        rec.log_state(0, 0.0, "agv3", 1.0, 1.0, 0.0, 0.0, 0.0)
+    assert RrdReader(path).blueprints()
+    assert _rows(path, entity("agv3", "pose")) == 1
