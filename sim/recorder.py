@@ -540,6 +540,11 @@ class Recorder:
         self._log(ENTITY_EVENTS, rr.TextLog(text, level=_LEVELS.get(level, rr.TextLogLevel.INFO)))
 
     # -- end ---------------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Hand everything logged so far to the sinks (blocks; raises if a viewer is unreachable)."""
+        if not self._closed:
+            self._rec.flush()
+
     def close(self) -> None:
         """Write the last trajectory, flush and finalize the file (idempotent)."""
         if self._closed:

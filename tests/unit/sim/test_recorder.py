@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
 import shutil
+import signal
+import socket
 import subprocess
 import sys
+import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +19,16 @@ import pytest
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from sim.recorder import ENTITY_EVENTS, ENTITY_MAP, ENTITY_OBSTACLES, Recorder, blueprint, entity
+from sim.recorder import (
+    ENTITY_EVENTS,
+    ENTITY_MAP,
+    ENTITY_OBSTACLES,
+    Recorder,
+    blueprint,
+    check_memory_limit,
+    check_viewer_url,
+    entity,
+)
 
 
 def _rows(path: Path, ent: str) -> int:
@@ -96,7 +112,7 @@ def test_close_is_idempotent_and_later_logs_are_dropped(tmp_path: Path) -> None:
 
 
 def test_recorder_needs_a_sink() -> None:
-    with pytest.raises(ValueError, match="file path, spawn"):
+    with pytest.raises(ValueError, match="file path, spawn=True, serve=True or connect=URL"):
         Recorder(["agv1"])
 
 
@@ -215,3 +231,167 @@ def test_fleet_recording_carries_its_blueprint(tmp_path: Path) -> None:
         rec.log_state(0, 0.0, "agv3", 1.0, 1.0, 0.0, 0.0, 0.0)
     assert RrdReader(path).blueprints()
     assert _rows(path, entity("agv3", "pose")) == 1
+
+
+# -- live sinks: --serve, --connect-viewer, memory limits ------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _rerun_exe() -> str:
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not Path(exe).exists():
+        pytest.skip("rerun CLI not installed")
+    return exe
+
+
+def _download(url: str, out: Path, until: str, deadline: float = 90.0) -> Path:
+    """What a viewer connecting now gets from ``url``: ``rerun download`` until ``until`` arrived.
+
+    The served stream never ends, so the downloader is stopped once the marker is in its file
+    (a file without footer: ``stream()`` reads it, with a warning).
+    """
+    proc = subprocess.Popen(
+        [_rerun_exe(), "download", url, "-o", str(out)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # the wrapper spawns the real binary: stop the whole group
+    )
+    f = out / "output.rrd"
+    try:
+        end = time.monotonic() + deadline  # a guard against a hang, not a timing assertion
+        while time.monotonic() < end and proc.poll() is None:
+            if f.exists() and until in _entities_lenient(f):
+                break
+            time.sleep(0.2)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(30)
+    return f
+
+
+def _entities_lenient(path: Path) -> set[str]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "RRD file has no footer"
+        try:
+            return {c.entity_path for c in RrdReader(path).stream()}
+        except Exception:  # a file still being written may end in a partial message
+            return set()
+
+
+def _steps(path: Path, ent: str) -> list[int]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return sorted(
+            s
+            for c in RrdReader(path).stream()
+            if c.entity_path == ent and not c.is_static
+            for s in c.to_record_batch().column("sim_step").to_pylist()
+        )
+
+
+def test_serve_starts_on_a_free_loopback_port_and_closes_it(tmp_path: Path) -> None:
+    port = _free_port()
+    rec = Recorder(["agv1", "agv2"], serve=True, serve_port=port, path=str(tmp_path / "run.rrd"))
+    assert rec.url == f"rerun+http://127.0.0.1:{port}/proxy"
+    with socket.create_connection(("127.0.0.1", port), timeout=10):
+        pass  # a server listens there
+    rec.log_state(0, 0.0, "agv1", 1.0, 1.0, 0.0, 0.0, 0.0)
+    rec.close()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))  # released again
+    assert _rows(tmp_path / "run.rrd", entity("agv1", "pose")) == 1  # the file sink beside it
+
+
+def test_serve_refuses_a_port_in_use() -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(OSError, match=f"cannot serve the recording on 127.0.0.1:{port}"):
+            Recorder(["agv1"], serve=True, serve_port=port)
+
+
+def test_a_late_viewer_gets_the_map_and_only_the_newest_steps_within_the_limit(tmp_path: Path) -> None:
+    """The server's buffer is bounded: beyond memory_limit the oldest steps go, static data stays."""
+    steps = 1500
+    with Recorder(["agv1"], serve=True, serve_port=_free_port(), memory_limit="200kB") as rec:
+        rec.log_map(np.zeros((40, 40), dtype=bool), 0.5, 0.0, 0.0)
+        rng = np.random.default_rng(1)
+        for k in range(steps):  # ~1.5 kB a step with its scan: far more than 200 kB in all
+            rec.log_state(k, 0.1 * k, "agv1", 1.0, 1.0, 0.0, 0.1, 0.0, scan_xy=rng.random((100, 2)))
+        rec.log_event(steps, 0.1 * steps, "end")
+        rec.flush()  # all of it in the server's buffer before the viewer connects
+        assert rec.url is not None
+        got = _download(rec.url, tmp_path, until=ENTITY_EVENTS)
+    kept = _steps(got, entity("agv1", "pose"))
+    assert ENTITY_MAP in _entities_lenient(got)  # static: never dropped
+    assert kept and kept[-1] == steps - 1  # the newest are there ...
+    assert len(kept) < steps // 2 and kept[0] > 0  # ... the oldest were dropped
+
+
+def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
+    """A served recorder stands in for a viewer: what the connected one logs comes out of it."""
+    with Recorder(["agv1"], serve=True, serve_port=_free_port()) as viewer:
+        assert viewer.url is not None
+        with Recorder(["agv2"], connect=viewer.url, path=str(tmp_path / "own.rrd")) as rec:
+            rec.log_status(0, 0.0, "agv2", "to pick")
+            rec.log_state(0, 0.0, "agv2", 2.0, 1.0, 0.0, 0.0, 0.0)
+        got = _download(viewer.url, tmp_path, until=entity("agv2", "pose"))
+        assert {entity("agv2", "status"), entity("agv2", "pose")} <= _entities_lenient(got)
+    assert _rows(tmp_path / "own.rrd", entity("agv2", "pose")) == 1
+
+
+def test_connect_to_no_viewer_is_a_clear_error() -> None:
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    with pytest.raises(ConnectionError, match=re.escape(f"no Rerun viewer at {url} ")):
+        Recorder(["agv1"], connect=url)
+
+
+@pytest.mark.parametrize(
+    "url",
+    [
+        "http://127.0.0.1:9876/proxy",
+        "rerun+http://127.0.0.1:9876/",
+        "127.0.0.1:9876",
+        "rerun+http://h:x/proxy",
+    ],
+)
+def test_a_bad_viewer_url_is_refused(url: str) -> None:
+    with pytest.raises(ValueError, match="viewer URL"):
+        check_viewer_url(url)
+    with pytest.raises(ValueError, match="viewer URL"):
+        Recorder(["agv1"], connect=url)
+
+
+@pytest.mark.parametrize("limit", ["2GiB", "500MB", "25%", "0.5%", "1.5GB", "10kB", " 1GiB "])
+def test_memory_limits_rerun_reads_are_accepted(limit: str) -> None:
+    assert check_memory_limit(limit) == limit.strip()
+
+
+@pytest.mark.parametrize(
+    ("limit", "why"),
+    [
+        ("abc", "expected a size"),
+        ("2g", "expected a size"),
+        ("2gb", "expected a size"),  # Rerun's units are case sensitive
+        ("10KB", "expected a size"),
+        ("1000", "expected a size"),
+        ("", "expected a size"),
+        ("-1GB", "expected a size"),
+        ("150%", r"\(0, 100\]"),
+        ("0%", r"\(0, 100\]"),
+        ("0B", "more than zero"),
+    ],
+)
+def test_a_bad_memory_limit_is_refused(limit: str, why: str) -> None:
+    with pytest.raises(ValueError, match=why):
+        check_memory_limit(limit)
+    with pytest.raises(ValueError, match="memory limit"):
+        Recorder(["agv1"], serve=True, serve_port=_free_port(), memory_limit=limit)
