@@ -2,8 +2,10 @@
 
 It owns the true world (static map + obstacles unknown to the planner), publishes the static
 map on ``agv/map`` (latched), each robot's ``odom`` and ``scan``, applies the ``cmd_vel`` it
-receives, and records the run to Rerun (``--record FILE.rrd``, ``--spawn``). The world comes
-built (``services/scenario.py``: the same for ``agv-nav run``, ``sim`` and ``demo``).
+receives, and records the run to Rerun (``--record FILE.rrd``, ``--spawn``, ``--serve``,
+``--connect-viewer URL``; ``--memory-limit`` / ``--viewer-memory-limit`` bound what a live viewer
+holds, ``sim.recorder``). The world comes built (``services/scenario.py``: the same for
+``agv-nav run``, ``sim`` and ``demo``).
 
 Clock (docs/services.md, "Lockstep: a virtual clock"):
 
@@ -90,12 +92,129 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
         help="lockstep: longest wall time [s] the clock waits for a mission's first plan",
     )
     parser.add_argument("--once", action="store_true", help="exit after the first mission ends")
-    parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save a Rerun recording")
     parser.add_argument(
         "--trace", metavar="FILE.json", default=None, help="write each ended mission's per-step trace (JSON)"
     )
-    parser.add_argument("--spawn", action="store_true", help="stream to a spawned Rerun viewer")
+    _add_recording_arguments(parser)
     add_zenoh_arguments(parser)
+
+
+# Defaults of the recording options; sim.recorder's own (DEFAULT_*) are the same, and a unit
+# test holds them equal: importing the recorder here would import rerun for every node start.
+_SERVE_PORT = 9877
+_MEMORY_LIMIT = "1GiB"
+_VIEWER_MEMORY_LIMIT = "25%"
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 < port < 65536:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 1..65535, got {text!r}")
+    return port
+
+
+def _memory_limit(text: str) -> str:
+    from sim.recorder import check_memory_limit  # imports rerun: only when the option is given
+
+    try:
+        return check_memory_limit(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _viewer_url(text: str) -> str:
+    from sim.recorder import check_viewer_url
+
+    try:
+        return check_viewer_url(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("recording (Rerun)")
+    g.add_argument("--record", metavar="FILE.rrd", default=None, help="save a Rerun recording")
+    g.add_argument("--spawn", action="store_true", help="stream to a spawned Rerun viewer")
+    g.add_argument(
+        "--serve",
+        action="store_true",
+        help="serve the recording live from this process over gRPC; view it with "
+        "`rerun rerun+http://127.0.0.1:PORT/proxy` (the URL is logged); a viewer that connects "
+        "late gets the buffered history, bounded by --memory-limit",
+    )
+    g.add_argument(
+        "--serve-port",
+        type=_port,
+        default=_SERVE_PORT,
+        metavar="PORT",
+        help=f"--serve's port (default {_SERVE_PORT}: beside the 9876 a local viewer or --spawn uses)",
+    )
+    g.add_argument(
+        "--serve-bind",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="--serve's address (default 127.0.0.1, this machine only; 0.0.0.0 for every interface)",
+    )
+    g.add_argument(
+        "--connect-viewer",
+        type=_viewer_url,
+        default=None,
+        metavar="URL",
+        help="stream to a Rerun viewer already running, e.g. rerun+http://127.0.0.1:9876/proxy "
+        "(that viewer's own --memory-limit bounds it)",
+    )
+    g.add_argument(
+        "--memory-limit",
+        type=_memory_limit,
+        default=None,
+        metavar="SIZE",
+        help=f"most memory the gRPC buffer of --serve (in this process) or of a --spawn'ed viewer "
+        f"holds, e.g. 2GiB, 500MB or 25%% of the RAM; beyond it the oldest data is dropped, static data "
+        f"(the map) never (default {_MEMORY_LIMIT}, Rerun's own: an absolute size, so the simulator's "
+        f"footprint does not depend on the machine's RAM)",
+    )
+    g.add_argument(
+        "--viewer-memory-limit",
+        type=_memory_limit,
+        default=None,
+        metavar="SIZE",
+        help=f"most memory a --spawn'ed viewer keeps of the recording before it drops the oldest "
+        f"(default {_VIEWER_MEMORY_LIMIT} of the RAM: a viewer is a desktop process, a quarter leaves "
+        f"room for the simulator and services beside it)",
+    )
+
+
+def _recording_options(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The Recorder's sink options from the command line, ``None`` without any sink.
+
+    A limit given for a sink that has none is an error rather than silently ignored."""
+    serve = bool(getattr(args, "serve", False))
+    spawn = bool(args.spawn)
+    url = getattr(args, "connect_viewer", None)
+    mem = getattr(args, "memory_limit", None)
+    vmem = getattr(args, "viewer_memory_limit", None)
+    if mem is not None and not (serve or spawn):
+        raise SystemExit(
+            "agv-nav sim: --memory-limit bounds the buffer of --serve or of a --spawn'ed viewer; "
+            "a viewer reached with --connect-viewer is bounded by its own --memory-limit"
+        )
+    if vmem is not None and not spawn:
+        raise SystemExit("agv-nav sim: --viewer-memory-limit bounds a --spawn'ed viewer only")
+    if not (args.record or spawn or serve or url):
+        return None
+    return {
+        "path": args.record,
+        "spawn": spawn,
+        "serve": serve,
+        "serve_port": getattr(args, "serve_port", _SERVE_PORT),
+        "serve_bind": getattr(args, "serve_bind", "127.0.0.1"),
+        "connect": url,
+        "memory_limit": mem or _MEMORY_LIMIT,
+        "viewer_memory_limit": vmem or _VIEWER_MEMORY_LIMIT,
+    }
 
 
 def serve(args: argparse.Namespace, world: Any) -> int:
@@ -117,16 +236,12 @@ def _main(args: argparse.Namespace, world: Any) -> int:
     if args.cmd_timeout is not None:
         sp = msgspec.structs.replace(sp, cmd_timeout=float(args.cmd_timeout))
     rec = None
-    if args.record or args.spawn:
+    opts = _recording_options(args)
+    if opts is not None:
         try:
             from sim.recorder import Recorder
 
-            rec = Recorder(
-                [r.robot_id for r in world.robots],
-                path=args.record,
-                spawn=args.spawn,
-                robot_radius=sp.robot_radius,
-            )
+            rec = Recorder([r.robot_id for r in world.robots], robot_radius=sp.robot_radius, **opts)
         except Exception as exc:
             raise SystemExit(f"agv-nav sim: cannot record: {exc}") from exc
         log_world(rec, world.grid, world.obstacles)
@@ -135,7 +250,7 @@ def _main(args: argparse.Namespace, world: Any) -> int:
     finally:
         if rec is not None:
             rec.close()
-            log.info("recording closed: %s", args.record)
+            log.info("recording closed: %s", args.record or rec.url or args.connect_viewer or "viewer")
 
 
 def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
