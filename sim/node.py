@@ -181,9 +181,9 @@ def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
         type=_memory_limit,
         default=None,
         metavar="SIZE",
-        help=f"most memory a --spawn'ed viewer keeps of the recording before it drops the oldest "
-        f"(default {_VIEWER_MEMORY_LIMIT} of the RAM: a viewer is a desktop process, a quarter leaves "
-        f"room for the simulator and services beside it)",
+        help="most memory a --spawn'ed viewer keeps of the recording before it drops the oldest "
+        f"(default {_VIEWER_MEMORY_LIMIT.replace('%', '%%')} of the RAM: a viewer is a desktop process, "
+        "a quarter leaves room for the simulator and services beside it)",
     )
 
 

@@ -55,6 +55,15 @@ def test_a_bad_recording_option_is_a_usage_error_not_a_traceback(argv: list[str]
     assert "Traceback" not in res.stderr
 
 
+def test_help_shows_the_recording_options_and_their_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        parse("sim", "--help")
+    assert exit_.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    for text in ("--serve-port PORT", "--connect-viewer URL", "(default 1GiB", "(default 25% of the RAM"):
+        assert text in out, text
+
+
 def test_the_node_defaults_are_the_recorders() -> None:
     a = parse("sim", "--serve")
     opts = node._recording_options(a)
