@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["RouteCells", "footprint_cells", "route_cells", "lane_cells", "cell_ids", "polyline_points"]
+__all__ = ["RouteCells", "RouteTrack", "footprint_cells", "route_cells", "lane_cells", "cell_ids", "polyline_points"]
 
 
 class RouteCells(NamedTuple):
@@ -138,3 +138,38 @@ def lane_cells(grid, radius: float, margin: float = 0.2) -> tuple[np.ndarray, np
     near[:, 1:] |= lane[:, :-1]
     near[:, :-1] |= lane[:, 1:]
     return lane, free & (lane | near)
+
+
+class RouteTrack:
+    """A route's cells and a robot's progress along it, as the traffic layer and the DWA both
+    see them: path length along the *plan* (not wherever local avoidance took the robot)."""
+
+    def __init__(self, grid, waypoints: np.ndarray, radius: float) -> None:
+        wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        self.grid = grid
+        self.cells = route_cells(grid, wp, radius)
+        self.ids = cell_ids(self.cells.cells, grid.width)
+        self.samples, self.sample_s = polyline_points(wp, 0.1)
+        self.length = self.cells.length
+        self.s = 0.0
+
+    def progress(self, x: float, y: float) -> float:
+        """Update and return the progress [m]: the nearest sample near the last progress (a
+        route may pass a place twice, by way of a bay); the whole route only when the robot is
+        far from that stretch."""
+        d = np.hypot(self.samples[:, 0] - x, self.samples[:, 1] - y)
+        near = (self.sample_s >= self.s - 0.5) & (self.sample_s <= self.s + 2.0)
+        k = int(np.argmin(np.where(near, d, np.inf)))
+        if d[k] > 1.5:
+            k = int(np.argmin(d))
+        self.s = float(self.sample_s[k])
+        return self.s
+
+    def ahead(self) -> np.ndarray:
+        """Indices of the cells still ahead of (or under) the robot."""
+        return np.flatnonzero(self.cells.s_out >= self.s - 1e-9)
+
+    def behind(self, radius_cells: float = 0.3) -> np.ndarray:
+        """Mask of the cells touched only where the robot is now: behind it, not on its way."""
+        c = self.cells
+        return (c.s_in <= self.s + 1e-9) & (c.s_out <= self.s + radius_cells * self.grid.resolution)

@@ -59,9 +59,7 @@ _YIELD_RANGE = 3.0
 # everyone's way, right of way or not: a parked, failed or dead robot is planned around
 _STILL_SPEED = 0.01
 _STANDING = 2.0
-# [m] the traffic layer's cells are looked up this far along the path ahead (its horizon, the
-# braking distance and a cell), with the footprint grown by _ROUTE_MARGIN as the layer does
-_TRAFFIC_REACH = 8.0
+# [m] the footprint grown by this for the cells of a route, as the traffic layer does
 _ROUTE_MARGIN = 0.1
 
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
@@ -169,6 +167,7 @@ class DWACore:
     _yield_seen: int = 0  # the newest directive to give way acted on
     traffic_arrived: threading.Event = field(default_factory=threading.Event)
     _bay: tuple | None = None  # ((x, y), robot): the bay we were sent to, and for whom
+    _track: tuple | None = None  # (plan key, RouteTrack): the plan's cells and our progress
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -267,30 +266,27 @@ class DWACore:
         return self.traffic[max(steps)].grant(self.robot) if steps else None
 
     def _traffic_stop(self, odom: Odometry, grant: Grant | None) -> float | None:
-        """Path length [m] ahead to the first controlled cell this robot was not granted."""
-        from services.core.lanes import cell_ids, footprint_cells, lane_cells, route_cells
+        """Path length [m] ahead to the first controlled cell this robot was not granted, along
+        the plan as the traffic layer tracks it (``services.core.lanes.RouteTrack``)."""
+        from services.core.lanes import RouteTrack, cell_ids, footprint_cells, lane_cells
 
-        sub = self.ctrl.sub if self.ctrl is not None else None
-        if grant is None or sub is None:
+        if grant is None or self.path is None or self.ctrl is None or len(self.path.waypoints) < 2:
             return None
         g = self.ctrl.grid
         if self._controlled is None or self._controlled[0] is not g:
             self._controlled = (g, lane_cells(g, self.robot_radius)[1].ravel())
-        ctl = self._controlled[1]
-        pts = np.vstack([[odom.x, odom.y], sub.wp[sub.index :]])
-        seg = np.hypot(*(pts[1:] - pts[:-1]).T)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        n = int(np.searchsorted(cum, _TRAFFIC_REACH)) + 1
-        rc = route_cells(g, pts[: max(n, 2)], self.robot_radius + _ROUTE_MARGIN)
-        ids = cell_ids(rc.cells, g.width)
+        key = (id(g), self.path.stamp_ns, self.path.seq)
+        if self._track is None or self._track[0] != key:
+            self._track = (key, RouteTrack(g, self.path.waypoints_array(), self.robot_radius + _ROUTE_MARGIN))
+        tr = self._track[1]
+        s = tr.progress(odom.x, odom.y)
+        idx = tr.ahead()
+        ids = tr.ids[idx]
         here = cell_ids(footprint_cells(g, odom.x, odom.y, self.robot_radius), g.width)
         granted = cell_ids(np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2), g.width)
-        # a cell the grown footprint touches only where the robot stands is behind it (one it
-        # drives into is touched on for a while)
-        behind = (rc.s_in <= 1e-9) & (rc.s_out <= 0.3 * g.resolution)
-        ok = ~ctl[ids] | np.isin(ids, granted) | np.isin(ids, here) | behind
+        ok = ~self._controlled[1][ids] | np.isin(ids, granted) | np.isin(ids, here) | tr.behind()[idx]
         bad = np.flatnonzero(~ok)
-        return float(rc.s_in[bad[0]]) if len(bad) else None
+        return max(float(tr.cells.s_in[idx[bad[0]]]) - s, 0.0) if len(bad) else None
 
     def _peer_movers(self, odom: Odometry) -> np.ndarray:
         """``(N, 5)`` x, y, vx, vy, r of the other robots (their announced radius, else ours).

@@ -43,7 +43,7 @@ from messages.motion import Odometry
 from messages.navigation import Path
 from messages.traffic import Grant
 from services.core.grid import inflate
-from services.core.lanes import RouteCells, cell_ids, footprint_cells, lane_cells, route_cells
+from services.core.lanes import RouteTrack, cell_ids, footprint_cells, lane_cells
 
 __all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
 
@@ -85,12 +85,9 @@ class _Robot:
     radius: float
     odom: Odometry | None = None
     plans: list[Path] = field(default_factory=list)
-    route: RouteCells | None = None
+    track: RouteTrack | None = None  # the route of the plan in force, and the progress along it
     route_key: tuple = ()
-    route_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    samples: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    sample_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    s: float = 0.0
+    goal_cell: int = -1
     held: set[int] = field(default_factory=set)
     footprint: set[int] = field(default_factory=set)
     waiting_for: str = ""
@@ -128,7 +125,7 @@ class TrafficCore:
         self._ctl_f = self.controlled.ravel()
         self._free_f = (~inflate(grid.blocked, self.radius, grid.resolution)).ravel()
         for r in self.robots.values():
-            r.route, r.route_key, r.held = None, (), set()
+            r.track, r.route_key, r.held = None, (), set()
 
     def on_plan(self, path: Path) -> None:
         r = self._robot(path.robot_id, 0.0)
@@ -191,34 +188,24 @@ class TrafficCore:
             under = [p for p in r.plans if p.seq <= o.plan_seq]
             plan = under[-1] if under else None
         if plan is None or len(plan.waypoints) < 2:
-            r.route, r.route_key = None, ()
-            r.route_ids = np.zeros(0, dtype=np.int64)
+            r.track, r.route_key = None, ()
             return
         key = (plan.stamp_ns, plan.seq)
         if key != r.route_key:
-            wp = plan.waypoints_array()
-            r.route = route_cells(self.grid, wp, r.radius + self.p.margin)
-            r.route_ids = cell_ids(r.route.cells, self.grid.width)
-            from services.core.lanes import polyline_points
-
-            r.samples, r.sample_s = polyline_points(wp, 0.1)
-            r.route_key, r.s = key, 0.0
-        # progress: the nearest sample not far behind the last progress (routes may cross themselves)
-        ok = r.sample_s >= r.s - 0.5
-        d = np.hypot(r.samples[:, 0] - o.x, r.samples[:, 1] - o.y)
-        d[~ok] = np.inf
-        r.s = float(r.sample_s[int(np.argmin(d))])
+            r.track = RouteTrack(self.grid, plan.waypoints_array(), r.radius + self.p.margin)
+            r.route_key = key
+            gx, gy = plan.waypoints[-1]
+            r.goal_cell = self._cell_of(np.array(self.grid.world_to_cell(gx, gy)))
+        r.track.progress(o.x, o.y)
 
     def _ahead(self, r: _Robot) -> np.ndarray:
         """Indices of the route cells still ahead of (or under) the robot."""
-        if r.route is None:
-            return np.zeros(0, dtype=np.int64)
-        return np.flatnonzero(r.route.s_out >= r.s - 1e-9)
+        return np.zeros(0, dtype=np.int64) if r.track is None else r.track.ahead()
 
     def _release(self, r: _Robot) -> None:
         keep = set(r.footprint)
-        if r.route is not None and r.held and r.route.length - r.s > _AT_END:
-            ahead = {int(c) for c in r.route_ids[self._ahead(r)]}
+        if r.track is not None and r.held and r.track.length - r.track.s > _AT_END:
+            ahead = {int(c) for c in r.track.ids[self._ahead(r)]}
             keep |= r.held & ahead
         r.held = keep
 
@@ -226,26 +213,27 @@ class TrafficCore:
         """Reserve ahead along the route (rules 2 and 3); note what the robot waits for."""
         was = r.waiting_for
         r.waiting_for, r.wait_s = "", math.inf
-        if r.route is None:
+        if r.track is None:
             r.wait_since = None
             return
         idx = self._ahead(r)
-        cells, s_in = r.route_ids[idx], r.route.s_in[idx]
+        cells, s_in = r.track.ids[idx], r.track.cells.s_in[idx]
         tentative: list[int] = []
         first = 0.0  # [m] where the first cell of the tentative stretch is entered: the stop line
         last = len(cells) - 1
-        s_out = r.route.s_out[idx]
+        s_out = r.track.cells.s_out[idx]
+        pos = r.track.s
         behind = 0.3 * self.grid.resolution
         need = -math.inf  # [m] the footprint leaves the lane stretch being granted only here
         for n, (c, si) in enumerate(zip(cells.tolist(), s_in.tolist(), strict=True)):
-            if not tentative and si > r.s + self.p.horizon:
+            if not tentative and si > pos + self.p.horizon:
                 break  # the horizon, at a place where the robot may stop
-            if si <= r.s + 1e-9 and s_out[n] <= r.s + behind and c not in r.footprint:
+            if si <= pos + 1e-9 and s_out[n] <= pos + behind and c not in r.footprint:
                 continue  # touched only where the robot is now: behind it, not on its way
             if self._ctl_f[c] and c not in r.held:
                 other = holder.get(c)
                 if other is not None and other != r.rid:
-                    r.waiting_for, r.wait_s = other, (first if tentative else si) - r.s
+                    r.waiting_for, r.wait_s = other, (first if tentative else si) - pos
                     break
                 if not tentative:
                     first = si
@@ -270,8 +258,8 @@ class TrafficCore:
     def _route_ahead(self, r: _Robot) -> set[int]:
         """Every cell (controlled or not) of ``r``'s route still ahead, and its footprint."""
         out = set(r.footprint)
-        if r.route is not None:
-            out |= {int(c) for c in r.route_ids[self._ahead(r)]}
+        if r.track is not None:
+            out |= {int(c) for c in r.track.ids[self._ahead(r)]}
         return out
 
     # -- giving way ---------------------------------------------------------------------------
@@ -283,7 +271,7 @@ class TrafficCore:
             if r.bay < 0:
                 continue
             other = self.robots.get(r.yield_to)
-            done = other is None or other.route is None or t - r.yield_since > self.p.yield_timeout
+            done = other is None or other.track is None or t - r.yield_since > self.p.yield_timeout
             if not done:
                 bi, bj = r.bay % W, r.bay // W
                 near = {(bi + a) + (bj + b) * W for a in (-1, 0, 1) for b in (-1, 0, 1)}
@@ -348,7 +336,7 @@ class TrafficCore:
 
     def _give_way(self, y: _Robot, w: _Robot, by_id: dict, t: float) -> bool:
         """Direct ``y`` out of ``w``'s way: a detour or a bay, whichever is shorter."""
-        if y.route is None:
+        if y.track is None:
             return False
         others = set()
         for r in by_id.values():
@@ -356,7 +344,7 @@ class TrafficCore:
                 others |= self._fp_all(r)
         w_route = self._route_ahead(w) | self._fp_all(w)
         mine = self._fp_all(y)
-        goal = self._cell_of(y.route.cells[-1])
+        goal = y.goal_cell
         detour = self._reachable(y, (w_route | others) - mine, goal)
         bay, to_bay = self._bay(y, others - mine, w_route)
         via_cost = math.inf
@@ -422,11 +410,11 @@ class TrafficCore:
 
     def _reachable(self, r: _Robot, blocked: set[int], goal: int | None = None) -> float | None:
         """Length [m] of a way from ``r`` to ``goal`` (its route's end) around ``blocked``."""
-        if r.route is None:
+        if r.track is None:
             return None
         o = r.odom
         start = self._cell_of(np.array(self.grid.world_to_cell(o.x, o.y)))
-        goal = self._cell_of(r.route.cells[-1]) if goal is None else goal
+        goal = r.goal_cell if goal is None else goal
         if goal in blocked:
             return None
         return self._bfs(start, blocked - {start}).get(goal)

@@ -1,0 +1,153 @@
+"""The traffic layer's rules on synthetic odometry and plans (no DWA, no simulator)."""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from messages.motion import Odometry
+from messages.navigation import Path
+from services.core.lanes import cell_ids, footprint_cells, lane_cells, route_cells
+from services.global_planner import load_map
+from services.traffic import TrafficCore
+
+DATA = FsPath(__file__).resolve().parents[2] / "data"
+R = 0.3
+
+
+def corridor():
+    return load_map(str(DATA / "corridor.map"))
+
+
+def _plan(robot: str, wp: list[tuple[float, float]], seq: int = 1) -> Path:
+    a = np.asarray(wp, dtype=float)
+    return Path(stamp_ns=seq, robot_id=robot, algorithm="improved", waypoints=wp, seq=seq,
+                length=float(np.hypot(*np.diff(a, axis=0).T).sum()), turning_points=len(wp) - 2,
+                planning_time_ms=0.0)  # fmt: skip
+
+
+def _odom(robot: str, x: float, y: float, step: int, v: float = 0.0, seq: int = 1, fleet: int = 2) -> Odometry:
+    return Odometry(stamp_ns=step * 100_000_000, robot_id=robot, x=x, y=y, theta=0.0, v=v, w=0.0,
+                    step=step, plan_seq=seq, radius=R, fleet=fleet)  # fmt: skip
+
+
+def _cells(grant) -> set[tuple[int, int]]:
+    return {tuple(c) for c in grant.cells}
+
+
+def test_lanes_are_the_one_robot_passages_and_their_mouths_are_controlled() -> None:
+    g = corridor()
+    lane, ctl = lane_cells(g, R)
+    assert [i for i in range(22) if lane[3, i]] == list(range(6, 16))  # the corridor
+    assert ctl[3, 5] and ctl[3, 16] and not lane[3, 5] and not lane[3, 16]  # its two mouths
+    assert not ctl[2, 3] and not ctl[5, 18]  # the rooms are left to local avoidance
+    assert not (lane | ctl)[g.blocked].any()
+
+
+def test_route_cells_come_in_driving_order_and_a_cell_visited_twice_is_listed_twice() -> None:
+    g = corridor()
+    rc = route_cells(g, np.array([[2.5, 3.5], [8.5, 3.5]]), R + 0.1)
+    ids = cell_ids(rc.cells, g.width)
+    row = [int(i) for i, j in rc.cells if j == 3]
+    assert row == sorted(row) and row[0] == 2 and row[-1] == 8
+    assert (np.diff(rc.s_in) >= 0).all() and (rc.s_out >= rc.s_in).all()
+    assert not g.blocked[rc.cells[:, 1], rc.cells[:, 0]].any()  # walls are nobody's
+    there_and_back = route_cells(g, np.array([[2.5, 3.5], [8.5, 3.5], [2.5, 3.5]]), R + 0.1)
+    twice = cell_ids(there_and_back.cells, g.width)
+    assert (twice == ids[ids == 5 + 3 * g.width][0]).sum() == 2
+    assert footprint_cells(g, 2.5, 3.5, R).tolist() == [[2, 3]]
+    assert sorted(footprint_cells(g, 3.0, 3.5, R).tolist()) == [[2, 3], [3, 3]]
+
+
+def test_the_first_robot_gets_the_whole_corridor_and_the_other_waits_outside_it() -> None:
+    g = corridor()
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(2.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv2", [(19.5, 3.5), (2.5, 3.5)]))
+    grants = {gr.robot_id: gr for gr in tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 3.5, 1)], 0.1)}
+    lane, _ = lane_cells(g, R)
+    corridor_cells = {(i, 3) for i in range(6, 16)}
+    assert corridor_cells <= _cells(grants["agv1"])  # granted whole, and the mouth beyond it
+    assert (16, 3) in _cells(grants["agv1"])
+    assert not (corridor_cells & _cells(grants["agv2"]))
+    assert grants["agv2"].waiting_for == "agv1" and grants["agv1"].waiting_for == ""
+    # nobody is left a stop inside the corridor: agv2 has no lane cell at all
+    assert not any(lane[j, i] for i, j in grants["agv2"].cells)
+
+
+def test_cells_behind_a_robot_are_given_back_and_the_other_gets_them() -> None:
+    g = corridor()
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(2.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv2", [(19.5, 2.5), (2.5, 3.5)]))
+    tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 2.5, 1)], 0.1)
+    # agv1 has crossed and stands in the east room; agv2 may now have the corridor
+    grants = {gr.robot_id: gr for gr in tc.update([_odom("agv1", 18.5, 4.5, 2), _odom("agv2", 19.5, 2.5, 2)], 0.2)}
+    assert not any(i < 16 for i, _ in grants["agv1"].cells)
+    assert {(i, 3) for i in range(6, 16)} <= _cells(grants["agv2"])
+
+
+def test_a_cycle_of_waiting_robots_is_broken_by_the_later_id_going_to_a_bay_off_the_others_route() -> None:
+    g = load_map(str(DATA / "crossing.map"))
+    tc = TrafficCore(g, R)
+    # agv3 waits in the junction for the north corridor; agv4 at its north mouth for the south one
+    tc.on_plan(_plan("agv3", [(12.5, 12.5), (12.5, 21.5), (11.5, 22.5)]))
+    tc.on_plan(_plan("agv4", [(12.5, 20.4), (12.5, 3.5), (13.5, 2.5)]))
+    t, grants = 0.0, {}
+    for k in range(1, 30):
+        t = k * 0.1
+        out = tc.update([_odom("agv3", 12.5, 12.5, k), _odom("agv4", 12.5, 20.4, k)], t)
+        grants = {gr.robot_id: gr for gr in out}
+        if grants["agv4"].yield_seq:
+            break
+    assert tc.counters.deadlocks == 1
+    assert t >= tc.p.deadlock_time  # it waited for the cycle to last, then broke it
+    y = grants["agv4"]
+    assert (y.yield_kind, y.yield_to) == ("bay", "agv3") and len(y.yield_via) == 1
+    assert grants["agv3"].yield_seq == 0  # the smaller id keeps its way
+    bx, by = y.yield_via[0]
+    bay = g.world_to_cell(bx, by)
+    route3 = {tuple(c) for c in route_cells(g, np.array([[12.5, 12.5], [12.5, 21.5], [11.5, 22.5]]), R + 0.1).cells}
+    assert bay not in route3 and not g.blocked[bay[1], bay[0]]
+    # it stays in the bay until agv3 has passed it
+    assert tc.robots["agv4"].bay >= 0
+    tc.update([_odom("agv3", 12.5, 16.5, 40), _odom("agv4", bx, by, 40)], 4.0)
+    assert tc.robots["agv4"].bay >= 0
+    tc.on_plan(_plan("agv3", [(12.5, 23.0), (11.5, 22.5)], seq=2))
+    out = {gr.robot_id: gr for gr in tc.update([_odom("agv3", 12.5, 23.0, 41, seq=2), _odom("agv4", bx, by, 41)], 4.1)}
+    assert tc.robots["agv4"].bay < 0 and out["agv4"].yield_via == []
+
+
+def test_a_robot_waiting_on_one_that_stands_is_sent_around_it_when_there_is_a_way() -> None:
+    # two parallel corridors: the lower one holds a robot that stopped for good
+    b = np.zeros((9, 22), dtype=bool)
+    b[:, 6:16] = True
+    b[2, 6:16] = b[6, 6:16] = False
+    b[0, :] = b[-1, :] = b[:, 0] = b[:, -1] = True
+    from services.core.grid import Grid
+
+    g = Grid(b, 1.0)
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(2.5, 2.5), (19.5, 2.5)]))
+    out = {}
+    for k in range(1, 60):
+        out = {gr.robot_id: gr for gr in tc.update(
+            [_odom("agv1", 5.0, 2.5, k), _odom("agv2", 10.5, 2.5, k, seq=0)], k * 0.1)}  # fmt: skip
+        if out["agv1"].yield_seq:
+            break
+    d = out["agv1"]
+    assert d.waiting_for == "agv2" and d.yield_kind == "detour"
+    assert k * 0.1 >= tc.p.standing_time
+    assert (10, 2) in {tuple(c) for c in d.yield_avoid}
+    assert tc.counters.standing == 1
+
+
+def test_the_same_odometry_gives_the_same_grants() -> None:
+    def run() -> list:
+        tc = TrafficCore(load_map(str(DATA / "crossing.map")), R)
+        tc.on_plan(_plan("agv3", [(12.5, 4.6), (12.5, 21.5)]))
+        tc.on_plan(_plan("agv4", [(12.5, 20.4), (12.5, 3.5)]))
+        return [tc.update([_odom("agv4", 12.5, 20.4, k), _odom("agv3", 12.5, 4.6, k)], k * 0.1) for k in range(30)]
+
+    assert run() == run()
