@@ -106,6 +106,10 @@ def load_map(source: str | Path, resolution: float | None = None) -> Grid:
     res = 1.0 if resolution is None else resolution
     if isinstance(source, str) and source in BUNDLED_MAPS:
         return load_movingai_map(bundled_path(source), resolution=res, name=source)
+    if isinstance(source, str):  # a bundled map by its file's name ("warehouse-10-20-10-2-1")
+        for name, (fname, _) in BUNDLED_MAPS.items():
+            if source == Path(fname).stem:
+                return load_movingai_map(bundled_path(name), resolution=res, name=name)
     path = Path(source)
     suffix = path.suffix.lower()
     if suffix == ".map":

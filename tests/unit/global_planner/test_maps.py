@@ -94,6 +94,12 @@ def test_bundled_maps_resolve_and_load():
         bundled_path("nope")
 
 
+def test_a_bundled_map_loads_by_its_file_name_too():
+    w = load_map("warehouse-10-20-10-2-1")
+    assert w.name == "warehouse"
+    assert np.array_equal(w.blocked, load_map("warehouse").blocked)
+
+
 def test_resolution_option(tmp_path):
     g = load_map("paper25", resolution=0.5)
     assert g.resolution == 0.5 and g.size_m == (12.5, 12.5)
