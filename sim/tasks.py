@@ -186,14 +186,11 @@ def load_stations(path: str | Path, grid: Grid, robot_radius: float) -> Stations
 
 
 def _check_point(path: Path, where: str, p: object, grid: Grid, reach: np.ndarray) -> Point:
-    ok = (
-        isinstance(p, list)
-        and len(p) == 2
-        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in p)
-    )
-    if not ok or not all(math.isfinite(float(v)) for v in p):  # type: ignore[union-attr]
+    vals = p if isinstance(p, list) and len(p) == 2 else []
+    nums = [float(v) for v in vals if isinstance(v, int | float) and not isinstance(v, bool)]
+    if len(nums) != 2 or not all(math.isfinite(v) for v in nums):
         raise StationError(f"{path}: {where} must be [x, y] in metres, got {p!r}")
-    x, y = float(p[0]), float(p[1])  # type: ignore[index]
+    x, y = nums
     i, j = grid.world_to_cell(x, y)
     if not grid.in_bounds(i, j):
         raise StationError(f"{path}: {where} ({x:g}, {y:g}) is off the map")
