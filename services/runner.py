@@ -31,6 +31,7 @@ from sim.core import RobotSpec, SimCore
 from sim.metrics import TRACE_FIELDS, Metrics, Trace
 from sim.obstacles import Obstacle
 from sim.params import SimParams
+from sim.tasks import TaskStream
 
 __all__ = ["DEFAULT_START", "DEFAULT_GOAL", "ROBOT", "InProcessStack", "run_mission", "add_arguments", "main"]
 
@@ -64,7 +65,11 @@ class InProcessStack:
         seed: int = 0,
         max_time: float = 200.0,
         check_reachable: bool = True,
+        tasks: TaskStream | None = None,
+        duration: float | None = None,
     ) -> None:
+        """``tasks``: a task stream the simulator feeds the robots from until ``duration`` [s,
+        simulated] (``drive`` then runs until the duration)."""
         from services.global_planner.node import PlannerCore
         from services.local_dwa.node import DWACore
 
@@ -93,6 +98,9 @@ class InProcessStack:
             publish_scan=lambda m: bus.publish(keys.scan(m.robot_id), m),
             publish_summary=lambda m: bus.publish(keys.summary(m.robot_id), m, True),
             check_reachable=check_reachable,
+            tasks=tasks,
+            duration=duration,
+            publish_goal=lambda g: bus.publish(keys.goal(g.robot_id), g),
         )
         # the subscriptions of the nodes, in the order a goal reaches them over Zenoh
         bus.subscribe(keys.cmd_vel("*"), Twist, score.on_twist)
@@ -230,9 +238,12 @@ def run_mission(
 
 def drive(core: SimCore, on_step: Callable[[SimCore], None] | None = None) -> None:
     """The lockstep loop in process: every answer to step ``k`` is in when ``publish`` returns.
-    ``on_step(core)``: called after each step (a figure's extra samples, say)."""
+    ``on_step(core)``: called after each step (a figure's extra samples, say). With a task
+    stream, until its run is over."""
     while True:
         core.handle_events()
+        if core.close_step():
+            continue  # task goals ended or started: their plans and answers are events now
         act = core.active()
         if not act:
             return

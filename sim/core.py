@@ -15,6 +15,12 @@ simulator holds every plan a command names (a replan made during step ``k`` is p
 
 Inputs may come from any thread; the loop methods run on one. ``wait`` lets a transport sleep
 until an input arrives.
+
+A task stream (``tasks``, ``sim/tasks.py``) makes the core feed each robot its next goal: when a
+mission ends, the robot is due, and ``close_step`` (called by the transport once every answer
+to step ``k`` is in, right before ``advance``) publishes the due robots' goals and starts their
+missions at step ``k``; it also ends missions at their time limit, and at ``duration`` ends
+every mission and the run (``over``). Without a task stream ``close_step`` does nothing.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from sim.metrics import TRACE_FIELDS, Metrics, Trace, compute_metrics
 from sim.obstacles import MOVING, CellObstacle, Obstacle, goal_reachable
 from sim.params import SimParams
 from sim.simulator import Simulator
+from sim.tasks import DROP, PICK, TaskGoal, TaskStream
 from sim.world import World
 
 __all__ = ["RobotSpec", "SimCore", "MissionResult", "metrics_dict", "ends_mission"]
@@ -68,6 +75,20 @@ class _Mission:
     # [s] summed over the mission: step, sense + publish, record + trace, wake-up after a command
     work: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     end: tuple[str, str] | None = None  # (status, reason) once over
+
+
+@dataclass
+class _Tally:
+    """A robot's task counts in a task-stream run."""
+
+    tasks: int = 0  # tasks finished (drop reached)
+    failed: int = 0  # tasks given up: a pick or drop that failed or timed out, or was replaced
+    goals: int = 0  # goals reached (picks and drops)
+    task_times: list[float] = field(default_factory=list)  # [s] pick start to drop reached
+    driven: float = 0.0  # [m]
+
+
+_INSTANT_FAILURES = 3  # a robot whose goals fail at once this many times in a row gets no more
 
 
 @dataclass(frozen=True)
@@ -133,6 +154,9 @@ class SimCore:
         check_reachable: bool = False,
         log: Callable[[str], None] = _NOOP,
         clock: Callable[[], float] = time.perf_counter,
+        tasks: TaskStream | None = None,
+        duration: float | None = None,
+        publish_goal: Callable[[Goal], None] = _NOOP,
     ) -> None:
         self.params = sp = params or SimParams()
         self.grid = grid
@@ -171,6 +195,20 @@ class SimCore:
         self._last_state: dict[str, tuple[str, str]] = {}
         self._sensed: set[tuple[int, int]] = set()
         self._clear: dict[str, float] = {}
+        # the task stream: ``duration`` [s, simulated] ends the run; the goals it issued
+        self.tasks = tasks
+        self.duration = None if duration is None else float(duration)
+        self.publish_goal = publish_goal
+        self.over = False  # a task stream's run has ended (duration reached, or nobody can work)
+        self._issued: set[str] = set()  # mission ids of the goals this core gave
+        self._due: list[str] = list(self.ids) if tasks is not None else []
+        self._task_goal: dict[str, TaskGoal] = {}  # robot -> the task goal its mission drives to
+        self._task_k0: dict[str, int] = {}  # robot -> step its current task's pick began
+        self._tally = {r: _Tally() for r in self.ids}
+        self._instant: dict[str, int] = dict.fromkeys(self.ids, 0)  # failures in no time, in a row
+        self._parked: set[str] = set()  # robots given no more goals (they failed at once, again)
+        self._run0: tuple[int, float] | None = None  # (step, wall clock) the stream began
+        self._run1: tuple[int, float] | None = None  # (step, wall clock) it ended
 
     # -- inputs (any thread) ------------------------------------------------------------------
     def on_twist(self, t: Twist) -> None:
@@ -361,7 +399,8 @@ class SimCore:
             if r in stepped and m is not None:
                 moving = sim.mover_clearance(r) if self._moving else math.inf
                 m.trace.add((sim.k - m.k0) * self.params.dt, sim.state(r), clear, moving)  # mission time
-                if (sim.k - m.k0) * self.params.dt >= self.max_time - 1e-9 and m.end is None:
+                timed_out = (sim.k - m.k0) * self.params.dt >= self.max_time - 1e-9
+                if timed_out and m.end is None and self.tasks is None:  # with tasks: close_step
                     self._finish(r, m, "timeout", f"no arrival within {self.max_time:g} s")
 
     def _record(self) -> None:
@@ -403,12 +442,19 @@ class SimCore:
 
     def _handle_goal(self, msg: Goal) -> None:
         r = msg.robot_id
+        if msg.mission_id and msg.mission_id in self._issued:
+            return  # our own task goal coming back: its mission started when we gave it
         m = self.missions.get(r)
         if m is not None and m.end is None and msg.mission_id and m.goal.mission_id == msg.mission_id:
             # its plan came first (goal and plan travel on different keys and callback threads)
             # and started this very mission: keep it, with its plan
             self.missions[r].goal = msg
             return
+        if self.tasks is not None and r in self._task_goal:  # a client's goal replaces the task
+            self._task_goal.pop(r)
+            self.tasks.end_goal(r, reached=False)
+            self._tally[r].failed += 1
+            self._due = [d for d in self._due if d != r]
         self._start_mission(r, msg)
 
     def _start_mission(self, r: str, goal: Goal, how: str = "goal") -> _Mission:
@@ -430,6 +476,8 @@ class SimCore:
     def _handle_plan(self, msg: Path) -> None:
         r = msg.robot_id
         m = self.missions.get(r)
+        if msg.mission_id in self._issued and (m is None or msg.mission_id != m.goal.mission_id):
+            return  # a late plan of a task goal that ended
         if m is None or (msg.mission_id and msg.mission_id != m.goal.mission_id):
             # a plan for a mission whose goal we missed (sent before we were up)
             x, y = msg.waypoints[-1] if msg.waypoints else (float("nan"), float("nan"))
@@ -566,7 +614,8 @@ class SimCore:
             mission_id=m.goal.mission_id,
         )
         res = MissionResult(r, metrics, m.trace, summary)
-        self.results.append(res)
+        # a task stream's missions keep only their metrics: an hour of ten robots' traces is large
+        self.results.append(res if self.tasks is None else MissionResult(r, metrics, Trace(), summary))
         self.on_result(res)
         self.publish_summary(summary)
         self.log(
@@ -575,6 +624,119 @@ class SimCore:
             f"{metrics.collisions} collisions"
         )
         self.done += 1
+        if self.tasks is not None:
+            self._task_ended(r, m, status, k_end, metrics)
+
+    # -- the task stream ----------------------------------------------------------------------
+    def close_step(self) -> bool:
+        """Every answer to step ``k`` is in: end missions at their time limit (or all of them at
+        the run's duration), give due robots their next goals. True when a mission ended or
+        started (the transport then looks again: a new mission waits for its first plan)."""
+        if self.tasks is None or self.over:
+            return False
+        sim, dt = self.sim, self.params.dt
+        if self._run0 is None:
+            self._run0 = (sim.k, self.clock())
+        if self.duration is not None and sim.k * dt >= self.duration - 1e-9:
+            self.over = True
+            for r in self.active():
+                self._finish(r, self.missions[r], "ended", "duration")
+            self._due.clear()
+            self._run1 = (sim.k, self.clock())
+            self.log(f"task stream: duration {self.duration:g} s reached")
+            return True
+        changed = False
+        for r in self.active():
+            m = self.missions[r]
+            if (sim.k - m.k0) * dt >= self.max_time - 1e-9:
+                self._finish(r, m, "timeout", f"no arrival within {self.max_time:g} s")
+                changed = True
+        due = sorted(set(self._due), key=self.ids.index)
+        self._due = []
+        for r in due:
+            self._next_task(r)
+            changed = True
+        if not self.active():
+            self.over = True  # nobody can work any more
+            self._run1 = (sim.k, self.clock())
+            self.log("task stream: no robot has a goal it can drive to; the run ends")
+            return True
+        return changed
+
+    def _next_task(self, r: str) -> None:
+        """Give ``r`` its next task goal: publish it (planner, DWA) and start its mission now."""
+        assert self.tasks is not None
+        g = self.tasks.next_goal(r)
+        if g.kind == PICK:
+            self._task_k0[r] = self.sim.k
+        mid = f"{g.task_id}-{g.kind}"
+        self._issued.add(mid)
+        self._task_goal[r] = g
+        stamp = self.sim.k * self.dt_ns if not self.realtime else time.time_ns()
+        goal = Goal(stamp_ns=stamp, robot_id=r, x=g.x, y=g.y, mission_id=mid)
+        self._start_mission(r, goal, f"{g.kind} of task {g.task_id}")
+        self.publish_goal(goal)
+
+    def _task_ended(self, r: str, m: _Mission, status: str, k_end: int, metrics: Metrics) -> None:
+        """Count the task goal that ended and make the robot due for its next one."""
+        assert self.tasks is not None
+        tally = self._tally[r]
+        if math.isfinite(metrics.driven_length):
+            tally.driven += float(metrics.driven_length)
+        g = self._task_goal.pop(r, None)
+        reached = status == "reached"
+        if g is not None:
+            self.tasks.end_goal(r, reached)
+            if reached:
+                tally.goals += 1
+                if g.kind == DROP:
+                    tally.tasks += 1
+                    tally.task_times.append((k_end - self._task_k0.get(r, m.k0)) * self.params.dt)
+            elif status != "ended":
+                tally.failed += 1
+        self._instant[r] = self._instant[r] + 1 if not reached and k_end == m.k0 else 0
+        if self._instant[r] >= _INSTANT_FAILURES:
+            self._parked.add(r)
+            self.log(f"{r}: {_INSTANT_FAILURES} goals failed at once in a row: no more goals for it")
+        if not self.over and r not in self._parked:
+            self._due.append(r)
+
+    def fleet_report(self) -> dict[str, Any]:
+        """The run's task counts: per robot and in total (throughput per simulated hour)."""
+        dt = self.params.dt
+        k0, w0 = self._run0 if self._run0 is not None else (self.sim.k, self.clock())
+        k1, w1 = self._run1 if self._run1 is not None else (self.sim.k, self.clock())
+        sim_s, wall = (k1 - k0) * dt, w1 - w0
+        hours = sim_s / 3600.0
+        per: dict[str, dict[str, Any]] = {}
+        for r in self.ids:
+            t = self._tally[r]
+            per[r] = {
+                "tasks": t.tasks,
+                "failed": t.failed,
+                "goals_reached": t.goals,
+                "throughput_per_h": t.tasks / hours if hours > 0 else 0.0,
+                "mean_task_s": float(np.mean(t.task_times)) if t.task_times else None,
+                "collisions": sum(1 for c in self.sim.collisions if c.robot == r),
+                "driven_m": round(t.driven, 3),
+                "stopped": r in self._parked,
+            }
+        times = [x for r in self.ids for x in self._tally[r].task_times]
+        tasks = sum(p["tasks"] for p in per.values())
+        return {
+            "robots": len(self.ids),
+            "seed": self.tasks.seed if self.tasks is not None else self.seed,
+            "duration_s": self.duration,
+            "sim_time_s": sim_s,
+            "wall_s": wall,
+            "realtime_factor": sim_s / wall if wall > 0 else None,
+            "tasks": tasks,
+            "failed": sum(p["failed"] for p in per.values()),
+            "throughput_per_h": tasks / hours if hours > 0 else 0.0,
+            "mean_task_s": float(np.mean(times)) if times else None,
+            "collisions": len(self.sim.collisions),
+            "per_robot": per,
+        }
 
 
 def log_world(rec: Any, grid: Any, obstacles: Sequence[Obstacle]) -> None:
