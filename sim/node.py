@@ -19,6 +19,11 @@ A mission runs from a goal on ``agv/<robot>/goal`` to a ``reached`` / ``failed``
 ``--max-time``); its metrics (those of ``agv-nav run``) are published on
 ``agv/<robot>/summary`` and logged. The recording is finalized on normal exit, SIGTERM and
 Ctrl-C.
+
+``--tasks auto|FILE.json`` (``sim/tasks.py``): the simulator feeds every robot pick and drop
+goals itself (published on ``agv/<robot>/goal`` like any client's), from the moment the planner
+and every robot's DWA are up until ``--duration`` simulated seconds; then it writes the fleet
+report (``--report FILE.json``) and exits.
 """
 
 from __future__ import annotations
@@ -90,6 +95,29 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
         help="lockstep: longest wall time [s] the clock waits for a mission's first plan",
     )
     parser.add_argument("--once", action="store_true", help="exit after the first mission ends")
+    parser.add_argument(
+        "--tasks",
+        metavar="auto|FILE.json",
+        default=None,
+        help="feed every robot pick and drop goals: stations from the map (auto) or a JSON file "
+        '{"picks": [[x, y], ...], "drops": [...], "parking": [...]} (docs/fleet.md)',
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --tasks: end the run after this much simulated time (default: run until stopped)",
+    )
+    parser.add_argument(
+        "--report", metavar="FILE.json", default=None, help="with --tasks: write the fleet report here"
+    )
+    parser.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=120.0,
+        help="with --tasks: longest wall wait [s] for the planner and every DWA before the first goals",
+    )
     parser.add_argument("--record", metavar="FILE.rrd", default=None, help="save a Rerun recording")
     parser.add_argument(
         "--trace", metavar="FILE.json", default=None, help="write each ended mission's per-step trace (JSON)"
@@ -145,6 +173,7 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
     from services.common.pubsub import (
         LATEST,
         LOCKSTEP,
+        RELIABLE,
         declare_latched_publisher,
         declare_publisher,
         subscribe,
@@ -152,6 +181,7 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
     from services.common.session import Service
 
     grid, ids = world.grid, [r.robot_id for r in world.robots]
+    tasks = _task_stream(args, world, ids, sp.robot_radius)
     with Service(SERVICE, args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         qos = LATEST if args.realtime else LOCKSTEP
@@ -159,6 +189,7 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         scan_pub = {r: declare_publisher(s, keys.scan(r), Scan, qos) for r in ids}
         # latched: a client that (re)connects after the mission ended still gets its summary
         sum_pub = {r: declare_latched_publisher(s, keys.summary(r), MissionSummary) for r in ids}
+        goal_pub = {r: declare_publisher(s, keys.goal(r), Goal, RELIABLE) for r in ids} if tasks else {}
         core = SimCore(
             grid,
             world.obstacles,
@@ -174,6 +205,9 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
             recorder=rec,
             check_reachable=True,
             log=log.info,
+            tasks=tasks,
+            duration=args.duration,
+            publish_goal=lambda g: goal_pub[g.robot_id].put(g),
         )
         declare_latched_publisher(s, keys.map(), OccupancyGrid).put(core.map_message())
         health = HealthMonitor(s, keys)
@@ -219,7 +253,57 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         core.start()
         _loop(args, sp, core, health, svc)
         health.undeclare()
+        if tasks is not None:
+            _report(args, core)
     return 0
+
+
+def _task_stream(args: argparse.Namespace, world: Any, ids: list[str], radius: float) -> Any:
+    """``--tasks``: the task stream of this world (None without)."""
+    if not getattr(args, "tasks", None):
+        if getattr(args, "duration", None) is not None:
+            raise SystemExit("agv-nav sim: --duration needs --tasks")
+        return None
+    from sim.tasks import StationError, TaskStream, stations_for
+
+    try:
+        return TaskStream(stations_for(args.tasks, world.grid, radius), ids, seed=world.seed)
+    except StationError as exc:
+        raise SystemExit(f"agv-nav sim: {exc}") from exc
+
+
+def _report(args: argparse.Namespace, core: SimCore) -> None:
+    """The fleet report: logged, and written to ``--report``."""
+    import json
+
+    rep = core.fleet_report()
+    rtf = rep["realtime_factor"]
+    log.info(
+        "task stream %s: %d tasks finished, %d failed in %.0f s simulated (%.0f tasks/h, %s x real time), "
+        "%d collisions",
+        "ended" if core.over else "stopped",
+        rep["tasks"],
+        rep["failed"],
+        rep["sim_time_s"],
+        rep["throughput_per_h"],
+        f"{rtf:.1f}" if rtf else "-",
+        rep["collisions"],
+    )
+    rep["completed"] = bool(core.over)
+    if args.report:
+        with open(args.report, "w") as fh:
+            json.dump(rep, fh, indent=1)
+
+
+def _fleet_ready(core: SimCore, health: Any, deadline: float) -> bool:
+    """Are the planner and every robot's DWA up (or has the wait run out)?"""
+    missing = [s for s in ("planner", *(f"dwa.{r}" for r in core.ids)) if not health.is_alive(s)]
+    if not missing:
+        return True
+    if time.perf_counter() >= deadline:
+        log.warning("task stream: starting without %s (not up in time)", ", ".join(missing))
+        return True
+    return False
 
 
 def _write_trace(path: str | None, res: Any) -> None:
@@ -235,15 +319,31 @@ def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: An
     next_wall = time.perf_counter()
     last_pub = time.perf_counter()
     warned: set[str] = set()
+    ready = core.tasks is None
+    ready_by = time.perf_counter() + getattr(args, "ready_timeout", 0.0)
     while svc.running:
         core.handle_events()
-        act = core.active()
+        act, ended = core.active(), core.done
+        if core.over:
+            break  # the task stream's run ended: the last summaries went out at this step
         if args.once and core.done and not act:
             break  # the summary went out at this step: the recording ends with it
+        if not ready:  # the first task goals wait for the planner and every robot's DWA
+            ready = _fleet_ready(core, health, ready_by)
+            if not ready:
+                if time.perf_counter() - last_pub >= _IDLE_REPUBLISH:
+                    core.republish()  # a late planner learns where the robots are
+                    last_pub = time.perf_counter()
+                core.wait(0.02)
+                continue
         if args.realtime:
             next_wall = max(next_wall + sp.dt, time.perf_counter() - sp.dt)
             svc.wait(max(0.0, next_wall - time.perf_counter()))
+            core.close_step()
             core.advance(core.take_commands(lockstep=False))
+            continue
+        if not act and core.tasks is not None:  # between task goals: the next ones start now
+            core.close_step()
             continue
         if not act and core.world_moves:  # between missions a moving world stands still, so
             # that the next mission starts from the same world however late its goal comes
@@ -291,8 +391,10 @@ def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: An
         if not svc.running:
             break
         core.handle_events()  # what came with the commands: a status that ends a mission
-        if core.active() != act:
+        if core.active() != act or core.done != ended:
             continue  # a mission ended at this step: its robot's command is not applied
+        if core.close_step():
+            continue  # task goals ended or started at this step: their robots answer it anew
         if not waited:  # no controller alive: let braking play out on the wall clock
             next_wall = max(next_wall + sp.dt, time.perf_counter())
             svc.wait(max(0.0, next_wall - time.perf_counter()))
