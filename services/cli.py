@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("services.sim_service", "run the AGV simulator service"),
     "goal": ("services.common.goal", "publish a goal for a robot"),
     "demo": ("services.demo", "start router, planner, DWA and simulator; drive one mission"),
+    "fleet": ("services.fleet", "start a fleet working a stream of pick-and-drop tasks; report throughput"),
     "warm-up": ("services.warmup", "compile the numba kernels once (first run only), with progress"),
     "schema": ("messages.schema", "print the JSON Schema of every message"),
     "fuzz": ("services.fuzz", "send malformed messages to running services"),
