@@ -1,0 +1,107 @@
+"""``agv-nav fleet``: a task stream through real processes on loopback, the same as in process."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[2]
+DURATION = 150.0  # [s] simulated: two AGVs on paper25 finish a few tasks in it
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ, NO_COLOR="1", PYTHONUNBUFFERED="1")
+    env.pop("ZENOH_CONFIG", None)
+    return env
+
+
+def _left_running(endpoint: str) -> list[str]:
+    """Processes whose command line names this run's router endpoint."""
+    ps = subprocess.run(["ps", "-eww", "-o", "args"], capture_output=True, text=True).stdout
+    return [line for line in ps.splitlines() if endpoint in line and "ps -eww" not in line]
+
+
+def _endpoint(stderr: str) -> str:
+    m = re.search(r"router up on (\S+)", stderr)
+    assert m, stderr[-3000:]
+    return m.group(1)
+
+
+def test_a_fleet_finishes_tasks_as_in_process_and_leaves_nothing_running(tmp_path: Path) -> None:
+    res = subprocess.run(
+        [sys.executable, "-m", "services.cli", "fleet", "--map", "paper25", "--robots", "2",
+         "--duration", f"{DURATION:g}", "--seed", "0", "--no-traffic", "--dwa-processes", "2",
+         "--json", "--logs", str(tmp_path / "logs")],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, env=_env(), start_new_session=True,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    rep = json.loads(res.stdout.strip().splitlines()[-1])
+    assert rep["sim_time_s"] == pytest.approx(DURATION)
+    assert rep["tasks"] >= 2, rep
+    assert rep["collisions"] == 0
+    assert sorted(rep["processes"]) == ["dwa-1", "dwa-2", "planner", "sim"]
+    assert not _left_running(_endpoint(res.stderr))
+
+    # the run is a function of (map, robots, seed): the in-process stack gives the same counts
+    from services.global_planner import load_map
+    from services.runner import InProcessStack
+    from sim.core import RobotSpec
+    from sim.tasks import TaskStream, stations_from_map
+
+    grid = load_map("paper25")
+    st = stations_from_map(grid, 0.3)
+    ids = ["agv1", "agv2"]
+    stack = InProcessStack(
+        grid, [RobotSpec(r, *st.parking[k], 0.0) for k, r in enumerate(ids)],
+        tasks=TaskStream(st, ids, seed=0), duration=DURATION, max_time=300.0,
+    )  # fmt: skip
+    stack.drive()
+    mine = stack.sim.fleet_report()["per_robot"]
+    keys = ("tasks", "failed", "goals_reached", "collisions", "driven_m")
+    assert {r: {k: p[k] for k in keys} for r, p in rep["per_robot"].items()} == {
+        r: {k: p[k] for k in keys} for r, p in mine.items()
+    }
+
+
+def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path) -> None:
+    p = subprocess.Popen(
+        [sys.executable, "-m", "services.cli", "fleet", "--map", "paper25", "--robots", "2",
+         "--duration", "3600", "--no-traffic", "--logs", str(tmp_path / "logs")],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(),
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        lines: list[str] = []
+        assert p.stderr is not None
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            line = p.stderr.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "robots ready" in line:
+                break
+        err = "".join(lines)
+        assert "robots ready" in err, err[-3000:]
+        endpoint = _endpoint(err)
+        assert _left_running(endpoint)  # the services run
+        p.send_signal(signal.SIGINT)  # Ctrl-C, to the fleet process alone
+        p.wait(30)
+        assert p.returncode == 130
+        assert not _left_running(endpoint)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(10)
+        if p.stderr is not None:
+            p.stderr.close()
