@@ -637,6 +637,8 @@ class SimCore:
         sim, dt = self.sim, self.params.dt
         if self._run0 is None:
             self._run0 = (sim.k, self.clock())
+            if sim.k == 0:  # one step at rest first: every controller then knows where every robot
+                self.advance({})  # stands (their states of an earlier step), and senses none as an obstacle
         if self.duration is not None and sim.k * dt >= self.duration - 1e-9:
             self.over = True
             for r in self.active():

@@ -54,10 +54,10 @@ def test_each_robot_drives_pick_drop_pick_with_unique_missions(run) -> None:
         kinds = [r.summary.mission_id.rsplit("-", 1)[1] for r in mine]
         assert kinds[:4] == ["pick", "drop", "pick", "drop"][: len(kinds[:4])]
         assert all(r.metrics.status == "reached" for r in mine[:-1]), [r.metrics.status for r in mine]
-        # a goal starts at the step its predecessor ended: no step without a mission
+        # the first goal at step 1, each next one at the step its predecessor ended
         starts = [int(r.summary.metrics["k_start"]) for r in mine]
         ends = [int(r.summary.metrics["k_end"]) for r in mine]
-        assert starts[0] == 0 and starts[1:] == ends[:-1]
+        assert starts[0] == 1 and starts[1:] == ends[:-1]  # step 0: all at rest, seen by all
         # the planner got each goal: every mission had a plan of its own
         assert all(r.metrics.path_length > 0 for r in mine[:-1])
 
@@ -86,3 +86,19 @@ def test_without_tasks_close_step_does_nothing() -> None:
     stack = InProcessStack(grid, [RobotSpec("agv1", 1.5, 1.5, 0.0)])
     assert stack.sim.close_step() is False and not stack.sim.over
     assert stack.sim.fleet_report()["tasks"] == 0
+
+
+def test_robots_parked_side_by_side_are_not_each_others_obstacles_at_the_start() -> None:
+    # warehouse parking cells are 2 m apart: at step 0 no controller knew the others yet, sensed
+    # its neighbour as an obstacle, and the neighbour's first plan failed (start_occupied)
+    import numpy as np
+
+    grid = load_map("warehouse")
+    st = stations_from_map(grid, 0.3)
+    ids = ["agv1", "agv2", "agv3", "agv4"]
+    robots = [RobotSpec(r, *st.parking[k], 0.0) for k, r in enumerate(ids)]
+    stack = InProcessStack(grid, robots, tasks=TaskStream(st, ids, seed=1), duration=2.0)
+    stack.drive()
+    assert [r.metrics.status for r in stack.sim.results] == ["ended"] * 4
+    assert all(r.metrics.path_length > 0 for r in stack.sim.results)  # each got its plan
+    assert np.array_equal(stack.planner.planner.grid.blocked, grid.blocked)
