@@ -102,3 +102,18 @@ def test_robots_parked_side_by_side_are_not_each_others_obstacles_at_the_start()
     assert [r.metrics.status for r in stack.sim.results] == ["ended"] * 4
     assert all(r.metrics.path_length > 0 for r in stack.sim.results)  # each got its plan
     assert np.array_equal(stack.planner.planner.grid.blocked, grid.blocked)
+
+
+def test_a_clients_goal_replaces_the_current_task_and_the_stream_goes_on() -> None:
+    stack = _stack(60.0)
+    sent = []
+
+    def client(core) -> None:
+        if not sent and core.k >= 30:
+            sent.append(core.k)
+            stack.goal("agv1", (12.5, 9.5), "client")
+
+    stack.drive(client)
+    mine = [r.summary.mission_id for r in stack.sim.results if r.robot_id == "agv1"]
+    assert mine[:2] == ["client", "agv1-t2-pick"], mine  # t1's pick was replaced: a new task
+    assert stack.sim.fleet_report()["per_robot"]["agv1"]["failed"] == 1
