@@ -88,8 +88,9 @@ LAYERS: tuple[tuple[str, int, tuple[str, ...]], ...] = (
     ("dwa", 2, ("services/local_dwa/",)),
     ("sim", 2, ("sim/",)),
     ("common", 3, ("services/common/",)),
-    ("apps", 4, ("services/cli.py", "services/demo.py", "services/bench/", "services/runner.py",
-                 "services/fuzz.py", "services/scenario.py", "services/sim_service.py", "services/bus.py",
+    ("apps", 4, ("services/cli.py", "services/demo.py", "services/fleet.py", "services/bench/",
+                 "services/runner.py", "services/fuzz.py", "services/scenario.py", "services/sim_service.py",
+                 "services/bus.py",
                  "services/ros2_gateway/", "services/warmup.py", "services/__init__.py")),
 )  # fmt: skip
 # the siblings' transport modules: they may also import services.common (and messages, below anyway)
