@@ -22,7 +22,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any, TextIO
 
 from services.global_planner import registry
@@ -174,7 +173,7 @@ def run_fleet(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) 
     cmds = fleet_commands(args, report, traffic)
     ready_timeout = READY_TIMEOUT
     if args.warm_up:
-        if warm_up(SimpleNamespace(planner=args.planner, random_obstacles=0), logdir, out) != 0:
+        if warm_up(argparse.Namespace(planner=args.planner, random_obstacles=0), logdir, out) != 0:
             ready_timeout = READY_TIMEOUT_COMPILING
     else:
         ready_timeout = READY_TIMEOUT_COMPILING
