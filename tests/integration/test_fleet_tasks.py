@@ -26,9 +26,18 @@ def _env() -> dict[str, str]:
 
 
 def _left_running(endpoint: str) -> list[str]:
-    """Processes whose command line names this run's router endpoint."""
-    ps = subprocess.run(["ps", "-eww", "-o", "args"], capture_output=True, text=True).stdout
-    return [line for line in ps.splitlines() if endpoint in line and "ps -eww" not in line]
+    """Processes (``pid args``) whose command line names this run's router endpoint."""
+    ps = subprocess.run(["ps", "-eww", "-o", "pid=,args="], capture_output=True, text=True).stdout
+    return [line.strip() for line in ps.splitlines() if endpoint in line and "ps -eww" not in line]
+
+
+def _kill_left(endpoint: str) -> None:
+    """A failed test must not leave the fleet's services behind (they run in their own groups)."""
+    for line in _left_running(endpoint):
+        try:
+            os.kill(int(line.split()[0]), signal.SIGKILL)
+        except (ProcessLookupError, ValueError):
+            pass
 
 
 def _endpoint(stderr: str) -> str:
@@ -80,6 +89,7 @@ def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path) -> 
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(),
         start_new_session=True,
     )  # fmt: skip
+    endpoint = ""
     try:
         lines: list[str] = []
         assert p.stderr is not None
@@ -103,5 +113,7 @@ def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path) -> 
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait(10)
+        if endpoint:
+            _kill_left(endpoint)
         if p.stderr is not None:
             p.stderr.close()
