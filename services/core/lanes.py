@@ -55,13 +55,24 @@ def polyline_points(waypoints: np.ndarray, step: float) -> tuple[np.ndarray, np.
     return np.concatenate(pts), np.concatenate(ss)
 
 
+_OFFSETS: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _offsets(radius: float, res: float) -> tuple[np.ndarray, np.ndarray]:
+    key = (radius, res)
+    off = _OFFSETS.get(key)
+    if off is None:
+        n = int(math.ceil(radius / res)) + 1
+        r = np.arange(-n, n + 1)
+        oi, oj = np.meshgrid(r, r, indexing="xy")
+        off = _OFFSETS[key] = (oi.ravel(), oj.ravel())
+    return off
+
+
 def _near_cells(grid, pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """For each point, the cells whose square lies within ``radius`` of it: (point index, cell)."""
     res = grid.resolution
-    n = int(math.ceil(radius / res)) + 1
-    off = np.arange(-n, n + 1)
-    oi, oj = np.meshgrid(off, off, indexing="xy")
-    oi, oj = oi.ravel(), oj.ravel()
+    oi, oj = _offsets(float(radius), float(res))
     ci = np.floor((pts[:, 0] - grid.origin_x) / res).astype(np.int64)
     cj = np.floor((pts[:, 1] - grid.origin_y) / res).astype(np.int64)
     ii = ci[:, None] + oi[None, :]
@@ -69,7 +80,7 @@ def _near_cells(grid, pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.nd
     # distance from the point to each candidate cell's square
     dx = np.maximum(np.abs(grid.origin_x + (ii + 0.5) * res - pts[:, None, 0]) - 0.5 * res, 0.0)
     dy = np.maximum(np.abs(grid.origin_y + (jj + 0.5) * res - pts[:, None, 1]) - 0.5 * res, 0.0)
-    ok = (np.hypot(dx, dy) < radius) & (ii >= 0) & (ii < grid.width) & (jj >= 0) & (jj < grid.height)
+    ok = (dx * dx + dy * dy < radius * radius) & (ii >= 0) & (ii < grid.width) & (jj >= 0) & (jj < grid.height)
     k, _ = np.nonzero(ok)
     return k, np.column_stack([ii[ok], jj[ok]])
 
@@ -157,11 +168,16 @@ class RouteTrack:
         """Update and return the progress [m]: the nearest sample near the last progress (a
         route may pass a place twice, by way of a bay); the whole route only when the robot is
         far from that stretch."""
-        d = np.hypot(self.samples[:, 0] - x, self.samples[:, 1] - y)
-        near = (self.sample_s >= self.s - 0.5) & (self.sample_s <= self.s + 2.0)
-        k = int(np.argmin(np.where(near, d, np.inf)))
-        if d[k] > 1.5:
+        lo, hi = np.searchsorted(self.sample_s, [self.s - 0.5, self.s + 2.0])
+        hi = max(hi, lo + 1)
+        p = self.samples[lo:hi]
+        d = (p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2
+        k = int(np.argmin(d))
+        if d[k] > 1.5**2:
+            d = (self.samples[:, 0] - x) ** 2 + (self.samples[:, 1] - y) ** 2
             k = int(np.argmin(d))
+        else:
+            k += int(lo)
         self.s = float(self.sample_s[k])
         return self.s
 

@@ -61,6 +61,9 @@ _STILL_SPEED = 0.01
 _STANDING = 2.0
 # [m] the footprint grown by this for the cells of a route, as the traffic layer does
 _ROUTE_MARGIN = 0.1
+# [m] a stop line further ahead than this does not limit the speed yet (braking from v_max
+# takes 2.5 m at the profile's deceleration of 0.15 m/s^2: 3.3 m)
+_TRAFFIC_REACH = 6.0
 
 __all__ = ["DWACore", "scan_points", "drop_near", "nav_state", "add_arguments", "main"]
 
@@ -281,6 +284,7 @@ class DWACore:
         tr = self._track[1]
         s = tr.progress(odom.x, odom.y)
         idx = tr.ahead()
+        idx = idx[tr.cells.s_in[idx] <= s + _TRAFFIC_REACH]  # a stop beyond is no stop yet
         ids = tr.ids[idx]
         here = cell_ids(footprint_cells(g, odom.x, odom.y, self.robot_radius), g.width)
         granted = cell_ids(np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2), g.width)
@@ -428,7 +432,7 @@ class DWACore:
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
                 req = self._replan(odom)
             # (updates who stands) the traffic layer, where it runs, judges standing robots itself
-            in_the_way = out is not None and self._standing_in_the_way(odom) and self._grant(odom) is None
+            in_the_way = out is not None and self._grant(odom) is None and self._standing_in_the_way(odom)
             if req is None and in_the_way and not self.replan_inflight:
                 req = self._replan(odom)  # plan around a robot that stands (or died) on the path
             grant = self._grant(odom) if out is not None else None
