@@ -37,6 +37,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "dwa": ("services.bench.dwa", "DWA control-cycle time against a plain-loop baseline"),
     "e2e": ("services.bench.e2e", "multi-process lockstep speed and real-time latency"),
     "dynamic": ("services.bench.dynamic", "the hybrid among walkers, in process and through the stack"),
+    "fleet": ("services.bench.fleet", "fleets with the traffic layer: paper25 swaps, warehouse task streams"),
 }
 
 

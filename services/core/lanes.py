@@ -130,11 +130,13 @@ def _runs(free: np.ndarray, axis: int) -> np.ndarray:
     return np.moveaxis(out, -1, axis)
 
 
-def lane_cells(grid, radius: float, margin: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+def lane_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """``(lane, controlled)``: boolean ``(height, width)`` masks of the free cells.
 
-    A *lane* cell lies in a passage too narrow for two robots side by side: the free run
-    through it, across the map's rows or columns, is shorter than ``2 * (2 radius) + margin``.
+    A *lane* cell lies in a passage too narrow for two robots to pass each other with room to
+    spare: the free run through it, across the map's rows or columns, is shorter than
+    ``2 * (2 radius) + margin`` (2.2 m for the 0.3 m AGV: a 2 m passage is a lane; two AGVs
+    meeting head-on there were measured stuck nose to nose).
     A *controlled* cell is a lane cell or a free cell next to one (a junction, an aisle's
     mouth): the traffic layer reserves those; it leaves open space to local avoidance.
     """

@@ -398,6 +398,10 @@ class DWACore:
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
                 beams = scan_beams(scan) if scan is not None else None
                 movers = self._peer_movers(odom)
+                if odom.step >= 0 and odom.fleet > 1 and len(movers) < odom.fleet - 1:
+                    # lockstep, and the other robots not yet announced (their first step is this
+                    # one): what the scan sees could be them; sense from the next step on
+                    obstacles, beams = np.zeros((0, 2)), None
                 if len(movers):  # a robot seen by the sensor is the announced robot, not a wall
                     obstacles = drop_near(obstacles, movers, _PEER_MATCH)
                 grant = self._grant(odom)

@@ -304,7 +304,11 @@ class TrafficCore:
             if other in wait or o.still_since is None or r.bay >= 0 or o.bay >= 0:
                 continue
             if t - r.wait_since >= self.p.standing_time - 1e-9 and t - o.still_since >= self.p.standing_time - 1e-9:
-                avoid = sorted(o.footprint | self._fp_all(o))
+                # its footprint and the cells around it: a way past it at a hand's breadth would
+                # reserve its cells again
+                W = self.grid.width
+                avoid = sorted({c + a + b * W for c in self._fp_all(o) for a in (-1, 0, 1) for b in (-1, 0, 1)
+                                if 0 <= c + a + b * W < self.grid.width * self.grid.height})
                 if self._reachable(r, set(avoid)) is not None:
                     self._direct(r, "detour", avoid, [], other, t)
                     self.counters.standing += 1
