@@ -171,6 +171,9 @@ class DWACore:
     traffic_arrived: threading.Event = field(default_factory=threading.Event)
     _bay: tuple | None = None  # ((x, y), robot): the bay we were sent to, and for whom
     _track: tuple | None = None  # (plan key, RouteTrack): the plan's cells and our progress
+    # the cells the traffic layer's detours of this mission keep us out of: every later replan
+    # of the mission keeps out of them too (else a replan for another reason drives back there)
+    _detour_avoid: set = field(default_factory=set)
 
     # -- inputs -------------------------------------------------------------------------------
     def on_map(self, msg: OccupancyGrid) -> None:
@@ -231,6 +234,7 @@ class DWACore:
             self.guard.reset()
             self._avoided.clear()  # a new mission plans around whoever stands in its way anew
             self._bay = None
+            self._detour_avoid.clear()
             if goal.mission_id and self.path is not None and self.path.mission_id == goal.mission_id:
                 return  # its plan came first (another key, another callback thread): nothing to await
             self.awaiting_since = self.clock()
@@ -642,13 +646,17 @@ class DWACore:
         if avoid:
             log.info("%s: replan around %d cells of robots with the right of way", self.robot, len(avoid))
         reason = "replan: blocked"
+        if directive is not None and directive.yield_kind == "detour":
+            self._detour_avoid = {tuple(c) for c in directive.yield_avoid}
+        if self._detour_avoid:
+            avoid = sorted(set(avoid) | self._detour_avoid)
         if directive is not None:
             avoid = sorted(set(avoid) | {tuple(c) for c in directive.yield_avoid})
             if directive.yield_kind == "bay" and directive.yield_via:
                 goal = tuple(directive.yield_via[0])  # to the bay; the mission's goal comes after
             reason = f"traffic: {directive.yield_kind} for {directive.yield_to or 'a standing robot'}"
             log.info("%s: giving way (%s) to %s: %d cells avoided, to (%.2f, %.2f)", self.robot,
-                     directive.yield_kind, directive.yield_to, len(avoid), *goal)  # fmt: skip
+                     directive.yield_kind, directive.yield_to or "a standing robot", len(avoid), *goal)  # fmt: skip
         return PlanRequest(
             robot_id=self.robot,
             start=(odom.x, odom.y),

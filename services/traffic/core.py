@@ -47,6 +47,11 @@ from services.core.lanes import RouteTrack, cell_ids, footprint_cells, lane_cell
 
 __all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
 
+# detours around one standing robot, for one goal: where a third would lead back to it (no way
+# around it after all), the robot waits for it to move on
+_DETOURS = 2
+# [m] a robot stopped with a standing robot's cell this far ahead on its route waits for it
+_BLOCK_REACH = 1.5
 # [m] a robot this close to its route's end stands there: it holds its footprint only (the
 # DWA stops within its goal tolerance, short of the end)
 _AT_END = 0.3
@@ -103,6 +108,8 @@ class _Robot:
     yield_since: float = 0.0
     yield_plan: int = 0  # the plan seq the directive was given under (a bay: until a newer one comes)
     bay: int = -1  # the bay it was sent to, until the other robot has passed it
+    conflict: set = field(default_factory=set)  # the cells its route shared with the other's
+    detoured: dict = field(default_factory=dict)  # (goal cell, robot) -> detours around that robot
 
 
 class TrafficCore:
@@ -174,9 +181,15 @@ class TrafficCore:
         for r in live:
             for c in r.held:
                 holder.setdefault(c, r.rid)
+        # every cell under a robot that stands, controlled or not (open space too)
+        standing: dict[int, str] = {}
+        for r in live:
+            if r.still_since is not None:
+                for c in self._fp_all(r):
+                    standing.setdefault(c, r.rid)
         # robots backing into a bay first: the robot they make way for must not close it
         for r in sorted(live, key=lambda r: (r.bay < 0, r.rid)):
-            self._extend(r, holder, t)
+            self._extend(r, holder, t, standing)
         self._deadlocks(live, t)
         return [self._grant(r) for r in live]
 
@@ -209,7 +222,7 @@ class TrafficCore:
             keep |= r.held & ahead
         r.held = keep
 
-    def _extend(self, r: _Robot, holder: dict[int, str], t: float) -> None:
+    def _extend(self, r: _Robot, holder: dict[int, str], t: float, standing: dict[int, str]) -> None:
         """Reserve ahead along the route (rules 2 and 3); note what the robot waits for."""
         was = r.waiting_for
         r.waiting_for, r.wait_s = "", math.inf
@@ -246,9 +259,18 @@ class TrafficCore:
                     r.held.add(k)
                     holder[k] = r.rid
                 tentative = []
+        o = r.odom
+        if not r.waiting_for and abs(o.v) <= self.p.still_speed:
+            # stopped in front of a robot that stands on the way, in open space too: local
+            # avoidance found no way past it, so it is waited for (a cycle through it is a deadlock)
+            near = np.flatnonzero((s_in >= pos - 1e-9) & (s_in <= pos + _BLOCK_REACH))
+            for n in near.tolist():
+                other = standing.get(int(cells[n]))
+                if other is not None and other != r.rid:
+                    r.waiting_for, r.wait_s = other, 0.0
+                    break
         if r.waiting_for and r.waiting_for != was:
             self.counters.waits += 1
-        o = r.odom
         waiting = bool(r.waiting_for) and r.wait_s < self.p.wait_distance and abs(o.v) <= self.p.still_speed
         if not waiting:
             r.wait_since = None
@@ -265,17 +287,14 @@ class TrafficCore:
     # -- giving way ---------------------------------------------------------------------------
     def _end_yields(self, live: list[_Robot], t: float) -> None:
         """A robot in a bay goes on once the other has passed it (or has no route, or after
-        ``yield_timeout``): none of the other's route ahead or footprint is next to the bay."""
-        W = self.grid.width
+        ``yield_timeout``): the other has passed every cell the two routes shared."""
         for r in live:
             if r.bay < 0:
                 continue
             other = self.robots.get(r.yield_to)
             done = other is None or other.track is None or t - r.yield_since > self.p.yield_timeout
-            if not done:
-                bi, bj = r.bay % W, r.bay // W
-                near = {(bi + a) + (bj + b) * W for a in (-1, 0, 1) for b in (-1, 0, 1)}
-                done = not (near & self._route_ahead(other)) and not (near & self._fp_all(other))
+            if not done:  # the other robot has left every cell both routes shared
+                done = not (r.conflict & (self._route_ahead(other) | self._fp_all(other)))
             if done:
                 r.yield_to, r.bay, r.yield_via = "", -1, []
 
@@ -309,7 +328,11 @@ class TrafficCore:
                 W = self.grid.width
                 avoid = sorted({c + a + b * W for c in self._fp_all(o) for a in (-1, 0, 1) for b in (-1, 0, 1)
                                 if 0 <= c + a + b * W < self.grid.width * self.grid.height})
+                key = (r.goal_cell, other)
+                if r.detoured.get(key, 0) >= _DETOURS:
+                    continue  # sent around it twice for this goal and back again: wait for it to go
                 if self._reachable(r, set(avoid)) is not None:
+                    r.detoured[key] = r.detoured.get(key, 0) + 1
                     self._direct(r, "detour", avoid, [], other, t)
                     self.counters.standing += 1
                     r.wait_since = t  # judged again only after another standing_time
@@ -365,6 +388,7 @@ class TrafficCore:
             x, yy = self.grid.cell_center(i, j)
             self._direct(y, "bay", sorted(others - mine), [(float(x), float(yy))], w.rid, t)
             y.bay = bay
+            y.conflict = (self._route_ahead(y) & w_route) or set(mine)
             self.counters.bays += 1
             # the cells it held ahead (towards the other robot) are given back at once
             y.held = set(y.footprint)
@@ -430,7 +454,9 @@ class TrafficCore:
         dist = self._bfs(start, blocked - {start})
         best = None
         for c, d in dist.items():
-            if c in w_route or c == start:
+            # the robot stops within its goal tolerance of the bay's centre: the cells next to
+            # the bay must be off the other's route too
+            if c == start or c in w_route or any(n in w_route for n in self._neighbours(c)):
                 continue
             if best is None or (d, c) < best:
                 best = (d, c)
