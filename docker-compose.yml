@@ -1,5 +1,6 @@
 # agv-nav on Docker Compose: a Zenoh router (the official image, with the access-control
-# config of this repo) and the planner, DWA and simulator built from this repo's Dockerfile.
+# config of this repo) and the planner, traffic layer, DWA and simulator built from this repo's
+# Dockerfile.
 #
 #   docker compose up --build
 #   agv-nav goal --connect tcp/127.0.0.1:7447 --user operator --password change-me-operator 23.5 23.5 --wait
@@ -43,6 +44,13 @@ services:
     environment:
       AGV_NAV_USER: planner
       AGV_NAV_PASSWORD: ${AGV_NAV_PLANNER_PASSWORD:-change-me-planner}
+
+  traffic:
+    <<: *agv-node
+    command: ["traffic", "--connect", "tcp/router:7447"]
+    environment:
+      AGV_NAV_USER: traffic
+      AGV_NAV_PASSWORD: ${AGV_NAV_TRAFFIC_PASSWORD:-change-me-traffic}
 
   dwa:
     <<: *agv-node

@@ -180,7 +180,16 @@ class RouteTrack:
             k = int(np.argmin(d))
         else:
             k += int(lo)
-        self.s = float(self.sample_s[k])
+        # between the samples: along the route's direction at the nearest one
+        j = min(k + 1, len(self.samples) - 1)
+        i = j - 1 if j > 0 else 0
+        t = self.samples[j] - self.samples[i]
+        L = float(np.hypot(*t))
+        s = float(self.sample_s[k])
+        if L > 1e-12:
+            s += float((x - self.samples[k, 0]) * t[0] + (y - self.samples[k, 1]) * t[1]) / L
+            s = min(max(s, float(self.sample_s[max(k - 1, 0)])), float(self.sample_s[j]))
+        self.s = s
         return self.s
 
     def ahead(self) -> np.ndarray:

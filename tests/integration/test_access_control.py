@@ -167,6 +167,32 @@ def test_only_the_dwa_identity_can_command_the_robot(secure_router):
         assert not sim.rejections.counts()
 
 
+def test_only_the_traffic_identity_can_publish_reservations(secure_router):
+    from messages.traffic import Grant, TrafficState
+
+    endpoint, ca = secure_router
+    with (
+        as_user("dwa", endpoint, ca) as dwa,
+        as_user("traffic", endpoint, ca) as tr,
+        as_user("operator", endpoint, ca) as op,
+        as_user("sim", endpoint, ca) as sim,
+    ):
+        received: list[TrafficState] = []
+        subscribe(dwa.session, dwa.keys.traffic(), TrafficState, received.append, dwa.rejections)
+        forged = TrafficState(stamp_ns=1, step=3, grants=[Grant(robot_id="agv1", cells=[(5, 5)])])
+        intruders = [declare_publisher(s.session, s.keys.traffic(), TrafficState) for s in (op, sim)]
+        legit = declare_publisher(tr.session, tr.keys.traffic(), TrafficState)
+
+        def marked() -> bool:  # the traffic layer's own state arrives
+            for p in intruders:
+                p.put(forged)
+            legit.put(TrafficState(stamp_ns=2, step=7))
+            return any(m.step == 7 for m in received)
+
+        assert wait_until(marked)
+        assert received and {m.step for m in received} == {7}  # a forged grant never reached the DWA
+
+
 def test_only_the_planner_identity_can_answer_plan_requests(secure_router):
     endpoint, ca = secure_router
     req = PlanRequest(robot_id="agv1", start=(1.5, 1.5), goal=(3.5, 1.5))

@@ -274,3 +274,77 @@ def test_a_sensed_robot_is_a_predicted_mover_not_a_map_obstacle(core) -> None:
     assert movers.shape == (1, 5)  # our own odometry is not a peer
     assert movers[0, 0] == pytest.approx(3.0 - 0.5 * 0.1)  # its state of step 0, moved on one step
     assert movers[0, 4] == 0.3
+
+
+def _corridor_core():
+    from pathlib import Path as FsPath
+
+    from services.global_planner import load_map
+
+    grid = load_map(str(FsPath(__file__).resolve().parents[2] / "data" / "corridor.map"))
+    bus = Bus()
+    def answer(req: PlanRequest) -> PlanReply:  # a planner: the straight line
+        bus.requests.append(req)
+        wp = [tuple(req.start), tuple(req.goal)]
+        return PlanReply(ok=True, path=Path(stamp_ns=len(bus.requests) + 1, robot_id="agv2", algorithm="improved",
+                                            waypoints=wp, length=math.dist(*wp), turning_points=0,
+                                            planning_time_ms=0.1, seq=len(bus.requests) + 1, mission_id="m"))
+
+    c = DWACore("agv2", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                bus.requests.append, debug_every=0, ask_plan=answer)  # fmt: skip
+    c.on_map(OccupancyGrid.from_grid(grid, stamp_ns=1))
+    path = Path(stamp_ns=1, robot_id="agv2", algorithm="improved", waypoints=[(19.5, 3.5), (2.5, 3.5)],
+                length=17.0, turning_points=0, planning_time_ms=0.1, seq=1, mission_id="m")  # fmt: skip
+    c.on_goal(Goal(stamp_ns=1, robot_id="agv2", x=2.5, y=3.5, mission_id="m"))
+    c.on_plan(path)
+    return c, bus
+
+
+def _traffic(step: int, cells, waiting_for: str = "agv1", **kw):
+    from messages.traffic import Grant, TrafficState
+
+    return TrafficState(stamp_ns=step, step=step,
+                        grants=[Grant(robot_id="agv2", cells=cells, waiting_for=waiting_for, **kw)])  # fmt: skip
+
+
+def _west(k: int, x: float, v: float = 0.0) -> Odometry:
+    return Odometry(stamp_ns=k * 100_000_000, robot_id="agv2", x=x, y=3.5, theta=math.pi, v=v, w=0.0,
+                    step=k, plan_seq=1, fleet=2)  # fmt: skip
+
+
+def test_a_robot_stops_before_the_first_cell_it_was_not_granted_and_waits_without_replanning() -> None:
+    c, bus = _corridor_core()
+    # granted its own cell and the room's; the corridor's mouth (16, 3) and the lane are not
+    c.on_traffic(_traffic(0, [(19, 3)]))
+    stop = c._traffic_stop(_west(1, 19.5), c._grant(_west(1, 19.5)))
+    # the footprint grown by 0.1 m touches the mouth's cell (x < 17) 2.1 m ahead
+    assert stop == pytest.approx(19.5 - 17.0 - 0.4, abs=0.11)
+    # standing at the stop line for 30 s: commands at rest, no replan, no recovery, status says why
+    x_stop = 17.0 + 0.4 + 0.04  # its grown footprint 4 cm short of the mouth: inside the stop margin
+    for k in range(1, 300):
+        x = max(x_stop, 19.5 - 0.1 * k)  # it comes up to the line, then stands there
+        c.on_traffic(_traffic(k - 1, [(17, 3), (18, 3)]))
+        t = c.step(_west(k, x), None)
+        if k > 25:
+            assert t.v == 0.0
+    assert bus.requests == []
+    assert bus.statuses[-1].state == "following" and bus.statuses[-1].reason == "waiting for agv1"
+    # the grant comes: the way is open again
+    lane = [(i, 3) for i in range(5, 18)]
+    c.on_traffic(_traffic(299, lane, waiting_for=""))
+    assert c._traffic_stop(_west(300, x), c._grant(_west(300, x))) is None
+
+
+def test_a_bay_directive_is_a_plan_to_the_bay_then_one_on_to_the_goal() -> None:
+    c, bus = _corridor_core()
+    c.on_traffic(_traffic(0, [(19, 3)], yield_seq=1, yield_kind="bay", yield_via=[(19.5, 5.5)], yield_to="agv1"))
+    c.step(_west(1, 19.5), None)
+    assert len(bus.requests) == 1 and tuple(bus.requests[0].goal) == (19.5, 5.5)  # to the bay
+    # still in the bay directive (the other has not passed): nothing new
+    c.on_traffic(_traffic(1, [(19, 3)], yield_seq=1, yield_kind="bay", yield_via=[(19.5, 5.5)], yield_to="agv1"))
+    c.step(_west(2, 19.5), None)
+    assert len(bus.requests) == 1
+    # the traffic layer lets it go (no bay any more): a plan on to the mission's goal
+    c.on_traffic(_traffic(2, [(19, 3)], yield_seq=1, yield_kind="bay", yield_via=[], yield_to=""))
+    c.step(_west(3, 19.5), None)
+    assert len(bus.requests) == 2 and tuple(bus.requests[1].goal) == (2.5, 3.5)

@@ -122,6 +122,20 @@ def test_avoided_cells_shape_one_plan_and_never_reach_the_map(bus) -> None:
     assert core.planner.grid.blocked[1, 5]
 
 
+def test_avoided_cells_that_close_every_way_are_planned_through(bus) -> None:
+    core, _, _, _ = bus
+    before = core.planner.grid.blocked.copy()
+    # both corridors kept out of: robots stand in them, they will move on; a plan, not a failure
+    reply = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75),
+                                        avoid=[(5, 1), (5, 5)], stamp_ns=8, replan=True))  # fmt: skip
+    assert reply.ok and max(y for _, y in reply.path.waypoints) < 1.0  # the short way, through them
+    assert np.array_equal(core.planner.grid.blocked, before)
+    # what was sensed still closes the way: that is a real failure
+    shut = core.on_request(PlanRequest(robot_id="r1", start=(0.75, 0.75), goal=(4.25, 0.75),
+                                       blocked=[(5, 1), (5, 5)], avoid=[(4, 1)], stamp_ns=9))  # fmt: skip
+    assert not shut.ok and shut.code == "no_path"
+
+
 def test_map_update_from_elsewhere_replans_a_cut_path_only(bus) -> None:
     core, plans, _, _ = bus
     core.on_odom(_odom(0.75, 0.75))
