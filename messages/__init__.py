@@ -22,8 +22,8 @@ from .navigation import (
     PlanRequest,
 )
 from .perception import Track, Tracks
-from .traffic import Grant, TrafficState
 from .service import ServiceStats
+from .traffic import Grant, TrafficState
 
 # Every message type, in the order of docs/messages.md.
 MESSAGE_TYPES: tuple[type, ...] = (

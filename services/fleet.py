@@ -1,7 +1,8 @@
 """``agv-nav fleet``: a fleet of AGVs working a stream of pick-and-drop tasks, as separate processes.
 
 Starts ``agv-nav router`` on a free loopback port (or uses ``--connect``), the planner, the
-traffic layer (``agv-nav traffic``; ``--no-traffic`` leaves it out), the DWA process(es) (``--dwa-processes K`` split the robots over K processes; one serves
+traffic layer (``agv-nav traffic``; ``--no-traffic`` leaves it out), the DWA process(es)
+(``--dwa-processes K`` split the robots over K processes; one serves
 them all by default) and the simulator with the task stream (``agv-nav sim --robots N --tasks
 ... --duration ...``: the simulator places the robots on parking cells and gives every robot its
 next goal when its last one ends, so that the run is a function of map, robots and seed). Waits

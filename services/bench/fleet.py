@@ -66,7 +66,9 @@ class Stall:
 
 
 # -- paper25 swaps -----------------------------------------------------------------------------------
-def swap_sets(grid, n: int, seed: int, radius: float = 0.3) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+def swap_sets(
+    grid, n: int, seed: int, radius: float = 0.3
+) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """``n`` (start, goal) pairs: cells where the robot fits, whose mirror through the map's
     centre fits too, starts and goals each at least 2 m apart (and from each other's goals)."""
     from services.core.grid import inflate
@@ -163,7 +165,9 @@ def run_tasks(task: tuple) -> dict:
     robots = [RobotSpec(r, x, y, 0.0) for r, (x, y) in zip(ids, stations.parking, strict=False)]
     stream = TaskStream(stations, ids, seed=seed)
     t0 = time.perf_counter()
-    stack = InProcessStack(grid, robots, traffic=True, tasks=stream, duration=duration, max_time=300.0, seed=seed)
+    stack = InProcessStack(
+        grid, robots, traffic=True, tasks=stream, duration=duration, max_time=300.0, seed=seed
+    )
     stall = Stall()
     paths: dict[str, list[tuple[float, float]]] = {r: [] for r in ids[:4]}
 
@@ -221,7 +225,7 @@ def _f(v, fmt: str = ".2f") -> str:
 
 
 def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str) -> list[str]:
-    L = [f"# Fleet benchmark (`agv-nav bench fleet`)", "",
+    L = ["# Fleet benchmark (`agv-nav bench fleet`)", "",
          f"Made {_dt.date.today().isoformat()} with `{command}` on this 2-core machine. Every run is in",
          "process (the stack's cores on the in-memory bus, the traffic layer included); the last table",
          "is the multi-process stack. docs/fleet.md describes the traffic layer.", ""]  # fmt: skip
@@ -242,7 +246,8 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
                 f"({sum(r['bays'] for r in rs)}, {sum(r['detours'] for r in rs)}) | "
                 f"{sum(r['replans'] for r in rs)} | {_f(float(np.nanmean([r['ratio_mean'] for r in rs])))} / "
                 f"{_f(float(np.nanmax([r['ratio_max'] for r in rs])))} | "
-                f"{_f(min(r['min_gap'] for r in rs), '.3f')} | {_f(float(np.median([r['rtf'] for r in rs])), '.1f')} |"
+                f"{_f(min(r['min_gap'] for r in rs), '.3f')} | "
+                f"{_f(float(np.median([r['rtf'] for r in rs])), '.1f')} |"
             )
         fails = [(r["robots"], r["seed"], r["fails"]) for r in swaps if r["fails"]]
         L.append("")
@@ -252,25 +257,38 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
     if tasks:
         solo = next((r for r in tasks if r["robots"] == 1), None)
         L += ["## Warehouse: a stream of pick-and-drop tasks", "",
-              f"Map warehouse-10-20-10-2-1 (Moving AI), {_f(tasks[0]['duration'], '.0f')} s simulated per run, "
+              f"Map warehouse-10-20-10-2-1 (Moving AI), {_f(tasks[0]['duration'], '.0f')} s simulated "
+              "per run, "
               "tasks from `sim/tasks.py` (a pick in an aisle, then a drop in an open area).", "",
-              "| robots | tasks | throughput [tasks/h] | over n x solo | mean task [s] | over solo | collisions "
+              "| robots | tasks | throughput [tasks/h] | over n x solo | mean task [s] | over solo | "
+              "collisions "
               "robot-robot / obstacle | deadlocks | waits | cycles found / broken (bays, detours) | replans "
               "| real-time factor |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for r in sorted(tasks, key=lambda r: r["robots"]):
-            share = r["throughput"] / (r["robots"] * solo["throughput"]) if solo and solo["throughput"] else math.nan
-            tr = r["mean_task_s"] / solo["mean_task_s"] if solo and solo["mean_task_s"] and r["mean_task_s"] else math.nan
+            share = (
+                r["throughput"] / (r["robots"] * solo["throughput"])
+                if solo and solo["throughput"]
+                else math.nan
+            )
+            tr = (
+                r["mean_task_s"] / solo["mean_task_s"]
+                if solo and solo["mean_task_s"] and r["mean_task_s"]
+                else math.nan
+            )
             L.append(
                 f"| {r['robots']} | {r['tasks']} ({r['failed']} failed) | {_f(r['throughput'], '.1f')} | "
                 f"{_f(share)} | {_f(r['mean_task_s'], '.1f')} | {_f(tr)} | {r['robot_collisions']} / "
-                f"{r['obstacle_collisions']} | {r['deadlocks']} | {r['waits']} | {r['cycles']} / {r['broken']} "
+                f"{r['obstacle_collisions']} | {r['deadlocks']} | {r['waits']} | "
+                f"{r['cycles']} / {r['broken']} "
                 f"({r['bays']}, {r['detours']}) | {r['replans']} | {_f(r['rtf'], '.1f')} |"
             )
         L.append("")
         for r in tasks:
             if r["stalled"]:
-                L.append(f"- {r['robots']} robots: robots that stood 60 s on a mission: {', '.join(r['stalled'])}")
+                L.append(
+                    f"- {r['robots']} robots: robots that stood 60 s on a mission: {', '.join(r['stalled'])}"
+                )
         L.append("")
     if stack:
         L += ["## The multi-process stack (`agv-nav fleet`), lockstep", "",
@@ -306,7 +324,9 @@ def figure(path: Path, tasks: list[dict]) -> Path:
         p = np.asarray(pts, dtype=float).reshape(-1, 2)
         if len(p):
             ax.plot(p[:, 0], p[:, 1], lw=0.8, alpha=0.8, label=r)
-    ax.set_title(f"{big['robots']} robots, {big['duration']:.0f} s: trajectories of four of them", fontsize=10)
+    ax.set_title(
+        f"{big['robots']} robots, {big['duration']:.0f} s: trajectories of four of them", fontsize=10
+    )
     ax.legend(fontsize=7, loc="upper right")
     ax.set_aspect("equal")
     rs = sorted(tasks, key=lambda r: r["robots"])
@@ -340,19 +360,23 @@ def _sizes(text: str) -> list[int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--swap-robots", type=_sizes, default=[2, 4, 6], help="paper25 fleet sizes (default 2,4,6)")
+    parser.add_argument(
+        "--swap-robots", type=_sizes, default=[2, 4, 6], help="paper25 fleet sizes (default 2,4,6)"
+    )
     parser.add_argument("--swap-seeds", type=int, default=20, help="swap sets per fleet size (default 20)")
     parser.add_argument("--warehouse-robots", type=_sizes, default=[1, 5, 10, 20],
-                        help="warehouse fleet sizes (default 1,5,10,20; include 1: the solo reference)")  # fmt: skip
+                        help="warehouse fleet sizes (default 1,5,10,20; 1: the solo reference)")  # fmt: skip
     parser.add_argument("--duration", type=float, default=3600.0, help="[s] simulated per warehouse run")
     parser.add_argument("--seed", type=int, default=1, help="the warehouse task stream's seed")
     parser.add_argument("--workers", type=int, default=1, help="runs in parallel processes (default 1)")
     parser.add_argument("--stack", choices=["zenoh"], default=None,
-                        help="also run the warehouse fleets through agv-nav fleet (real processes)")  # fmt: skip
+                        help="also run warehouse fleets through agv-nav fleet (real processes)")  # fmt: skip
     parser.add_argument("--stack-duration", type=float, default=300.0, help="[s] simulated per stack run")
     parser.add_argument("--stack-robots", type=_sizes, default=None,
                         help="fleet sizes through the stack (default: --warehouse-robots)")  # fmt: skip
-    parser.add_argument("--dwa-processes", type=int, default=2, help="DWA processes of a stack run (default 2)")
+    parser.add_argument(
+        "--dwa-processes", type=int, default=2, help="DWA processes of a stack run (default 2)"
+    )
     parser.add_argument("--out", metavar="DIR", default=None, help="write bench-fleet.md and its figure here")
 
 
@@ -365,7 +389,9 @@ def main(args: argparse.Namespace) -> int:
         print("agv-nav bench fleet: --swap-seeds >= 0, --duration > 0, --workers >= 1, --dwa-processes >= 1",
               file=sys.stderr)  # fmt: skip
         return 2
-    jobs: list[tuple] = [("tasks", (n, args.seed, args.duration)) for n in sorted(args.warehouse_robots, reverse=True)]
+    jobs: list[tuple] = [
+        ("tasks", (n, args.seed, args.duration)) for n in sorted(args.warehouse_robots, reverse=True)
+    ]
     jobs += [("swap", (n, s)) for n in args.swap_robots for s in range(args.swap_seeds)]
     swaps, tasks = [], []
     t0 = time.perf_counter()
@@ -388,7 +414,11 @@ def main(args: argparse.Namespace) -> int:
         with tempfile.TemporaryDirectory(prefix="agv-bench-fleet-") as tmp:
             for n in args.stack_robots or args.warehouse_robots:
                 stack.append(run_stack(n, args.seed, args.stack_duration, Path(tmp), args.dwa_processes))
-    command = "agv-nav bench fleet " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["bench", "fleet"] else "agv-nav bench fleet"
+    command = (
+        "agv-nav bench fleet " + " ".join(sys.argv[3:])
+        if sys.argv[1:3] == ["bench", "fleet"]
+        else "agv-nav bench fleet"
+    )
     lines = report(swaps, tasks, stack, command.strip())
     lines.append(f"Wall time: {time.perf_counter() - t0:.0f} s.")
     text = "\n".join(lines) + "\n"
@@ -398,7 +428,9 @@ def main(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         if tasks:
             fig = figure(out / "figures" / "fleet.png", tasks)
-            text = text.replace("## Warehouse: a stream", f"![fleet](figures/{fig.name})\n\n## Warehouse: a stream", 1)
+            text = text.replace(
+                "## Warehouse: a stream", f"![fleet](figures/{fig.name})\n\n## Warehouse: a stream", 1
+            )
         (out / "bench-fleet.md").write_text(text)
         print(f"wrote {out / 'bench-fleet.md'}", file=sys.stderr)
     return 0

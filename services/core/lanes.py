@@ -19,7 +19,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["RouteCells", "RouteTrack", "footprint_cells", "route_cells", "lane_cells", "cell_ids", "polyline_points"]
+__all__ = [
+    "RouteCells",
+    "RouteTrack",
+    "footprint_cells",
+    "route_cells",
+    "lane_cells",
+    "cell_ids",
+    "polyline_points",
+]
 
 
 class RouteCells(NamedTuple):
@@ -80,7 +88,9 @@ def _near_cells(grid, pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.nd
     # distance from the point to each candidate cell's square
     dx = np.maximum(np.abs(grid.origin_x + (ii + 0.5) * res - pts[:, None, 0]) - 0.5 * res, 0.0)
     dy = np.maximum(np.abs(grid.origin_y + (jj + 0.5) * res - pts[:, None, 1]) - 0.5 * res, 0.0)
-    ok = (dx * dx + dy * dy < radius * radius) & (ii >= 0) & (ii < grid.width) & (jj >= 0) & (jj < grid.height)
+    ok = (
+        (dx * dx + dy * dy < radius * radius) & (ii >= 0) & (ii < grid.width) & (jj >= 0) & (jj < grid.height)
+    )
     k, _ = np.nonzero(ok)
     return k, np.column_stack([ii[ok], jj[ok]])
 

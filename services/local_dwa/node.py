@@ -34,8 +34,8 @@ from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import NAV_STATES, Goal, NavStatus, Path, PlanReply, PlanRequest
 from messages.perception import MAX_TRACKS, Tracks
-from messages.traffic import Grant, TrafficState
 from messages.perception import Track as WireTrack
+from messages.traffic import Grant, TrafficState
 from services.core.limits import ROBOT_RADIUS
 from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
 
@@ -410,7 +410,8 @@ class DWACore:
                     obstacles = drop_near(obstacles, movers, _PEER_MATCH)
                 grant = self._grant(odom)
                 self.ctrl.traffic_stop = self._traffic_stop(odom, grant)
-                self.ctrl.traffic_reason = f"waiting for {grant.waiting_for}" if grant and grant.waiting_for else ""
+                waits = grant.waiting_for if grant is not None else ""
+                self.ctrl.traffic_reason = f"waiting for {waits}" if waits else ""
                 debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
                 t0 = time.perf_counter()
@@ -428,7 +429,8 @@ class DWACore:
                 self._send_tracks(odom, out.tracks)
             if out is not None and self._bay is not None and out.state == "reached":
                 # in the bay the traffic layer sent us to: standing by, the mission goes on
-                out = out._replace(state="following", reason=f"waiting in a bay for {self._bay[1] or 'traffic'}")
+                why = f"waiting in a bay for {self._bay[1] or 'traffic'}"
+                out = out._replace(state="following", reason=why)
             v, w = (float(out.v), float(out.w)) if out is not None else (0.0, 0.0)
             if not (math.isfinite(v) and math.isfinite(w)):
                 v, w = 0.0, 0.0
@@ -656,7 +658,8 @@ class DWACore:
                 goal = tuple(directive.yield_via[0])  # to the bay; the mission's goal comes after
             reason = f"traffic: {directive.yield_kind} for {directive.yield_to or 'a standing robot'}"
             log.info("%s: giving way (%s) to %s: %d cells avoided, to (%.2f, %.2f)", self.robot,
-                     directive.yield_kind, directive.yield_to or "a standing robot", len(avoid), *goal)  # fmt: skip
+                     directive.yield_kind, directive.yield_to or "a standing robot", len(avoid),
+                     *goal)  # fmt: skip
         return PlanRequest(
             robot_id=self.robot,
             start=(odom.x, odom.y),
@@ -956,7 +959,8 @@ def _main(args: argparse.Namespace) -> int:
                     deadline = time.monotonic() + _LOCKSTEP_TRAFFIC_WAIT
                     while core.traffic_behind(odom) and svc.running and health.is_alive("traffic"):
                         if time.monotonic() > deadline:
-                            log.warning("%s: no traffic state of step %d within %g s: driving on the last one; "
+                            log.warning("%s: no traffic state of step %d within %g s: driving on the last "
+                                        "one; "
                                         "this run is no longer reproducible", robot, odom.step - 1,
                                         _LOCKSTEP_TRAFFIC_WAIT)  # fmt: skip
                             break

@@ -19,9 +19,9 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them, the one
    with the lowest priority (the largest id) first: it *detours* (replans keeping out of the
    route of the robot waiting for it, when such a way exists and is not much longer), or it
-   drives into a *bay* (the nearest free cell off that route) and waits there until the other
-   has passed it; then it plans on to its goal. The same cycle gets another directive, for the next robot in it, after
-   ``retry_time``.
+   drives into a *bay* (the nearest free cell off that route, its neighbours too) and waits
+   there until the other has left every cell the two routes shared; then it plans on to its
+   goal. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
 5. **Standing robots are driven around.** A robot that waits for ``standing_time`` on one that
    stands still and waits for nothing (parked, failed, dead) is told to detour around it.
 
@@ -298,7 +298,6 @@ class TrafficCore:
             if done:
                 r.yield_to, r.bay, r.yield_via = "", -1, []
 
-
     def _deadlocks(self, live: list[_Robot], t: float) -> None:
         by_id = {r.rid: r for r in live}
         wait = {r.rid: r.waiting_for for r in live if r.wait_since is not None and r.waiting_for in by_id}
@@ -309,7 +308,7 @@ class TrafficCore:
                 path.append(node)
                 node = wait[node]
             if node in path:
-                cyc = path[path.index(node):]
+                cyc = path[path.index(node) :]
                 key = frozenset(cyc)
                 if key in seen:
                     continue
@@ -322,12 +321,22 @@ class TrafficCore:
             r, o = by_id[rid], by_id[other]
             if other in wait or o.still_since is None or r.bay >= 0 or o.bay >= 0:
                 continue
-            if t - r.wait_since >= self.p.standing_time - 1e-9 and t - o.still_since >= self.p.standing_time - 1e-9:
+            if (
+                t - r.wait_since >= self.p.standing_time - 1e-9
+                and t - o.still_since >= self.p.standing_time - 1e-9
+            ):
                 # its footprint and the cells around it: a way past it at a hand's breadth would
                 # reserve its cells again
                 W = self.grid.width
-                avoid = sorted({c + a + b * W for c in self._fp_all(o) for a in (-1, 0, 1) for b in (-1, 0, 1)
-                                if 0 <= c + a + b * W < self.grid.width * self.grid.height})
+                avoid = sorted(
+                    {
+                        c + a + b * W
+                        for c in self._fp_all(o)
+                        for a in (-1, 0, 1)
+                        for b in (-1, 0, 1)
+                        if 0 <= c + a + b * W < self.grid.width * self.grid.height
+                    }
+                )
                 key = (r.goal_cell, other)
                 if r.detoured.get(key, 0) >= _DETOURS:
                     continue  # sent around it twice for this goal and back again: wait for it to go

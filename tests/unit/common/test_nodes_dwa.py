@@ -286,9 +286,10 @@ def _corridor_core():
     def answer(req: PlanRequest) -> PlanReply:  # a planner: the straight line
         bus.requests.append(req)
         wp = [tuple(req.start), tuple(req.goal)]
-        return PlanReply(ok=True, path=Path(stamp_ns=len(bus.requests) + 1, robot_id="agv2", algorithm="improved",
-                                            waypoints=wp, length=math.dist(*wp), turning_points=0,
-                                            planning_time_ms=0.1, seq=len(bus.requests) + 1, mission_id="m"))
+        n = len(bus.requests) + 1
+        return PlanReply(ok=True, path=Path(stamp_ns=n, robot_id="agv2", algorithm="improved", waypoints=wp,
+                                            length=math.dist(*wp), turning_points=0, planning_time_ms=0.1,
+                                            seq=n, mission_id="m"))  # fmt: skip
 
     c = DWACore("agv2", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
                 bus.requests.append, debug_every=0, ask_plan=answer)  # fmt: skip
@@ -304,7 +305,8 @@ def _traffic(step: int, cells, waiting_for: str = "agv1", **kw):
     from messages.traffic import Grant, TrafficState
 
     return TrafficState(stamp_ns=step, step=step,
-                        grants=[Grant(robot_id="agv2", cells=cells, waiting_for=waiting_for, **kw)])  # fmt: skip
+                        grants=[Grant(robot_id="agv2", cells=cells, waiting_for=waiting_for,
+                                      **kw)])  # fmt: skip
 
 
 def _west(k: int, x: float, v: float = 0.0) -> Odometry:
@@ -337,11 +339,12 @@ def test_a_robot_stops_before_the_first_cell_it_was_not_granted_and_waits_withou
 
 def test_a_bay_directive_is_a_plan_to_the_bay_then_one_on_to_the_goal() -> None:
     c, bus = _corridor_core()
-    c.on_traffic(_traffic(0, [(19, 3)], yield_seq=1, yield_kind="bay", yield_via=[(19.5, 5.5)], yield_to="agv1"))
+    bay = {"yield_seq": 1, "yield_kind": "bay", "yield_via": [(19.5, 5.5)], "yield_to": "agv1"}
+    c.on_traffic(_traffic(0, [(19, 3)], **bay))
     c.step(_west(1, 19.5), None)
     assert len(bus.requests) == 1 and tuple(bus.requests[0].goal) == (19.5, 5.5)  # to the bay
     # still in the bay directive (the other has not passed): nothing new
-    c.on_traffic(_traffic(1, [(19, 3)], yield_seq=1, yield_kind="bay", yield_via=[(19.5, 5.5)], yield_to="agv1"))
+    c.on_traffic(_traffic(1, [(19, 3)], **bay))
     c.step(_west(2, 19.5), None)
     assert len(bus.requests) == 1
     # the traffic layer lets it go (no bay any more): a plan on to the mission's goal

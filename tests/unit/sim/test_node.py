@@ -12,18 +12,13 @@ import pytest
 
 from services import cli
 from sim import node, recorder
+from tests.unit.sim.ports import free_port, wait_port_free
 
 ROOT = Path(__file__).resolve().parents[3]
 
 
 def parse(*argv: str) -> argparse.Namespace:
     return cli.build_parser(list(argv)).parse_args(list(argv))
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _sim(*argv: str) -> subprocess.CompletedProcess[str]:
@@ -89,7 +84,7 @@ def test_a_limit_that_bounds_nothing_is_refused() -> None:
 
 
 def test_serve_from_the_command_line_opens_and_closes_a_loopback_server(tmp_path: Path) -> None:
-    port = _free_port()
+    port = free_port()
     rrd = str(tmp_path / "run.rrd")
     a = parse("sim", "--serve", "--serve-port", str(port), "--memory-limit", "50MB", "--record", rrd)
     opts = node._recording_options(a)
@@ -109,6 +104,5 @@ def test_serve_from_the_command_line_opens_and_closes_a_loopback_server(tmp_path
         socket.create_connection(("127.0.0.1", port), timeout=10).close()
     finally:
         rec.close()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", port))
+    wait_port_free(port)  # released again
     assert Path(rrd).exists()

@@ -29,6 +29,7 @@ from sim.recorder import (
     check_viewer_url,
     entity,
 )
+from tests.unit.sim.ports import free_port, wait_port_free
 
 
 def _rows(path: Path, ent: str) -> int:
@@ -236,12 +237,6 @@ def test_fleet_recording_carries_its_blueprint(tmp_path: Path) -> None:
 # -- live sinks: --serve, --connect-viewer, memory limits ------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _rerun_exe() -> str:
     exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not Path(exe).exists():
@@ -297,15 +292,14 @@ def _steps(path: Path, ent: str) -> list[int]:
 
 
 def test_serve_starts_on_a_free_loopback_port_and_closes_it(tmp_path: Path) -> None:
-    port = _free_port()
+    port = free_port()
     rec = Recorder(["agv1", "agv2"], serve=True, serve_port=port, path=str(tmp_path / "run.rrd"))
     assert rec.url == f"rerun+http://127.0.0.1:{port}/proxy"
     with socket.create_connection(("127.0.0.1", port), timeout=10):
         pass  # a server listens there
     rec.log_state(0, 0.0, "agv1", 1.0, 1.0, 0.0, 0.0, 0.0)
     rec.close()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", port))  # released again
+    wait_port_free(port)  # released again
     assert _rows(tmp_path / "run.rrd", entity("agv1", "pose")) == 1  # the file sink beside it
 
 
@@ -321,7 +315,7 @@ def test_serve_refuses_a_port_in_use() -> None:
 def test_a_late_viewer_gets_the_map_and_only_the_newest_steps_within_the_limit(tmp_path: Path) -> None:
     """The server's buffer is bounded: beyond memory_limit the oldest steps go, static data stays."""
     steps = 1500
-    with Recorder(["agv1"], serve=True, serve_port=_free_port(), memory_limit="200kB") as rec:
+    with Recorder(["agv1"], serve=True, serve_port=free_port(), memory_limit="200kB") as rec:
         rec.log_map(np.zeros((40, 40), dtype=bool), 0.5, 0.0, 0.0)
         rng = np.random.default_rng(1)
         for k in range(steps):  # ~1.5 kB a step with its scan: far more than 200 kB in all
@@ -338,7 +332,7 @@ def test_a_late_viewer_gets_the_map_and_only_the_newest_steps_within_the_limit(t
 
 def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
     """A served recorder stands in for a viewer: what the connected one logs comes out of it."""
-    with Recorder(["agv1"], serve=True, serve_port=_free_port()) as viewer:
+    with Recorder(["agv1"], serve=True, serve_port=free_port()) as viewer:
         assert viewer.url is not None
         with Recorder(["agv2"], connect=viewer.url, path=str(tmp_path / "own.rrd")) as rec:
             rec.log_status(0, 0.0, "agv2", "to pick")
@@ -349,7 +343,7 @@ def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
 
 
 def test_connect_to_no_viewer_is_a_clear_error() -> None:
-    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    url = f"rerun+http://127.0.0.1:{free_port()}/proxy"
     with pytest.raises(ConnectionError, match=re.escape(f"no Rerun viewer at {url} ")):
         Recorder(["agv1"], connect=url)
 
@@ -394,4 +388,4 @@ def test_a_bad_memory_limit_is_refused(limit: str, why: str) -> None:
     with pytest.raises(ValueError, match=why):
         check_memory_limit(limit)
     with pytest.raises(ValueError, match="memory limit"):
-        Recorder(["agv1"], serve=True, serve_port=_free_port(), memory_limit=limit)
+        Recorder(["agv1"], serve=True, serve_port=free_port(), memory_limit=limit)

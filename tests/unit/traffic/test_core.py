@@ -27,7 +27,9 @@ def _plan(robot: str, wp: list[tuple[float, float]], seq: int = 1) -> Path:
                 planning_time_ms=0.0)  # fmt: skip
 
 
-def _odom(robot: str, x: float, y: float, step: int, v: float = 0.0, seq: int = 1, fleet: int = 2) -> Odometry:
+def _odom(
+    robot: str, x: float, y: float, step: int, v: float = 0.0, seq: int = 1, fleet: int = 2
+) -> Odometry:
     return Odometry(stamp_ns=step * 100_000_000, robot_id=robot, x=x, y=y, theta=0.0, v=v, w=0.0,
                     step=step, plan_seq=seq, radius=R, fleet=fleet)  # fmt: skip
 
@@ -65,7 +67,9 @@ def test_the_first_robot_gets_the_whole_corridor_and_the_other_waits_outside_it(
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(2.5, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv2", [(19.5, 3.5), (2.5, 3.5)]))
-    grants = {gr.robot_id: gr for gr in tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 3.5, 1)], 0.1)}
+    grants = {
+        gr.robot_id: gr for gr in tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 3.5, 1)], 0.1)
+    }
     lane, _ = lane_cells(g, R)
     corridor_cells = {(i, 3) for i in range(6, 16)}
     assert corridor_cells <= _cells(grants["agv1"])  # granted whole, and the mouth beyond it
@@ -83,7 +87,9 @@ def test_cells_behind_a_robot_are_given_back_and_the_other_gets_them() -> None:
     tc.on_plan(_plan("agv2", [(19.5, 2.5), (2.5, 3.5)]))
     tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 2.5, 1)], 0.1)
     # agv1 has crossed and stands in the east room; agv2 may now have the corridor
-    grants = {gr.robot_id: gr for gr in tc.update([_odom("agv1", 18.5, 4.5, 2), _odom("agv2", 19.5, 2.5, 2)], 0.2)}
+    grants = {
+        gr.robot_id: gr for gr in tc.update([_odom("agv1", 18.5, 4.5, 2), _odom("agv2", 19.5, 2.5, 2)], 0.2)
+    }
     assert not any(i < 16 for i, _ in grants["agv1"].cells)
     assert {(i, 3) for i in range(6, 16)} <= _cells(grants["agv2"])
 
@@ -108,14 +114,19 @@ def test_a_cycle_of_waiting_robots_is_broken_by_the_later_id_going_to_a_bay_off_
     assert grants["agv3"].yield_seq == 0  # the smaller id keeps its way
     bx, by = y.yield_via[0]
     bay = g.world_to_cell(bx, by)
-    route3 = {tuple(c) for c in route_cells(g, np.array([[12.5, 12.5], [12.5, 21.5], [11.5, 22.5]]), R + 0.1).cells}
+    route3 = {
+        tuple(c) for c in route_cells(g, np.array([[12.5, 12.5], [12.5, 21.5], [11.5, 22.5]]), R + 0.1).cells
+    }
     assert bay not in route3 and not g.blocked[bay[1], bay[0]]
     # it stays in the bay until agv3 has passed it
     assert tc.robots["agv4"].bay >= 0
     tc.update([_odom("agv3", 12.5, 16.5, 40), _odom("agv4", bx, by, 40)], 4.0)
     assert tc.robots["agv4"].bay >= 0
     tc.on_plan(_plan("agv3", [(12.5, 23.0), (11.5, 22.5)], seq=2))
-    out = {gr.robot_id: gr for gr in tc.update([_odom("agv3", 12.5, 23.0, 41, seq=2), _odom("agv4", bx, by, 41)], 4.1)}
+    out = {
+        gr.robot_id: gr
+        for gr in tc.update([_odom("agv3", 12.5, 23.0, 41, seq=2), _odom("agv4", bx, by, 41)], 4.1)
+    }
     assert tc.robots["agv4"].bay < 0 and out["agv4"].yield_via == []
 
 
@@ -148,6 +159,8 @@ def test_the_same_odometry_gives_the_same_grants() -> None:
         tc = TrafficCore(load_map(str(DATA / "crossing.map")), R)
         tc.on_plan(_plan("agv3", [(12.5, 4.6), (12.5, 21.5)]))
         tc.on_plan(_plan("agv4", [(12.5, 20.4), (12.5, 3.5)]))
-        return [tc.update([_odom("agv4", 12.5, 20.4, k), _odom("agv3", 12.5, 4.6, k)], k * 0.1) for k in range(30)]
+        return [
+            tc.update([_odom("agv4", 12.5, 20.4, k), _odom("agv3", 12.5, 4.6, k)], k * 0.1) for k in range(30)
+        ]
 
     assert run() == run()
