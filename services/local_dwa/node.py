@@ -252,6 +252,8 @@ class DWACore:
     def on_traffic(self, msg: TrafficState) -> None:
         """The traffic layer's reservations and directives of one step."""
         with self._lock:
+            if self.traffic and 0 <= msg.step < min(self.traffic) - 50:
+                self.traffic.clear()  # the simulator's clock went back: a new run
             self.traffic[msg.step] = msg
             if len(self.traffic) > 8:
                 del self.traffic[min(self.traffic)]

@@ -33,6 +33,8 @@ SERVICE = "traffic"
 _DT = 0.1  # [s] the simulator's step, for the clock of a lockstep step
 # [s] wall clock: a step whose odometry or plans stay incomplete this long is decided without them
 _STEP_WAIT = 2.0
+# [steps] odometry this far behind the newest step decided is a new run of the simulator
+_NEW_RUN = 50
 
 __all__ = ["TrafficService", "SERVICE", "add_arguments", "main"]
 
@@ -79,12 +81,29 @@ class TrafficService:
                 self._steps.setdefault(-1, {})[odom.robot_id] = odom
                 self._try()
                 return
+            if 0 <= odom.step < self._done - _NEW_RUN:
+                self._new_run(odom.step)
             if odom.step <= self._done:
                 return  # a step decided already (a republished step, or late)
             step = self._steps.setdefault(odom.step, {})
             step.setdefault(odom.robot_id, odom)  # the first odometry of this robot and step counts
             self._first_seen.setdefault(odom.step, self.clock())
             self._try()
+
+    def _new_run(self, step: int) -> None:
+        """The simulator's clock went back: a new run. Reservations start afresh; the latched
+        plans the core holds stay (a robot's plan is still its plan)."""
+        from services.traffic.core import TrafficCore
+
+        log.info("traffic: the clock went back from step %d to %d: a new run", self._done, step)
+        old = self.core
+        self.core = TrafficCore(old.grid, self.robot_radius, self.params)
+        for rid, r in old.robots.items():
+            for p in r.plans:
+                self.core.on_plan(p)
+        self._steps.clear()
+        self._first_seen.clear()
+        self._done = -2
 
     def poll(self) -> None:
         """Decide a step that stayed incomplete for ``_STEP_WAIT`` (a robot or plan went missing)."""

@@ -164,3 +164,28 @@ def test_the_same_odometry_gives_the_same_grants() -> None:
         ]
 
     assert run() == run()
+
+
+def test_the_service_decides_a_step_once_it_has_every_robot_and_starts_afresh_on_a_new_run() -> None:
+    from messages.map import OccupancyGrid
+    from services.traffic.node import TrafficService
+
+    out = []
+    svc = TrafficService(out.append, robot_radius=R)
+    svc.on_map(OccupancyGrid.from_grid(corridor(), stamp_ns=1))
+    svc.on_plan(_plan("agv1", [(2.5, 3.5), (19.5, 3.5)]))
+    svc.on_plan(_plan("agv2", [(19.5, 3.5), (2.5, 3.5)]))
+    svc.on_odom(_odom("agv1", 2.5, 3.5, 1))
+    assert out == []  # agv2's odometry of the step is missing
+    svc.on_odom(_odom("agv2", 19.5, 3.5, 1))
+    assert [m.step for m in out] == [1]
+    svc.on_odom(_odom("agv2", 19.0, 3.5, 1))  # the same step again: decided already
+    assert len(out) == 1
+    for k in range(2, 100):
+        svc.on_odom(_odom("agv1", 2.5, 3.5, k))
+        svc.on_odom(_odom("agv2", 19.5, 3.5, k))
+    assert out[-1].step == 99
+    # the simulator starts a new run: its clock goes back, the service follows it
+    svc.on_odom(_odom("agv1", 2.5, 3.5, 0))
+    svc.on_odom(_odom("agv2", 19.5, 3.5, 0))
+    assert out[-1].step == 0 and out[-1].grant("agv1") is not None
