@@ -98,7 +98,7 @@ class TrafficService:
         log.info("traffic: the clock went back from step %d to %d: a new run", self._done, step)
         old = self.core
         self.core = TrafficCore(old.grid, self.robot_radius, self.params)
-        for rid, r in old.robots.items():
+        for r in old.robots.values():
             for p in r.plans:
                 self.core.on_plan(p)
         self._steps.clear()
