@@ -195,6 +195,7 @@ class SimCore:
         self._last_state: dict[str, tuple[str, str]] = {}
         self._sensed: set[tuple[int, int]] = set()
         self._clear: dict[str, float] = {}
+        self._reserved: dict[str, tuple] = {}  # each robot's recorded reservations
         # the task stream: ``duration`` [s, simulated] ends the run; the goals it issued
         self.tasks = tasks
         self.duration = None if duration is None else float(duration)
@@ -235,6 +236,10 @@ class SimCore:
 
     def on_tracks(self, msg: Any) -> None:
         self._put("tracks", msg)
+
+    def on_traffic(self, msg: Any) -> None:
+        """The traffic layer's state (``TrafficState``): each robot's reservations, recorded."""
+        self._put("traffic", msg)
 
     def _put(self, kind: str, msg: Any) -> None:
         with self.cond:
@@ -523,6 +528,8 @@ class SimCore:
             )
         ):
             self._event(r, f"{msg.source}: {msg.state} ({msg.reason})", "WARN")
+        if self.rec is not None and self._last_state.get(r) != (msg.state, msg.reason):
+            self.rec.log_status(self.sim.k, self.sim.t, r, f"{msg.state} {msg.reason}".strip())
         self._last_state[r] = (msg.state, msg.reason)
         med = msg.cycle_ms_median
         if m is not None and m.end is None and msg.source == "dwa" and med > 0:
@@ -537,6 +544,19 @@ class SimCore:
     def _handle_tracks(self, msg: Any) -> None:
         if self.rec is not None:
             self.rec.log_tracks(self.sim.k, self.sim.t, msg.robot_id, msg.tracks)
+
+    def _handle_traffic(self, msg: Any) -> None:
+        """Each robot's reserved cells into the recording, when they changed."""
+        if self.rec is None:
+            return
+        for g in msg.grants:
+            cells = tuple(sorted(tuple(c) for c in g.cells))
+            if g.robot_id not in self.ids or self._reserved.get(g.robot_id, ()) == cells:
+                continue
+            self._reserved[g.robot_id] = cells
+            ij = np.array(cells, dtype=float).reshape(-1, 2)
+            self.rec.log_reservations(self.sim.k, self.sim.t, g.robot_id, self.grid.cells_to_world(ij),
+                                      self.grid.resolution)  # fmt: skip
 
     def _handle_update(self, msg: MapUpdate) -> None:
         new = {tuple(c) for c in msg.blocked} - self._sensed
@@ -678,6 +698,8 @@ class SimCore:
         stamp = self.sim.k * self.dt_ns if not self.realtime else time.time_ns()
         goal = Goal(stamp_ns=stamp, robot_id=r, x=g.x, y=g.y, mission_id=mid)
         self._start_mission(r, goal, f"{g.kind} of task {g.task_id}")
+        if self.rec is not None:
+            self.rec.log_task(self.sim.k, self.sim.t, r, (g.x, g.y), g.kind)
         self.publish_goal(goal)
 
     def _task_ended(self, r: str, m: _Mission, status: str, k_end: int, metrics: Metrics) -> None:

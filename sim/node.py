@@ -42,6 +42,7 @@ from messages.map import MapUpdate, OccupancyGrid
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
 from messages.perception import Tracks
+from messages.traffic import TrafficState
 from sim.core import RobotSpec, SimCore, log_world, metrics_dict
 
 log = logging.getLogger("agv_nav.sim")
@@ -357,6 +358,7 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         if rec is not None:
             subscribe(s, keys.dwa_debug("*"), DWADebug, mine(core.on_debug), rej, keys=keys)
             subscribe(s, keys.tracks("*"), Tracks, mine(core.on_tracks), rej, keys=keys)
+            subscribe(s, keys.traffic(), TrafficState, core.on_traffic, rej)
         subscribe(s, keys.map_updates(), MapUpdate, core.on_update, rej)
         log.info(
             "simulator ready: %s, %d obstacles, robots %s, %s",

@@ -389,3 +389,33 @@ def test_a_bad_memory_limit_is_refused(limit: str, why: str) -> None:
         check_memory_limit(limit)
     with pytest.raises(ValueError, match="memory limit"):
         Recorder(["agv1"], serve=True, serve_port=free_port(), memory_limit=limit)
+
+
+def test_the_simulator_records_each_robots_reservations_when_they_change_and_its_status() -> None:
+    from messages.navigation import NavStatus
+    from messages.traffic import Grant, TrafficState
+    from services.global_planner import load_map
+    from sim.core import RobotSpec, SimCore
+
+    calls: list[tuple] = []
+
+    class Calls:  # the simulator's side of the recorder seam: what it asks to log
+        def __getattr__(self, name):
+            return lambda *a, **k: calls.append((name, a))
+
+    grid = load_map("paper25")
+    core = SimCore(grid, [], [RobotSpec("agv1", 1.5, 1.5, 0.0), RobotSpec("agv2", 5.5, 1.5, 0.0)],
+                   recorder=Calls())  # fmt: skip
+    state = TrafficState(stamp_ns=1, step=0, grants=[Grant(robot_id="agv1", cells=[(2, 1), (3, 1)]),
+                                                      Grant(robot_id="agv2", cells=[])])  # fmt: skip
+    core.on_traffic(state)
+    core.on_traffic(state)  # the same reservations again: nothing new to draw
+    core.on_status(NavStatus(stamp_ns=1, robot_id="agv1", state="following", reason="waiting for agv2",
+                             source="dwa"))  # fmt: skip
+    core.handle_events()
+    res = [a for name, a in calls if name == "log_reservations"]
+    assert [a[2] for a in res] == ["agv1"]  # agv2's empty set was never drawn: nothing to clear
+    assert np.allclose(res[0][3], [[2.5, 1.5], [3.5, 1.5]]) and res[0][4] == grid.resolution
+    assert ("log_status" in [n for n, _ in calls]) and any(
+        a[2:] == ("agv1", "following waiting for agv2") for n, a in calls if n == "log_status"
+    )
