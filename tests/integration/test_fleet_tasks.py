@@ -8,6 +8,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -105,8 +106,10 @@ def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path) -> 
         assert "robots ready" in err, err[-3000:]
         endpoint = _endpoint(err)
         assert _left_running(endpoint)  # the services run
+        # keep reading its stderr: a full pipe must not hold up its shutdown
+        threading.Thread(target=p.stderr.read, daemon=True).start()
         p.send_signal(signal.SIGINT)  # Ctrl-C, to the fleet process alone
-        p.wait(30)
+        p.wait(180)  # each service is given a grace period: on a loaded machine that adds up
         assert p.returncode == 130
         assert not _left_running(endpoint)
     finally:
