@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import json
 import math
 import multiprocessing as mp
 import sys
@@ -401,8 +402,15 @@ def main(args: argparse.Namespace) -> int:
         else:
             pool = mp.get_context("spawn").Pool(args.workers)
             outs = pool.imap_unordered(_job, jobs)
+        partial = Path(args.out) / "bench-fleet.jsonl" if args.out else None
+        if partial is not None:
+            partial.parent.mkdir(parents=True, exist_ok=True)
+            partial.write_text("")
         for kind, rec in outs:
             (tasks if kind == "tasks" else swaps).append(rec)
+            if partial is not None:  # every run as it ends: a long suite cut short keeps what it made
+                with partial.open("a") as f:
+                    f.write(json.dumps(rec, default=float) + "\n")
             note = f"{rec['robots']} robots" + (f" seed {rec['seed']}" if kind == "swap" else "")
             bar.advance(note=note)
         if args.workers > 1:
