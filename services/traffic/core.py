@@ -43,7 +43,7 @@ from messages.motion import Odometry
 from messages.navigation import Path
 from messages.traffic import Grant
 from services.core.grid import inflate
-from services.core.lanes import RouteTrack, cell_ids, footprint_cells, lane_cells
+from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells, lane_cells
 
 __all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
 
@@ -61,7 +61,7 @@ class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
     """The traffic layer's settings."""
 
     horizon: float = 5.0  # [m] of route reserved ahead of a robot (>= its braking distance + a cell)
-    margin: float = 0.1  # [m] added to the robot radius for the cells of a route
+    margin: float = ROUTE_MARGIN  # [m] added to the robot radius for a route's cells (as the DWA)
     deadlock_time: float = 1.0  # [s] a cycle of waiting robots lasts this long before it is broken
     retry_time: float = 6.0  # [s] before the same cycle gets a directive for its next robot
     standing_time: float = 3.0  # [s] waiting on a robot that stands still before driving around it
@@ -94,7 +94,8 @@ class _Robot:
     route_key: tuple = ()
     goal_cell: int = -1
     held: set[int] = field(default_factory=set)
-    footprint: set[int] = field(default_factory=set)
+    under: set[int] = field(default_factory=set)  # every cell under its footprint (this step)
+    footprint: set[int] = field(default_factory=set)  # ... the controlled ones of them
     waiting_for: str = ""
     wait_s: float = math.inf  # [m] to the cell it may not enter
     wait_since: float | None = None
@@ -106,7 +107,6 @@ class _Robot:
     yield_via: list[tuple[float, float]] = field(default_factory=list)
     yield_to: str = ""
     yield_since: float = 0.0
-    yield_plan: int = 0  # the plan seq the directive was given under (a bay: until a newer one comes)
     bay: int = -1  # the bay it was sent to, until the other robot has passed it
     conflict: set = field(default_factory=set)  # the cells its route shared with the other's
     detoured: dict = field(default_factory=dict)  # (goal cell, robot) -> detours around that robot
@@ -161,16 +161,17 @@ class TrafficCore:
     def update(self, odoms: list[Odometry], t: float) -> list[Grant]:
         """Every robot's grant after the odometry ``odoms`` of one step at time ``t`` [s]."""
         W = self.grid.width
+        live: list[_Robot] = []
         for o in sorted(odoms, key=lambda o: o.robot_id):
             r = self._robot(o.robot_id, o.radius)
             r.odom = o
             self._follow(r)
-            fp = footprint_cells(self.grid, o.x, o.y, r.radius)
-            ids = cell_ids(fp, W)
+            ids = cell_ids(footprint_cells(self.grid, o.x, o.y, r.radius), W)
+            r.under = {int(c) for c in ids}
             r.footprint = {int(c) for c in ids[self._ctl_f[ids]]}
             moving = abs(o.v) > self.p.still_speed or abs(o.w) > 2 * self.p.still_speed
             r.still_since = None if moving else (r.still_since if r.still_since is not None else t)
-        live = [self.robots[o.robot_id] for o in sorted(odoms, key=lambda o: o.robot_id)]
+            live.append(r)
         for r in live:
             self._release(r)
         self._end_yields(live, t)
@@ -185,7 +186,7 @@ class TrafficCore:
         standing: dict[int, str] = {}
         for r in live:
             if r.still_since is not None:
-                for c in self._fp_all(r):
+                for c in r.under:
                     standing.setdefault(c, r.rid)
         # robots backing into a bay first: the robot they make way for must not close it
         for r in sorted(live, key=lambda r: (r.bay < 0, r.rid)):
@@ -207,19 +208,21 @@ class TrafficCore:
         if key != r.route_key:
             r.track = RouteTrack(self.grid, plan.waypoints_array(), r.radius + self.p.margin)
             r.route_key = key
-            gx, gy = plan.waypoints[-1]
-            r.goal_cell = self._cell_of(np.array(self.grid.world_to_cell(gx, gy)))
+            r.goal_cell = self._cell_at(*plan.waypoints[-1])
         r.track.progress(o.x, o.y)
 
     def _ahead(self, r: _Robot) -> np.ndarray:
         """Indices of the route cells still ahead of (or under) the robot."""
         return np.zeros(0, dtype=np.int64) if r.track is None else r.track.ahead()
 
+    def _ahead_ids(self, r: _Robot) -> set[int]:
+        """The cells (ids) of the route still ahead of (or under) the robot."""
+        return set() if r.track is None else {int(c) for c in r.track.ids[r.track.ahead()]}
+
     def _release(self, r: _Robot) -> None:
         keep = set(r.footprint)
         if r.track is not None and r.held and r.track.length - r.track.s > _AT_END:
-            ahead = {int(c) for c in r.track.ids[self._ahead(r)]}
-            keep |= r.held & ahead
+            keep |= r.held & self._ahead_ids(r)
         r.held = keep
 
     def _extend(self, r: _Robot, holder: dict[int, str], t: float, standing: dict[int, str]) -> None:
@@ -279,10 +282,7 @@ class TrafficCore:
 
     def _route_ahead(self, r: _Robot) -> set[int]:
         """Every cell (controlled or not) of ``r``'s route still ahead, and its footprint."""
-        out = set(r.footprint)
-        if r.track is not None:
-            out |= {int(c) for c in r.track.ids[self._ahead(r)]}
-        return out
+        return r.footprint | self._ahead_ids(r)
 
     # -- giving way ---------------------------------------------------------------------------
     def _end_yields(self, live: list[_Robot], t: float) -> None:
@@ -294,7 +294,7 @@ class TrafficCore:
             other = self.robots.get(r.yield_to)
             done = other is None or other.track is None or t - r.yield_since > self.p.yield_timeout
             if not done:  # the other robot has left every cell both routes shared
-                done = not (r.conflict & (self._route_ahead(other) | self._fp_all(other)))
+                done = not (r.conflict & (self._route_ahead(other) | other.under))
             if done:
                 r.yield_to, r.bay, r.yield_via = "", -1, []
 
@@ -331,7 +331,7 @@ class TrafficCore:
                 avoid = sorted(
                     {
                         c + a + b * W
-                        for c in self._fp_all(o)
+                        for c in o.under
                         for a in (-1, 0, 1)
                         for b in (-1, 0, 1)
                         if 0 <= c + a + b * W < self.grid.width * self.grid.height
@@ -345,11 +345,6 @@ class TrafficCore:
                     self._direct(r, "detour", avoid, [], other, t)
                     self.counters.standing += 1
                     r.wait_since = t  # judged again only after another standing_time
-
-    def _fp_all(self, r: _Robot) -> set[int]:
-        """All cells (controlled or not) under ``r``'s footprint."""
-        o = r.odom
-        return {int(c) for c in cell_ids(footprint_cells(self.grid, o.x, o.y, r.radius), self.grid.width)}
 
     def _cycle(self, key: frozenset, cyc: list[str], by_id: dict, wait: dict, t: float) -> None:
         st = self._cycles.get(key)
@@ -377,15 +372,15 @@ class TrafficCore:
         others = set()
         for r in by_id.values():
             if r.rid != y.rid:
-                others |= self._fp_all(r)
-        w_route = self._route_ahead(w) | self._fp_all(w)
-        mine = self._fp_all(y)
+                others |= r.under
+        w_route = self._route_ahead(w) | w.under
+        mine = y.under
         goal = y.goal_cell
         detour = self._reachable(y, (w_route | others) - mine, goal)
         bay, to_bay = self._bay(y, others - mine, w_route)
         via_cost = math.inf
         if bay is not None:
-            back = self._bfs_dist(bay, goal, set())  # the others move on: the static map
+            back = self._bfs(bay, set()).get(goal)  # the others move on: the static map
             via_cost = to_bay + back if back is not None else math.inf
         if detour is not None and detour <= self.p.detour_factor * via_cost + self.p.detour_slack:
             avoid = sorted((w_route | others) - mine)
@@ -410,12 +405,13 @@ class TrafficCore:
         r.yield_kind, r.yield_to, r.yield_since = kind, to, t
         r.yield_avoid = [(int(c) % W, int(c) // W) for c in avoid]
         r.yield_via = via
-        r.yield_plan = r.odom.plan_seq
         if kind == "detour":
             r.yield_to = ""  # a detour needs no waiting afterwards
 
-    def _cell_of(self, cell: np.ndarray) -> int:
-        return int(cell[0]) + int(cell[1]) * self.grid.width
+    def _cell_at(self, x: float, y: float) -> int:
+        """The id of the cell holding the point (x, y) [m]."""
+        i, j = self.grid.world_to_cell(x, y)
+        return int(i) + int(j) * self.grid.width
 
     def _neighbours(self, c: int):
         W, H = self.grid.width, self.grid.height
@@ -442,15 +438,11 @@ class TrafficCore:
                     q.append(n)
         return dist
 
-    def _bfs_dist(self, a: int, b: int, blocked: set[int]) -> float | None:
-        return self._bfs(a, blocked - {a}).get(b)
-
     def _reachable(self, r: _Robot, blocked: set[int], goal: int | None = None) -> float | None:
         """Length [m] of a way from ``r`` to ``goal`` (its route's end) around ``blocked``."""
         if r.track is None:
             return None
-        o = r.odom
-        start = self._cell_of(np.array(self.grid.world_to_cell(o.x, o.y)))
+        start = self._cell_at(r.odom.x, r.odom.y)
         goal = r.goal_cell if goal is None else goal
         if goal in blocked:
             return None
@@ -458,8 +450,7 @@ class TrafficCore:
 
     def _bay(self, y: _Robot, blocked: set[int], w_route: set[int]) -> tuple[int | None, float]:
         """The nearest cell ``y`` can reach, around ``blocked``, that is off ``w_route``."""
-        o = y.odom
-        start = self._cell_of(np.array(self.grid.world_to_cell(o.x, o.y)))
+        start = self._cell_at(y.odom.x, y.odom.y)
         dist = self._bfs(start, blocked - {start})
         best = None
         for c, d in dist.items():

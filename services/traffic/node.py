@@ -123,7 +123,7 @@ class TrafficService:
             odoms = self._steps[-1]
             if self._ready(odoms):
                 del self._steps[-1]
-                self._decide(-1, odoms, time.monotonic())
+                self._decide(-1, odoms, self.clock())
             return
         for k in sorted(self._steps):
             odoms = self._steps[k]
