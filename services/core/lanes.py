@@ -19,7 +19,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+# [m] a route's cells are those the robot's disc grown by this sweeps (the traffic layer reserves
+# them, each DWA looks for its stop line among them: one value for both)
+ROUTE_MARGIN = 0.1
+
 __all__ = [
+    "ROUTE_MARGIN",
     "RouteCells",
     "RouteTrack",
     "footprint_cells",

@@ -36,6 +36,7 @@ from messages.navigation import NAV_STATES, Goal, NavStatus, Path, PlanReply, Pl
 from messages.perception import MAX_TRACKS, Tracks
 from messages.perception import Track as WireTrack
 from messages.traffic import Grant, TrafficState
+from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells, lane_cells
 from services.core.limits import ROBOT_RADIUS
 from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
 
@@ -59,8 +60,6 @@ _YIELD_RANGE = 3.0
 # everyone's way, right of way or not: a parked, failed or dead robot is planned around
 _STILL_SPEED = 0.01
 _STANDING = 2.0
-# [m] the footprint grown by this for the cells of a route, as the traffic layer does
-_ROUTE_MARGIN = 0.1
 # [m] a stop line further ahead than this does not limit the speed yet (braking from v_max
 # takes 2.5 m at the profile's deceleration of 0.15 m/s^2: 3.3 m)
 _TRAFFIC_REACH = 6.0
@@ -277,8 +276,6 @@ class DWACore:
     def _traffic_stop(self, odom: Odometry, grant: Grant | None) -> float | None:
         """Path length [m] ahead to the first controlled cell this robot was not granted, along
         the plan as the traffic layer tracks it (``services.core.lanes.RouteTrack``)."""
-        from services.core.lanes import RouteTrack, cell_ids, footprint_cells, lane_cells
-
         if grant is None or self.path is None or self.ctrl is None or len(self.path.waypoints) < 2:
             return None
         g = self.ctrl.grid
@@ -286,7 +283,7 @@ class DWACore:
             self._controlled = (g, lane_cells(g, self.robot_radius)[1].ravel())
         key = (id(g), self.path.stamp_ns, self.path.seq)
         if self._track is None or self._track[0] != key:
-            self._track = (key, RouteTrack(g, self.path.waypoints_array(), self.robot_radius + _ROUTE_MARGIN))
+            self._track = (key, RouteTrack(g, self.path.waypoints_array(), self.robot_radius + ROUTE_MARGIN))
         tr = self._track[1]
         s = tr.progress(odom.x, odom.y)
         idx = tr.ahead()
@@ -400,6 +397,7 @@ class DWACore:
             # no plan yet, or (lockstep) no mission at the simulator: idle, and the controller's
             # own clock does not run, so that a mission replays exactly in lockstep
             between = lockstep and odom.plan_seq == 0 and self.path is not None
+            grant = self._grant(odom)  # the traffic layer's word for this cycle (None: no layer)
             if self.ctrl is not None and self.path is not None and not between:
                 obstacles = scan_points(scan) if scan is not None else np.zeros((0, 2))
                 beams = scan_beams(scan) if scan is not None else None
@@ -410,7 +408,6 @@ class DWACore:
                     obstacles, beams = np.zeros((0, 2)), None
                 if len(movers):  # a robot seen by the sensor is the announced robot, not a wall
                     obstacles = drop_near(obstacles, movers, _PEER_MATCH)
-                grant = self._grant(odom)
                 self.ctrl.traffic_stop = self._traffic_stop(odom, grant)
                 waits = grant.waiting_for if grant is not None else ""
                 self.ctrl.traffic_reason = f"waiting for {waits}" if waits else ""
@@ -444,11 +441,10 @@ class DWACore:
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
                 req = self._replan(odom)
             # (updates who stands) the traffic layer, where it runs, judges standing robots itself
-            in_the_way = out is not None and self._grant(odom) is None and self._standing_in_the_way(odom)
+            in_the_way = out is not None and grant is None and self._standing_in_the_way(odom)
             if req is None and in_the_way and not self.replan_inflight:
                 req = self._replan(odom)  # plan around a robot that stands (or died) on the path
-            grant = self._grant(odom) if out is not None else None
-            if grant is not None and req is None and not self.replan_inflight:
+            if out is not None and grant is not None and req is None and not self.replan_inflight:
                 req = self._give_way(odom, grant, out)
         if req is not None:
             if odom.step >= 0 and self.ask_plan is not None:
@@ -650,12 +646,12 @@ class DWACore:
         if avoid:
             log.info("%s: replan around %d cells of robots with the right of way", self.robot, len(avoid))
         reason = "replan: blocked"
+        told = {tuple(c) for c in directive.yield_avoid} if directive is not None else set()
         if directive is not None and directive.yield_kind == "detour":
-            self._detour_avoid = {tuple(c) for c in directive.yield_avoid}
-        if self._detour_avoid:
-            avoid = sorted(set(avoid) | self._detour_avoid)
+            self._detour_avoid = told  # kept for the mission's later replans too
+        if told or self._detour_avoid:
+            avoid = sorted(set(avoid) | told | self._detour_avoid)
         if directive is not None:
-            avoid = sorted(set(avoid) | {tuple(c) for c in directive.yield_avoid})
             if directive.yield_kind == "bay" and directive.yield_via:
                 goal = tuple(directive.yield_via[0])  # to the bay; the mission's goal comes after
             reason = f"traffic: {directive.yield_kind} for {directive.yield_to or 'a standing robot'}"
