@@ -224,12 +224,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="X,Y",
         help="goal [m] (default 23.5,23.5, the far corner of paper25)",
     )
-    parser.add_argument(
-        "--planner",
-        choices=registry.algorithms(),
-        default=registry.DEFAULT_ALGORITHM,
-        help="global planner (default: %(default)s)",
-    )
+    registry.add_planner_argument(parser)
     parser.add_argument(
         "--heuristic",
         choices=registry.HEURISTICS,

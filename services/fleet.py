@@ -86,12 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="split the robots' controllers over K DWA processes (default 1: one serves them all)",
     )
     parser.add_argument("--no-traffic", action="store_true", help="do not start agv-nav traffic")
-    parser.add_argument(
-        "--planner",
-        choices=registry.algorithms(),
-        default=registry.DEFAULT_ALGORITHM,
-        help="global planner (default: %(default)s)",
-    )
+    registry.add_planner_argument(parser)
     parser.add_argument(
         "--max-time", type=float, default=300.0, help="simulated-time limit of one goal [s] (default 300)"
     )

@@ -190,6 +190,17 @@ def tolerance_arg(text: str) -> float:
     return v
 
 
+def add_planner_argument(parser: argparse.ArgumentParser) -> None:
+    """``--planner NAME``: the global planner of a command that starts the stack (``demo``,
+    ``fleet``), any registry name, the paper's key-point A* by default."""
+    parser.add_argument(
+        "--planner",
+        choices=algorithms(),
+        default=DEFAULT_ALGORITHM,
+        help="global planner (default: %(default)s)",
+    )
+
+
 def add_keypoints_argument(parser: argparse.ArgumentParser) -> None:
     """``--keypoints MODE``: the improved planner's key-point rule (the one definition every
     command uses: ``agv-nav plan``, ``planner``, ``run``, ``sim``, ``demo``)."""
