@@ -95,12 +95,25 @@ def swap_sets(
 
 
 def _heading(grid, s, g) -> float:
+    from services.global_planner import PlanningError
     from services.scenario import heading_along, route
 
     try:
         return float(heading_along(route(grid, s, g, 0.3)))
-    except Exception:  # noqa: BLE001 - the heading is a courtesy; the planner decides the route
+    except PlanningError:  # the heading is a courtesy; the planner decides the route
         return math.atan2(g[1] - s[1], g[0] - s[0])
+
+
+def _fleet_counts(stack, stall: Stall) -> dict:
+    """What every fleet run reports: contacts by kind, stalls, and the traffic layer's work."""
+    coll = stack.sim.sim.collisions
+    c = stack.traffic.core.counters
+    return {
+        "robot_collisions": sum(1 for x in coll if x.other != "world"),
+        "obstacle_collisions": sum(1 for x in coll if x.other == "world"),
+        "deadlocks": len(stall.events), "waits": c.waits, "cycles": c.deadlocks, "broken": c.resolved,
+        "bays": c.bays, "detours": c.detours + c.standing,
+    }  # fmt: skip
 
 
 def run_swap(task: tuple) -> dict:
@@ -130,18 +143,13 @@ def run_swap(task: tuple) -> dict:
         alone.drive()
         m = alone.sim.results[-1].metrics
         solo[spec.robot_id] = m.time_to_goal if m.reached else math.nan
-    coll = stack.sim.sim.collisions
-    c = stack.traffic.core.counters
     ratios = [res[r].time_to_goal / solo[r] for r in ids
               if res[r].reached and math.isfinite(solo[r]) and solo[r] > 0]  # fmt: skip
     return {
         "suite": "swap", "robots": n, "seed": seed, "missions": n,
         "reached": sum(1 for r in ids if res[r].reached),
         "fails": {r: f"{res[r].status} {res[r].reason}"[:80] for r in ids if not res[r].reached},
-        "robot_collisions": sum(1 for x in coll if x.other != "world"),
-        "obstacle_collisions": sum(1 for x in coll if x.other == "world"),
-        "deadlocks": len(stall.events), "waits": c.waits, "cycles": c.deadlocks, "broken": c.resolved,
-        "bays": c.bays, "detours": c.detours + c.standing,
+        **_fleet_counts(stack, stall),
         "replans": int(sum(res[r].replans for r in ids)),
         "ratio_mean": float(np.mean(ratios)) if ratios else math.nan,
         "ratio_max": float(np.max(ratios)) if ratios else math.nan,
@@ -182,18 +190,13 @@ def run_tasks(task: tuple) -> dict:
     stack.drive(on_step)
     wall = time.perf_counter() - t0
     rep = stack.sim.fleet_report()
-    coll = stack.sim.sim.collisions
-    c = stack.traffic.core.counters
     replans = sum(r.metrics.replans for r in stack.sim.results)
     return {
         "suite": "tasks", "robots": n, "seed": seed, "duration": duration,
         "tasks": rep["tasks"], "failed": rep["failed"], "throughput": rep["throughput_per_h"],
         "mean_task_s": rep["mean_task_s"],
-        "robot_collisions": sum(1 for x in coll if x.other != "world"),
-        "obstacle_collisions": sum(1 for x in coll if x.other == "world"),
-        "deadlocks": len(stall.events), "stalled": sorted({r for r, _ in stall.events}),
-        "waits": c.waits, "cycles": c.deadlocks, "broken": c.resolved, "bays": c.bays,
-        "detours": c.detours + c.standing, "replans": int(replans),
+        **_fleet_counts(stack, stall), "stalled": sorted({r for r, _ in stall.events}),
+        "replans": int(replans),
         "sim_s": rep["sim_time_s"], "wall_s": wall,
         "rtf": rep["sim_time_s"] / wall if wall > 0 else math.nan,
         "paths": paths,
