@@ -18,9 +18,15 @@ from .types import Cells, Count, Point2, RobotId, StampNs, Step, Text
 
 MAX_GRANTS = 256  # robots in one TrafficState
 
-YieldKind = Literal["", "detour", "bay"]
+YieldKind = Literal["", "detour", "bay", "move"]
 
-__all__ = ["Grant", "TrafficState", "MAX_GRANTS", "YieldKind"]
+# the mission id of a "move" directive's mission starts so: a mission the traffic layer asked of an
+# idle robot (out of another's way, or back), not one a client or the task stream gave
+MOVE_MISSION = "traffic-move-"
+
+__all__ = [
+    "Grant", "TrafficState", "MAX_GRANTS", "YieldKind", "MOVE_MISSION", "move_mission_id", "is_move_mission",
+]  # fmt: skip
 
 
 class Grant(msgspec.Struct, frozen=True, kw_only=True):
@@ -30,7 +36,9 @@ class Grant(msgspec.Struct, frozen=True, kw_only=True):
     cells: Cells = []  # controlled raw cells (i, j) this robot holds: it may drive into them
     waiting_for: Text = ""  # the robot holding the first cell it may not enter yet ("": none)
     # a directive to give way, new whenever yield_seq grows: replan keeping out of
-    # yield_avoid (raw cells), by way of yield_via (a bay off the other robot's route) when given
+    # yield_avoid (raw cells), by way of yield_via (a bay off the other robot's route) when given.
+    # "move" is for a robot without a mission (parked, done, failed): whoever gives it missions
+    # (the simulator here) starts one to yield_via[0], with mission id move_mission_id(yield_seq)
     yield_seq: Count = 0
     yield_kind: YieldKind = ""
     yield_avoid: Cells = []
@@ -53,3 +61,13 @@ class TrafficState(msgspec.Struct, frozen=True, kw_only=True):
             if g.robot_id == robot:
                 return g
         return None
+
+
+def move_mission_id(seq: int) -> str:
+    """The mission id of the mission a "move" directive number ``seq`` starts."""
+    return f"{MOVE_MISSION}{int(seq)}"
+
+
+def is_move_mission(mission_id: str) -> bool:
+    """Is ``mission_id`` a mission the traffic layer asked of an idle robot?"""
+    return mission_id.startswith(MOVE_MISSION)

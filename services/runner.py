@@ -123,6 +123,7 @@ class InProcessStack:
             bus.subscribe(keys.map(), OccupancyGrid, self.traffic.on_map, latched=True)
             bus.subscribe(keys.plan("*"), Path, self.traffic.on_plan, latched=True)
             bus.subscribe(keys.odom("*"), Odometry, self.traffic.on_odom)
+            bus.subscribe(keys.traffic(), TrafficState, score.on_traffic)  # its "move" directives
         self.dwa: dict[str, DWACore] = {}
         for spec in robots:
             self.dwa[spec.robot_id] = self._dwa(DWACore, spec.robot_id, r, dwa_params)

@@ -38,6 +38,7 @@ import numpy as np
 from messages.map import MapUpdate
 from messages.motion import Odometry, Scan, Twist
 from messages.navigation import Goal, MissionSummary, NavStatus, Path
+from messages.traffic import is_move_mission, move_mission_id
 from sim.metrics import TRACE_FIELDS, Metrics, Trace, compute_metrics
 from sim.obstacles import MOVING, CellObstacle, Obstacle, goal_reachable
 from sim.params import SimParams
@@ -201,7 +202,7 @@ class SimCore:
         self.duration = None if duration is None else float(duration)
         self.publish_goal = publish_goal
         self.over = False  # a task stream's run has ended (duration reached, or nobody can work)
-        self._issued: set[str] = set()  # mission ids of the goals this core gave
+        self._issued: set[tuple[str, str]] = set()  # (robot, mission id) of the goals this core gave
         self._due: list[str] = list(self.ids) if tasks is not None else []
         self._task_goal: dict[str, TaskGoal] = {}  # robot -> the task goal its mission drives to
         self._task_k0: dict[str, int] = {}  # robot -> step its current task's pick began
@@ -210,6 +211,12 @@ class SimCore:
         self._parked: set[str] = set()  # robots given no more goals (they failed at once, again)
         self._run0: tuple[int, float] | None = None  # (step, wall clock) the stream began
         self._run1: tuple[int, float] | None = None  # (step, wall clock) it ended
+        # the traffic layer's states not yet acted on (its "move" directives to idle robots), and
+        # the newest step of a state held; the directive last acted on, per robot
+        self._traffic_in: list[Any] = []
+        self.traffic_step = -1
+        self.traffic_heard = False
+        self._move_seen: dict[str, int] = {}
 
     # -- inputs (any thread) ------------------------------------------------------------------
     def on_twist(self, t: Twist) -> None:
@@ -448,7 +455,7 @@ class SimCore:
 
     def _handle_goal(self, msg: Goal) -> None:
         r = msg.robot_id
-        if msg.mission_id and msg.mission_id in self._issued:
+        if msg.mission_id and (r, msg.mission_id) in self._issued:
             return  # our own task goal coming back: its mission started when we gave it
         m = self.missions.get(r)
         if m is not None and m.end is None and msg.mission_id and m.goal.mission_id == msg.mission_id:
@@ -482,7 +489,7 @@ class SimCore:
     def _handle_plan(self, msg: Path) -> None:
         r = msg.robot_id
         m = self.missions.get(r)
-        if msg.mission_id in self._issued and (m is None or msg.mission_id != m.goal.mission_id):
+        if (r, msg.mission_id) in self._issued and (m is None or msg.mission_id != m.goal.mission_id):
             return  # a late plan of a task goal that ended
         if m is None or (msg.mission_id and msg.mission_id != m.goal.mission_id):
             # a plan for a mission whose goal we missed (sent before we were up)
@@ -546,7 +553,14 @@ class SimCore:
             self.rec.log_tracks(self.sim.k, self.sim.t, msg.robot_id, msg.tracks)
 
     def _handle_traffic(self, msg: Any) -> None:
-        """Each robot's reserved cells into the recording, when they changed."""
+        """Keep the state for ``close_step`` (its "move" directives); each robot's reserved cells
+        into the recording, when they changed."""
+        if 0 <= self.sim.k < msg.step:
+            return  # ahead of our clock: a state of another run
+        self.traffic_heard = True
+        self.traffic_step = max(self.traffic_step, msg.step)
+        if any(g.yield_kind == "move" for g in msg.grants):
+            self._traffic_in.append(msg)
         if self.rec is None:
             return
         for g in msg.grants:
@@ -645,16 +659,22 @@ class SimCore:
             f"{metrics.collisions} collisions"
         )
         self.done += 1
-        if self.tasks is not None:
+        if self.tasks is not None and not is_move_mission(m.goal.mission_id):
             self._task_ended(r, m, status, k_end, metrics)
 
     # -- the task stream ----------------------------------------------------------------------
     def close_step(self) -> bool:
-        """Every answer to step ``k`` is in: end missions at their time limit (or all of them at
-        the run's duration), give due robots their next goals. True when a mission ended or
-        started (the transport then looks again: a new mission waits for its first plan)."""
+        """Every answer to step ``k`` is in: start the missions the traffic layer's "move"
+        directives of step ``k - 1`` ask of idle robots, end missions at their time limit (or all
+        of them at the run's duration), give due robots their next goals. True when a mission
+        ended or started (the transport then looks again: a new mission waits for its first plan).
+
+        Lockstep: the transport holds the traffic layer's state of step ``k - 1`` by now (every
+        controller drove step ``k`` under it), so a move starts at the same step in process and
+        through Zenoh."""
+        moved = self._traffic_moves()
         if self.tasks is None or self.over:
-            return False
+            return moved
         sim, dt = self.sim, self.params.dt
         if self._run0 is None:
             self._run0 = (sim.k, self.clock())
@@ -684,7 +704,40 @@ class SimCore:
             self._run1 = (sim.k, self.clock())
             self.log("task stream: no robot has a goal it can drive to; the run ends")
             return True
-        return changed
+        return changed or moved
+
+    def _traffic_moves(self) -> bool:
+        """Start a mission for each new "move" directive of the states up to step ``k - 1``, to a
+        robot with no mission (or on an earlier move): to ``yield_via[0]``. True when one started."""
+        k = self.sim.k
+        now = [m for m in self._traffic_in if m.step < 0 or m.step <= k - 1]
+        if not now:
+            return False
+        self._traffic_in = [m for m in self._traffic_in if not (m.step < 0 or m.step <= k - 1)]
+        started = False
+        for msg in sorted(now, key=lambda m: m.step):
+            for g in msg.grants:
+                r = g.robot_id
+                if g.yield_kind != "move" or not g.yield_via or r not in self.ids:
+                    continue
+                if g.yield_seq <= self._move_seen.get(r, 0):
+                    continue
+                self._move_seen[r] = g.yield_seq
+                m = self.missions.get(r)
+                if m is not None and m.end is None:
+                    if not is_move_mission(m.goal.mission_id):
+                        continue  # it has a mission of its own since: the directive is stale
+                    self._finish(r, m, "ended", "moved on by the traffic layer")
+                x, y = g.yield_via[0]
+                mid = move_mission_id(g.yield_seq)
+                stamp = k * self.dt_ns if not self.realtime else time.time_ns()
+                goal = Goal(stamp_ns=stamp, robot_id=r, x=float(x), y=float(y), mission_id=mid)
+                self._issued.add((r, mid))
+                why = f"out of {g.yield_to}'s way" if g.yield_to else "back"
+                self._start_mission(r, goal, f"moved {why} by the traffic layer")
+                self.publish_goal(goal)
+                started = True
+        return started
 
     def _next_task(self, r: str) -> None:
         """Give ``r`` its next task goal: publish it (planner, DWA) and start its mission now."""
@@ -693,7 +746,7 @@ class SimCore:
         if g.kind == PICK:
             self._task_k0[r] = self.sim.k
         mid = f"{g.task_id}-{g.kind}"
-        self._issued.add(mid)
+        self._issued.add((r, mid))
         self._task_goal[r] = g
         stamp = self.sim.k * self.dt_ns if not self.realtime else time.time_ns()
         goal = Goal(stamp_ns=stamp, robot_id=r, x=g.x, y=g.y, mission_id=mid)

@@ -305,7 +305,8 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         scan_pub = {r: declare_publisher(s, keys.scan(r), Scan, qos) for r in ids}
         # latched: a client that (re)connects after the mission ended still gets its summary
         sum_pub = {r: declare_latched_publisher(s, keys.summary(r), MissionSummary) for r in ids}
-        goal_pub = {r: declare_publisher(s, keys.goal(r), Goal, RELIABLE) for r in ids} if tasks else {}
+        # the goals of the task stream and of the traffic layer's moves of idle robots
+        goal_pub = {r: declare_publisher(s, keys.goal(r), Goal, RELIABLE) for r in ids}
         core = SimCore(
             grid,
             world.obstacles,
@@ -358,7 +359,8 @@ def _serve(args: argparse.Namespace, sp: Any, world: Any, rec: Any) -> int:
         if rec is not None:
             subscribe(s, keys.dwa_debug("*"), DWADebug, mine(core.on_debug), rej, keys=keys)
             subscribe(s, keys.tracks("*"), Tracks, mine(core.on_tracks), rej, keys=keys)
-            subscribe(s, keys.traffic(), TrafficState, core.on_traffic, rej)
+        # the traffic layer's "move" directives start missions; its reservations are recorded
+        subscribe(s, keys.traffic(), TrafficState, core.on_traffic, rej, direct=True)
         subscribe(s, keys.map_updates(), MapUpdate, core.on_update, rej)
         log.info(
             "simulator ready: %s, %d obstacles, robots %s, %s",
@@ -431,6 +433,22 @@ def _write_trace(path: str | None, res: Any) -> None:
         save_trace(path, res.trace, res.metrics, res.robot_id, res.summary.mission_id)
 
 
+def _await_traffic(core: SimCore, health: Any, svc: Any, timeout: float) -> None:
+    """Lockstep: hold the traffic layer's state of step ``k - 1`` before ``close_step`` (its
+    "move" directives start missions at step ``k``). Every controller drove step ``k`` under that
+    state, so it is on its way; only a traffic layer that was heard and is alive is waited for."""
+    if not core.traffic_heard or core.k < 1:
+        return
+    deadline = time.perf_counter() + timeout
+    while svc.running and core.traffic_step < core.k - 1 and health.is_alive("traffic"):
+        if time.perf_counter() >= deadline:
+            log.warning("no traffic state of step %d within %g s: the step goes on without it",
+                        core.k - 1, timeout)  # fmt: skip
+            return
+        core.wait(0.01)
+        core.handle_events()
+
+
 def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: Any) -> None:
     """The clock: lockstep (wait for every live controller's answer) or real time."""
     next_wall = time.perf_counter()
@@ -472,6 +490,8 @@ def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: An
         if not act:  # a static world: the clock paces at real time (robots brake to rest)
             next_wall = max(next_wall + sp.dt, time.perf_counter() - sp.dt)
             svc.wait(max(0.0, next_wall - time.perf_counter()))
+            if core.close_step():  # the traffic layer moved an idle robot: a mission again
+                continue
             core.advance(core.take_commands(lockstep=False))
             last_pub = time.perf_counter()
             continue
@@ -510,6 +530,7 @@ def _loop(args: argparse.Namespace, sp: Any, core: SimCore, health: Any, svc: An
         core.handle_events()  # what came with the commands: a status that ends a mission
         if core.active() != act or core.done != ended:
             continue  # a mission ended at this step: its robot's command is not applied
+        _await_traffic(core, health, svc, args.step_timeout)
         if core.close_step():
             continue  # task goals ended or started at this step: their robots answer it anew
         if not waited:  # no controller alive: let braking play out on the wall clock

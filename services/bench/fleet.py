@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from messages.traffic import is_move_mission
+
 __all__ = ["swap_sets", "run_swap", "run_tasks", "Stall", "add_arguments", "main"]
 
 _STALL_TIME = 60.0  # [s] simulated: a robot on a mission that moved less than _STALL_DIST in this long
@@ -112,7 +114,7 @@ def _fleet_counts(stack, stall: Stall) -> dict:
         "robot_collisions": sum(1 for x in coll if x.other != "world"),
         "obstacle_collisions": sum(1 for x in coll if x.other == "world"),
         "deadlocks": len(stall.events), "waits": c.waits, "cycles": c.deadlocks, "broken": c.resolved,
-        "bays": c.bays, "detours": c.detours + c.standing,
+        "bays": c.bays, "detours": c.detours + c.standing, "moves": c.moves,
     }  # fmt: skip
 
 
@@ -134,7 +136,8 @@ def run_swap(task: tuple) -> dict:
     stall = Stall()
     stack.drive(stall)
     wall = time.perf_counter() - t0
-    res = {m.robot_id: m.metrics for m in stack.sim.results}
+    # each robot's swap mission (not the moves the traffic layer asked of it once it stood idle)
+    res = {m.robot_id: m.metrics for m in stack.sim.results if not is_move_mission(m.summary.mission_id)}
     sim_t = stack.sim.k * 0.1
     solo = {}
     for spec, (_, g) in zip(robots, pairs, strict=True):
@@ -236,9 +239,9 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
     if swaps:
         L += ["## paper25: robots swapping across the map", "",
               "| robots | sets | missions reached | collisions robot-robot / obstacle | deadlocks (60 s "
-              "without progress) | waits | cycles found / broken (bays, detours) | replans | time over "
-              "solo: mean / worst | min gap [m] | real-time factor |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+              "without progress) | waits | cycles found / broken (bays, detours) | idle robots moved | "
+              "replans | time over solo: mean / worst | min gap [m] | real-time factor |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for n in sorted({r["robots"] for r in swaps}):
             rs = [r for r in swaps if r["robots"] == n]
             miss = sum(r["missions"] for r in rs)
@@ -248,7 +251,8 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
                 f"{sum(r['deadlocks'] for r in rs)} | {sum(r['waits'] for r in rs)} | "
                 f"{sum(r['cycles'] for r in rs)} / {sum(r['broken'] for r in rs)} "
                 f"({sum(r['bays'] for r in rs)}, {sum(r['detours'] for r in rs)}) | "
-                f"{sum(r['replans'] for r in rs)} | {_f(float(np.nanmean([r['ratio_mean'] for r in rs])))} / "
+                f"{sum(r.get('moves', 0) for r in rs)} | {sum(r['replans'] for r in rs)} | "
+                f"{_f(float(np.nanmean([r['ratio_mean'] for r in rs])))} / "
                 f"{_f(float(np.nanmax([r['ratio_max'] for r in rs])))} | "
                 f"{_f(min(r['min_gap'] for r in rs), '.3f')} | "
                 f"{_f(float(np.median([r['rtf'] for r in rs])), '.1f')} |"

@@ -111,6 +111,7 @@ class DWAController:
         self.reason = ""
         self._recover_until = -1.0
         self._escape: list | None = None  # [bearing, x0, y0, creeping] of the recovery manoeuvre
+        self._movers: np.ndarray | None = None  # this cycle's moving discs
         self._blocked = 0
         self._last_replan = -math.inf
         self._pending = False  # a path-blocking sensed cell waits for the replan period
@@ -191,6 +192,7 @@ class DWAController:
         else:
             cells = self._sense(s, obstacles_xy)
             self._freed, self._tracks = _NO_CELLS, ()
+        self._movers = movers  # for the recovery's escape bearing
         win = dynamic_window(s.v, s.w, self.p)
         if self.sub is None or self.state in ("idle", "failed", "reached"):
             v, w = _stop(s, win)
@@ -293,7 +295,7 @@ class DWAController:
             c0 = float(self.obstacles.clearance(np.array([s.x]), np.array([s.y]), 2.0)[0])
             limit = collision_limit(c0, self.radius, self.p)
             bearing = escape_bearing(self.obstacles, s.x, s.y, limit, self.sub.leg(), self.p,
-                                     self.p.escape_distance)
+                                     self.p.escape_distance, movers=self._movers)
             self._escape = [bearing, s.x, s.y, False]  # bearing, start of the creep, creeping
         bearing, x0, y0, creeping = self._escape
         err = float(wrap_angle(bearing - s.theta))

@@ -589,6 +589,9 @@ class DWACore:
                 return self._replan(odom)
         if grant.yield_seq <= self._yield_seen or out.state in ("reached", "failed"):
             return None
+        if grant.yield_kind == "move":  # a mission of its own, given by whoever gives us missions
+            self._yield_seen = grant.yield_seq
+            return None
         if grant.yield_kind == "bay" and not grant.yield_via:
             self._yield_seen = grant.yield_seq  # a bay directive already over: nothing to do
             return None

@@ -81,19 +81,27 @@ def rotate_command(theta: float, w: float, bearing: float, win: Window, p: DWAPa
 
 
 def escape_bearing(model: ObstacleModel, x: float, y: float, limit: float, leg: Leg, p: DWAParams,
-                   length: float = 0.6, headings: int = 72) -> float:
+                   length: float = 0.6, headings: int = 72, movers: np.ndarray | None = None) -> float:
     """Bearing [rad] of the best straight escape of ``length`` [m] from ``(x, y)``.
 
     Candidates: ``headings`` directions, each checked every 5 cm for clearance >= ``limit``
-    [m] (the controller's collision limit). Among the free ones, the one whose end leaves the
-    least path to go (distance to the leg's polyline plus the path length from there); if
-    none is free, the one whose worst point is farthest from obstacles.
+    [m] (the controller's collision limit) to the obstacles and to the ``movers`` ``(N, 5)``
+    (x, y, vx, vy, r) where they are now: another robot standing in front is no way out.
+    Among the free ones, the one whose end leaves the least path to go (distance to the leg's
+    polyline plus the path length from there); if none is free, the one whose worst point is
+    farthest from obstacles (and movers).
     """
     ang = np.linspace(-math.pi, math.pi, headings, endpoint=False)
     r = np.arange(1, int(round(length / 0.05)) + 1) * 0.05
     px = x + np.cos(ang)[:, None] * r
     py = y + np.sin(ang)[:, None] * r
     c = model.clearance(px, py, limit + 1.0)
+    if movers is not None and len(movers):
+        mv = np.asarray(movers, dtype=float).reshape(-1, 5)
+        # a mover this close now is left alone: away from it, not through it, is the point
+        for mx, my, _, _, mr in mv:
+            d = np.hypot(px - mx, py - my) - mr
+            c = np.minimum(c, np.where(d < np.hypot(x - mx, y - my) - mr, d, np.inf))
     free = (c >= limit).all(axis=1)
     if not free.any():
         return float(ang[int(np.argmax(c.min(axis=1)))])

@@ -23,7 +23,12 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    there until the other has left every cell the two routes shared; then it plans on to its
    goal. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
 5. **Standing robots are driven around.** A robot that waits for ``standing_time`` on one that
-   stands still and waits for nothing (parked, failed, dead) is told to detour around it.
+   stands still and waits for nothing (failed, dead) is told to detour around it.
+6. **Idle robots make way.** A robot without a mission (parked at its goal, done) that another
+   waits on for ``standing_time`` is told to *move* to the nearest bay off the waiting robot's
+   route (a ``move`` directive, which whoever gives that robot its missions carries out: a
+   mission of its own); once the other robot has left the cells around the place it stood, it
+   is told to move back there. Where no bay is found, the waiting robot detours (rule 5).
 
 Every decision is a function of the step's odometry and plans, so a fleet run is the same in
 process and through Zenoh.
@@ -41,7 +46,7 @@ import numpy as np
 
 from messages.motion import Odometry
 from messages.navigation import Path
-from messages.traffic import Grant
+from messages.traffic import Grant, move_mission_id
 from services.core.grid import inflate
 from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells, lane_cells
 
@@ -55,6 +60,9 @@ _BLOCK_REACH = 1.5
 # [m] a robot this close to its route's end stands there: it holds its footprint only (the
 # DWA stops within its goal tolerance, short of the end)
 _AT_END = 0.3
+# times an idle robot is asked to move out of one robot's way for one goal of that robot: after
+# that (nobody carried the moves out, say) the waiting robot detours around it (rule 5)
+_MOVES = 2
 
 
 class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
@@ -67,7 +75,8 @@ class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
     standing_time: float = 3.0  # [s] waiting on a robot that stands still before driving around it
     wait_distance: float = 1.0  # [m] a robot this close to its stop line ...
     still_speed: float = 0.05  # [m/s] ... and this slow is waiting
-    yield_timeout: float = 90.0  # [s] longest wait in a bay
+    yield_timeout: float = 90.0  # [s] longest wait in a bay (and before an idle robot moves back)
+    move_start: float = 3.0  # [s] a move directive whose mission has not begun by then is dropped
     detour_factor: float = 1.5  # a detour is taken when not longer than this x the bay's way + detour_slack
     detour_slack: float = 6.0  # [m]
 
@@ -81,6 +90,8 @@ class TrafficCounters:
     detours: int = 0
     bays: int = 0
     standing: int = 0  # detours around a robot that stood still
+    moves: int = 0  # idle robots sent out of another's way (rule 6)
+    returns: int = 0  # ... and back to where they stood
     waits: int = 0  # times a robot began to wait for another
 
 
@@ -110,6 +121,22 @@ class _Robot:
     bay: int = -1  # the bay it was sent to, until the other robot has passed it
     conflict: set = field(default_factory=set)  # the cells its route shared with the other's
     detoured: dict = field(default_factory=dict)  # (goal cell, robot) -> detours around that robot
+    idle: bool = True  # no mission (its odometry runs under no plan)
+    mission: str = ""  # the mission id of the plan in force
+    moved: _Move | None = None  # it was moved out of another's way (rule 6) and may go back
+    move_tries: dict = field(default_factory=dict)  # (robot, its goal cell) -> moves asked for it
+
+
+@dataclass
+class _Move:
+    """An idle robot moved out of another's way (rule 6)."""
+
+    to: str  # the robot it makes way for
+    home: tuple[float, float]  # [m] where it stood
+    cells: set[int]  # the cells around where it stood: the other has left them, it goes back
+    seq: int  # the directive's yield_seq (its mission id: move_mission_id(seq))
+    since: float  # [s]
+    started: bool = False  # its mission has begun
 
 
 class TrafficCore:
@@ -165,6 +192,7 @@ class TrafficCore:
         for o in sorted(odoms, key=lambda o: o.robot_id):
             r = self._robot(o.robot_id, o.radius)
             r.odom = o
+            r.idle = o.plan_seq == 0
             self._follow(r)
             ids = cell_ids(footprint_cells(self.grid, o.x, o.y, r.radius), W)
             r.under = {int(c) for c in ids}
@@ -175,6 +203,7 @@ class TrafficCore:
         for r in live:
             self._release(r)
         self._end_yields(live, t)
+        self._end_moves(live, t)
         holder: dict[int, str] = {}
         for r in live:
             for c in r.footprint:
@@ -201,6 +230,7 @@ class TrafficCore:
         if o.plan_seq > 0:
             under = [p for p in r.plans if p.seq <= o.plan_seq]
             plan = under[-1] if under else None
+        r.mission = plan.mission_id if plan is not None else ""
         if plan is None or len(plan.waypoints) < 2:
             r.track, r.route_key = None, ()
             return
@@ -298,6 +328,66 @@ class TrafficCore:
             if done:
                 r.yield_to, r.bay, r.yield_via = "", -1, []
 
+    def _end_moves(self, live: list[_Robot], t: float) -> None:
+        """Rule 6's second half: a robot moved out of another's way goes back to where it stood
+        once that robot has left the cells around that place (or has no route, or after
+        ``yield_timeout``). A move whose mission never began (nobody carried it out), or a robot
+        given another mission meanwhile, is forgotten."""
+        for r in live:
+            mv = r.moved
+            if mv is None:
+                continue
+            if r.mission == move_mission_id(mv.seq):
+                mv.started = True
+            elif not r.idle:
+                r.moved = None  # another mission (a client's, the task stream's): no way back
+                continue
+            if not mv.started:
+                if t - mv.since > self.p.move_start:
+                    r.moved = None
+                continue
+            if not r.idle:
+                continue  # on its way to the bay
+            other = self.robots.get(mv.to)
+            done = other is None or other.track is None or t - mv.since > self.p.yield_timeout
+            if not done:
+                done = not (mv.cells & (self._route_ahead(other) | other.under))
+            if done:
+                r.moved = None
+                self._direct(r, "move", [], [mv.home], "", t)
+                self.counters.returns += 1
+
+    def _make_way(self, o: _Robot, r: _Robot, live: list[_Robot], t: float) -> bool:
+        """Rule 6: send idle ``o`` to the nearest bay off waiting ``r``'s route (off every
+        route, where there is one), around the other robots and what they hold."""
+        key = (r.rid, r.goal_cell)
+        old = o.moved
+        if (old is not None and not (old.started and o.idle)) or o.move_tries.get(key, 0) >= _MOVES:
+            return False  # on its way already, or moved for this goal twice
+        blocked: set[int] = set()
+        routes: set[int] = set()
+        for q in live:
+            if q.rid != o.rid:
+                blocked |= q.under | q.held
+                routes |= self._route_ahead(q)
+        blocked -= o.under | o.held
+        w_route = self._route_ahead(r) | r.under
+        bay, _ = self._bay(o, blocked, w_route | routes)
+        if bay is None:
+            bay, _ = self._bay(o, blocked, w_route)
+        if bay is None:
+            return False
+        W = self.grid.width
+        x, y = self.grid.cell_center(bay % W, bay // W)
+        self._direct(o, "move", sorted(blocked), [(float(x), float(y))], r.rid, t)
+        around = {c + a + b * W for c in o.under for a in (-1, 0, 1) for b in (-1, 0, 1)}
+        # moved again from a bay: it goes back to where it first stood, once both have passed
+        home = old.home if old is not None else (float(o.odom.x), float(o.odom.y))
+        o.moved = _Move(r.rid, home, around | (old.cells if old is not None else set()), o.yield_seq, t)
+        o.move_tries[key] = o.move_tries.get(key, 0) + 1
+        self.counters.moves += 1
+        return True
+
     def _deadlocks(self, live: list[_Robot], t: float) -> None:
         by_id = {r.rid: r for r in live}
         wait = {r.rid: r.waiting_for for r in live if r.wait_since is not None and r.waiting_for in by_id}
@@ -325,6 +415,9 @@ class TrafficCore:
                 t - r.wait_since >= self.p.standing_time - 1e-9
                 and t - o.still_since >= self.p.standing_time - 1e-9
             ):
+                if o.idle and self._make_way(o, r, live, t):
+                    r.wait_since = t  # judged again only after another standing_time
+                    continue
                 # its footprint and the cells around it: a way past it at a hand's breadth would
                 # reserve its cells again
                 W = self.grid.width

@@ -187,3 +187,34 @@ def test_a_robot_whose_controller_died_in_an_aisle_is_driven_around(stack) -> No
     # agv2 still stands where it died
     o = stack.odoms["agv2"]
     assert math.hypot(o.x - stood[0], o.y - stood[1]) < 0.05, (o, stood)
+
+
+def test_an_agv_parked_in_the_only_aisle_moves_out_of_the_way_and_comes_back(stack) -> None:
+    # corridor.map again: agv1 parks in the middle of the corridor, the only way between the
+    # rooms, and its mission ends there. Then agv2 crosses to the other room. The traffic layer
+    # sends the idle agv1 to a bay off agv2's route (a "move" directive; the simulator starts
+    # the mission) and back once agv2 has passed.
+    robots = ("agv1", "agv2")
+    _traffic_stack(stack, "corridor.map", (robots,), (f"agv1:19.5,4.5,{math.pi}", "agv2:2.5,2.5,0"))
+    log = TrafficLog(stack, robots)
+    home = (10.5, 3.5)
+    _assert_reached(stack, {"agv1": stack.goal(*home, robot="agv1")})
+    _assert_reached(stack, {"agv2": stack.goal(19.5, 2.5, robot="agv2")})
+    moves = sorted(seq for seq, kind in log.yields.get("agv1", ()) if kind == "move")
+    assert len(moves) >= 1, log.yields
+    # while agv2 was inside the corridor, agv1 was not
+    t1, t2 = log.trace["agv1"], log.trace["agv2"]
+    inside = [k for k in sorted(t1.keys() & t2.keys())
+              if _in_corridor(*t1[k], 6.5, 15.5, 3.5) and _in_corridor(*t2[k], 6.5, 15.5, 3.5)]  # fmt: skip
+    assert not inside, f"both robots inside the corridor at steps {inside[:5]}"
+    assert any(_in_corridor(x, y, 6.5, 15.5, 3.5) for x, y in t2.values())
+    # agv1 comes back to where it was parked, and stands there
+    stack.watch("agv1")
+    deadline = time.monotonic() + SUMMARY_TIMEOUT
+    while True:
+        o = stack.odoms.get("agv1")
+        if o is not None and math.hypot(o.x - home[0], o.y - home[1]) < 0.5 and abs(o.v) < 1e-3:
+            break
+        assert time.monotonic() < deadline, f"agv1 never came back: {o}, {log.yields}\n{stack.lau.dump()}"
+        time.sleep(0.05)
+    assert len({seq for seq, kind in log.yields.get("agv1", ()) if kind == "move"}) >= 2  # out, and back

@@ -74,3 +74,33 @@ def test_four_agvs_at_a_four_way_crossing_of_one_cell_corridors_all_get_through(
     assert _gaps(res) > 0.0
     c = stack.traffic.core.counters
     assert c.resolved >= c.deadlocks  # every cycle of waiting robots was broken
+
+
+def test_an_agv_parked_in_the_only_aisle_moves_out_of_the_way_and_comes_back() -> None:
+    # agv1 ends its mission in the middle of the one-cell corridor, the only way between the two
+    # rooms; agv2 must cross to the other room. The traffic layer sends the idle agv1 to a bay
+    # off agv2's route (a mission the simulator starts), and back once agv2 has passed.
+    from messages.traffic import is_move_mission
+
+    grid = load_map(str(DATA / "corridor.map"))
+    home = (10.5, 3.5)
+    robots = [RobotSpec("agv1", 19.5, 4.5, math.pi), RobotSpec("agv2", 2.5, 2.5, 0.0)]
+    stack = InProcessStack(grid, robots, traffic=True, max_time=300.0)
+    stack.goal("agv1", home, "park")
+    stack.drive()  # agv1 parks in the corridor (agv2 has no mission yet)
+    stack.goal("agv2", (19.5, 2.5), "cross")
+    stack.drive()
+    by = {(r.robot_id, r.summary.mission_id): r for r in stack.sim.results}
+    assert by[("agv1", "park")].metrics.reached
+    cross = by[("agv2", "cross")].metrics
+    assert cross.reached, (cross.status, cross.reason)
+    moves = [r for r in stack.sim.results if r.robot_id == "agv1" and is_move_mission(r.summary.mission_id)]
+    assert len(moves) >= 2 and all(m.metrics.reached for m in moves)  # out of the way, and back
+    c = stack.traffic.core.counters
+    assert c.moves >= 1 and c.returns >= 1
+    st = stack.sim.sim.state("agv1")
+    assert math.hypot(st.x - home[0], st.y - home[1]) < 0.5  # back where it was parked
+    assert not stack.sim.sim.collisions
+    # the bay was off agv2's way: while agv2 drove through the corridor agv1 stood outside it
+    a, b = _in_lanes(grid, moves[0].trace), _in_lanes(grid, by[("agv2", "cross")].trace)
+    assert not a[-1] and b.any()

@@ -76,3 +76,24 @@ def test_escape_bearing_goes_around_the_corner_toward_the_path():
     assert -math.pi < bearing < -math.pi / 2  # south-west: under the corner, toward the path
     # straight west (along the face) would not keep the clearance
     assert m.clearance(np.array([21.8]), np.array([17.91]))[0] < 0.35
+
+
+def test_escape_bearing_does_not_lead_into_another_robot_standing_in_front():
+    import numpy as np
+
+    from services.core.grid import Grid
+    from services.local_dwa.critics import Leg
+    from services.local_dwa.recovery import escape_bearing
+    from services.local_dwa.rollout import ObstacleModel
+
+    m = ObstacleModel(Grid(np.zeros((30, 30), dtype=bool), 1.0))
+    # the path runs east, straight through another robot that touches us from the east
+    leg = Leg((10.0, 15.0), (20.0, 15.0), None, 10.0, 0.0)
+    free = escape_bearing(m, 10.0, 15.0, 0.35, leg, P)
+    assert abs(free) < 0.1  # nothing in the way: east, along the path
+    robot = np.array([[10.6, 15.0, 0.0, 0.0, 0.3]])
+    bearing = escape_bearing(m, 10.0, 15.0, 0.35, leg, P, movers=robot)
+    ex, ey = 10.0 + 0.6 * math.cos(bearing), 15.0 + 0.6 * math.sin(bearing)
+    # the escape's end comes no closer to that robot than we are now
+    assert math.hypot(ex - 10.6, ey - 15.0) >= 0.6 - 1e-9
+    assert abs(bearing) > math.pi / 3

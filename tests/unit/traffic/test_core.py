@@ -141,10 +141,11 @@ def test_a_robot_waiting_on_one_that_stands_is_sent_around_it_when_there_is_a_wa
     g = Grid(b, 1.0)
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(2.5, 2.5), (19.5, 2.5)]))
+    tc.on_plan(_plan("agv2", [(10.5, 2.5), (19.5, 2.5)]))  # on a mission, and it stopped (failed, dead)
     out = {}
     for k in range(1, 60):
         out = {gr.robot_id: gr for gr in tc.update(
-            [_odom("agv1", 5.0, 2.5, k), _odom("agv2", 10.5, 2.5, k, seq=0)], k * 0.1)}  # fmt: skip
+            [_odom("agv1", 5.0, 2.5, k), _odom("agv2", 10.5, 2.5, k)], k * 0.1)}  # fmt: skip
         if out["agv1"].yield_seq:
             break
     d = out["agv1"]
@@ -152,6 +153,66 @@ def test_a_robot_waiting_on_one_that_stands_is_sent_around_it_when_there_is_a_wa
     assert k * 0.1 >= tc.p.standing_time
     assert (10, 2) in {tuple(c) for c in d.yield_avoid}
     assert tc.counters.standing == 1
+
+
+def _two_corridors():
+    from services.core.grid import Grid
+
+    b = np.zeros((9, 22), dtype=bool)
+    b[:, 6:16] = True
+    b[2, 6:16] = b[6, 6:16] = False
+    b[0, :] = b[-1, :] = b[:, 0] = b[:, -1] = True
+    return Grid(b, 1.0)
+
+
+def test_an_idle_robot_in_the_way_is_moved_to_a_bay_off_the_route_and_back_once_the_other_passed() -> None:
+    from messages.traffic import move_mission_id
+    from services.core.lanes import route_cells
+
+    g = _two_corridors()
+    tc = TrafficCore(g, R)
+    route = [(2.5, 2.5), (19.5, 2.5)]
+    tc.on_plan(_plan("agv1", route))
+    home = (10.5, 2.5)
+    out, k = {}, 0
+    for k in range(1, 60):  # agv2 stands in the corridor without a mission (plan_seq 0)
+        out = {gr.robot_id: gr for gr in tc.update(
+            [_odom("agv1", 5.0, 2.5, k), _odom("agv2", *home, k, seq=0)], k * 0.1)}  # fmt: skip
+        if out["agv2"].yield_seq:
+            break
+    d = out["agv2"]
+    assert d.yield_kind == "move" and d.yield_to == "agv1" and len(d.yield_via) == 1
+    assert out["agv1"].yield_seq == 0  # the waiting robot keeps its way
+    assert k * 0.1 >= tc.p.standing_time
+    bay = g.world_to_cell(*d.yield_via[0])
+    on_route = {tuple(c) for c in route_cells(g, np.asarray(route), R + tc.p.margin).cells.tolist()}
+    assert tuple(bay) not in on_route
+    assert tc.counters.moves == 1
+    # agv2 drives its move mission to the bay and stands there; nothing more is asked of it while
+    # agv1 still needs the cells around where agv2 stood
+    bx, by = d.yield_via[0]
+    mission = move_mission_id(d.yield_seq)
+    tc.on_plan(msgspec_replace(_plan("agv2", [home, (bx, by)], seq=2), mission_id=mission))
+    k += 1
+    tc.update([_odom("agv1", 5.0, 2.5, k), _odom("agv2", *home, k, seq=2)], k * 0.1)
+    for k in range(k + 1, k + 20):  # noqa: B020
+        out = {gr.robot_id: gr for gr in tc.update(
+            [_odom("agv1", 6.0, 2.5, k, v=0.5), _odom("agv2", bx, by, k, seq=0)], k * 0.1)}  # fmt: skip
+    assert out["agv2"].yield_seq == d.yield_seq
+    # agv1 has passed: agv2 is told to move back
+    k += 1
+    out = {gr.robot_id: gr for gr in tc.update(
+        [_odom("agv1", 17.5, 2.5, k, v=0.5), _odom("agv2", bx, by, k, seq=0)], k * 0.1)}  # fmt: skip
+    back = out["agv2"]
+    assert back.yield_seq == d.yield_seq + 1 and back.yield_kind == "move"
+    assert tuple(back.yield_via[0]) == home
+    assert tc.counters.returns == 1
+
+
+def msgspec_replace(path: Path, **kw) -> Path:
+    import msgspec
+
+    return msgspec.structs.replace(path, **kw)
 
 
 def test_the_same_odometry_gives_the_same_grants() -> None:
