@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import time
+import uuid
 import warnings
 from pathlib import Path
 
@@ -244,8 +245,9 @@ def _rerun_exe() -> str:
     return exe
 
 
-def _download(url: str, out: Path, until: str, deadline: float = 90.0) -> Path:
-    """What a viewer connecting now gets from ``url``: ``rerun download`` until ``until`` arrived.
+def _download(url: str, out: Path, until: str, deadline: float = 90.0, recording: str | None = None) -> Path:
+    """What a viewer connecting now gets from ``url``: ``rerun download`` until ``until`` arrived
+    (in the recording whose id is ``recording``; the first one in the file if None).
 
     The served stream never ends, so the downloader is stopped once the marker is in its file
     (a file without footer: ``stream()`` reads it, with a warning).
@@ -261,7 +263,7 @@ def _download(url: str, out: Path, until: str, deadline: float = 90.0) -> Path:
     try:
         end = time.monotonic() + deadline  # a guard against a hang, not a timing assertion
         while time.monotonic() < end and proc.poll() is None:
-            if f.exists() and until in _entities_lenient(f):
+            if f.exists() and until in _entities_lenient(f, recording):
                 break
             time.sleep(0.2)
     finally:
@@ -271,11 +273,15 @@ def _download(url: str, out: Path, until: str, deadline: float = 90.0) -> Path:
     return f
 
 
-def _entities_lenient(path: Path) -> set[str]:
+def _entities_lenient(path: Path, recording: str | None = None) -> set[str]:
+    """The entities of the recording whose id is ``recording`` (None: the file's first recording,
+    which is all that ``RrdReader.stream()`` reads); empty while the file cannot be read yet."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "RRD file has no footer"
         try:
-            return {c.entity_path for c in RrdReader(path).stream()}
+            reader = RrdReader(path)
+            stores = [s for s in reader.recordings() if recording is None or s.recording_id == recording]
+            return {c.entity_path for c in reader.stream(store=stores[0])} if stores else set()
         except Exception:  # a file still being written may end in a partial message
             return set()
 
@@ -330,20 +336,20 @@ def test_a_late_viewer_gets_the_map_and_only_the_newest_steps_within_the_limit(t
     assert len(kept) < steps // 2 and kept[0] > 0  # ... the oldest were dropped
 
 
-@pytest.mark.xfail(
-    reason="a late download from the served viewer missed the streamed entities once in a full clean-clone "
-    "run (passes alone); under investigation (issue #12 closing note)",
-    strict=False,
-)
 def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
-    """A served recorder stands in for a viewer: what the connected one logs comes out of it."""
+    """A served recorder stands in for a viewer: what the connected one logs comes out of it.
+
+    The server holds two recordings, the stand-in's own and the connected one's, in the order
+    their first messages reached it (it varies): look for the connected one by its id.
+    """
+    rid = str(uuid.uuid4())
     with Recorder(["agv1"], serve=True, serve_port=free_port()) as viewer:
         assert viewer.url is not None
-        with Recorder(["agv2"], connect=viewer.url, path=str(tmp_path / "own.rrd")) as rec:
+        with Recorder(["agv2"], connect=viewer.url, path=str(tmp_path / "own.rrd"), recording_id=rid) as rec:
             rec.log_status(0, 0.0, "agv2", "to pick")
             rec.log_state(0, 0.0, "agv2", 2.0, 1.0, 0.0, 0.0, 0.0)
-        got = _download(viewer.url, tmp_path, until=entity("agv2", "pose"))
-        assert {entity("agv2", "status"), entity("agv2", "pose")} <= _entities_lenient(got)
+        got = _download(viewer.url, tmp_path, until=entity("agv2", "pose"), recording=rid)
+        assert {entity("agv2", "status"), entity("agv2", "pose")} <= _entities_lenient(got, rid)
     assert _rows(tmp_path / "own.rrd", entity("agv2", "pose")) == 1
 
 
