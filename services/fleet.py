@@ -259,6 +259,10 @@ def main(args: argparse.Namespace) -> int:
         print(f"agv-nav fleet: {bad}", file=sys.stderr)
         return 2
     previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the stack is stopped on the way out
+    # Ctrl-C raises KeyboardInterrupt (exit 130) also when this process started with SIGINT
+    # ignored, as every background job of a non-interactive shell does (a script, a CI run):
+    # Python then installs no handler of its own, and the fleet would ignore Ctrl-C for good.
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     keep = bool(args.logs)
     logdir = Path(args.logs) if keep else Path(tempfile.mkdtemp(prefix="agv-nav-fleet-"))
     logdir.mkdir(parents=True, exist_ok=True)
@@ -267,6 +271,7 @@ def main(args: argparse.Namespace) -> int:
         code, rep = run_fleet(args, logdir)
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
         if not keep:
             if code == 0:
                 shutil.rmtree(logdir, ignore_errors=True)
