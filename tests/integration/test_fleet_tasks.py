@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -83,16 +84,23 @@ def test_a_fleet_finishes_tasks_as_in_process_and_leaves_nothing_running(tmp_pat
     }
 
 
-@pytest.mark.xfail(
-    reason="in a full clean-clone run the fleet once did not exit within 180 s of Ctrl-C (passes alone); "
-    "under investigation (issue #12 closing note)",
-    strict=False,
-)
-def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path) -> None:
-    p = subprocess.Popen(
+def _popen(args: list[str], sigint: signal.Handlers, **kw: Any) -> subprocess.Popen[str]:
+    """``Popen`` with the child's SIGINT disposition ``sigint`` (inherited through exec: a
+    background job of a non-interactive shell, such as a script or a CI run, starts with
+    SIGINT ignored)."""
+    previous = signal.signal(signal.SIGINT, sigint)
+    try:
+        return subprocess.Popen(args, **kw)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("sigint", [signal.SIG_DFL, signal.SIG_IGN], ids=["sigint-default", "sigint-ignored"])
+def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path, sigint: signal.Handlers) -> None:
+    p = _popen(
         [sys.executable, "-m", "services.cli", "fleet", "--map", "paper25", "--robots", "2",
          "--duration", "3600", "--no-traffic", "--logs", str(tmp_path / "logs")],
-        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(),
+        sigint, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(),
         start_new_session=True,
     )  # fmt: skip
     endpoint = ""
