@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -84,6 +85,27 @@ def test_a_fleet_finishes_tasks_as_in_process_and_leaves_nothing_running(tmp_pat
     }
 
 
+def _children(pid: int) -> dict[int, str]:
+    """The processes ``pid`` started, ``pid -> args``: the router among them, whose command line
+    (``--listen tcp/127.0.0.1:0``) does not name the endpoint it got."""
+    cmd = ["ps", "-ww", "-o", "pid=,args=", "--ppid", str(pid)]  # -ww: COLUMNS would cut the args
+    ps = subprocess.run(cmd, capture_output=True, text=True).stdout
+    return {int(f[0]): f[1] for f in (line.split(None, 1) for line in ps.splitlines()) if len(f) == 2}
+
+
+def _still_running(procs: dict[int, str]) -> list[str]:
+    """Those of ``procs`` that still run: the same pid with the same command line (not a zombie)."""
+    alive = []
+    for pid, args in procs.items():
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if cmd.strip() == args.strip():
+            alive.append(f"{pid} {args.strip()}")
+    return alive
+
+
 def _popen(args: list[str], sigint: signal.Handlers, **kw: Any) -> subprocess.Popen[str]:
     """``Popen`` with the child's SIGINT disposition ``sigint`` (inherited through exec: a
     background job of a non-interactive shell, such as a script or a CI run, starts with
@@ -104,6 +126,7 @@ def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path, sig
         start_new_session=True,
     )  # fmt: skip
     endpoint = ""
+    started: dict[int, str] = {}
     try:
         lines: list[str] = []
         assert p.stderr is not None
@@ -119,17 +142,23 @@ def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path, sig
         assert "robots ready" in err, err[-3000:]
         endpoint = _endpoint(err)
         assert _left_running(endpoint)  # the services run
+        started = _children(p.pid)
+        assert len(started) == 4, started  # router, planner, DWA, simulator
         # keep reading its stderr: a full pipe must not hold up its shutdown
         threading.Thread(target=p.stderr.read, daemon=True).start()
         p.send_signal(signal.SIGINT)  # Ctrl-C, to the fleet process alone
         p.wait(180)  # each service is given a grace period: on a loaded machine that adds up
         assert p.returncode == 130
         assert not _left_running(endpoint)
+        assert not _still_running(started)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait(10)
         if endpoint:
             _kill_left(endpoint)
+        for line in _still_running(started):  # the router too
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(int(line.split()[0]), signal.SIGKILL)
         if p.stderr is not None:
             p.stderr.close()
