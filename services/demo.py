@@ -463,7 +463,6 @@ def run_demo(args: argparse.Namespace, logdir: Path, out: TextIO = sys.stderr) -
 
 
 def main(args: argparse.Namespace) -> int:
-
     # Ctrl-C stops the demo also when it was started with SIGINT ignored (a background job of a
     # non-interactive shell): Python then installs no handler of its own (as agv-nav fleet)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
