@@ -52,7 +52,7 @@ class TrafficState(msgspec.Struct, frozen=True, kw_only=True):
     stamp_ns: StampNs
     step: Step = -1
     grants: Annotated[list[Grant], Meta(max_length=MAX_GRANTS)] = []
-    deadlocks: Count = 0  # cycles of waiting robots found so far
+    deadlocks: Count = 0  # cycles of waiting robots that lasted deadlock_time (1 s) so far
     resolved: Count = 0  # ... and broken by a directive to give way
 
     def grant(self, robot: str) -> Grant | None:

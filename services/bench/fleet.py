@@ -239,8 +239,8 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
     if swaps:
         L += ["## paper25: robots swapping across the map", "",
               "| robots | sets | missions reached | collisions robot-robot / obstacle | deadlocks (60 s "
-              "without progress) | waits | cycles found / broken (bays, detours) | idle robots moved | "
-              "replans | time over solo: mean / worst | min gap [m] | real-time factor |",
+              "without progress) | waits | cycles lasting 1 s / directives (bays, detours) | "
+              "idle robots moved | replans | time over solo: mean / worst | min gap [m] | real-time factor |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for n in sorted({r["robots"] for r in swaps}):
             rs = [r for r in swaps if r["robots"] == n]
@@ -270,8 +270,8 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
               "tasks from `sim/tasks.py` (a pick in an aisle, then a drop in an open area).", "",
               "| robots | tasks | throughput [tasks/h] | over n x solo | mean task [s] | over solo | "
               "collisions "
-              "robot-robot / obstacle | deadlocks | waits | cycles found / broken (bays, detours) | replans "
-              "| real-time factor |",
+              "robot-robot / obstacle | deadlocks | waits | cycles lasting 1 s / directives (bays, detours) "
+              "| replans | real-time factor |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for r in sorted(tasks, key=lambda r: r["robots"]):
             share = (

@@ -32,6 +32,7 @@ __all__ = [
     "lane_cells",
     "cell_ids",
     "polyline_points",
+    "centre_in_lanes",
 ]
 
 
@@ -106,9 +107,46 @@ def footprint_cells(grid, x: float, y: float, radius: float) -> np.ndarray:
     return cells
 
 
-def route_cells(grid, waypoints: np.ndarray, radius: float, step: float | None = None) -> RouteCells:
+def centre_in_lanes(grid, pts: np.ndarray, controlled: np.ndarray) -> np.ndarray:
+    """The points of a sampled polyline, those in ``controlled`` cells (lanes, junctions, mouths)
+    moved across their direction of travel onto the cell's centre line.
+
+    In a one-robot lane the walls keep the robot on the lane's centre, but a key-point path runs
+    along the corners of the inflated obstacles: a line from an aisle's mouth to a point far
+    along it lies off the centre, and the disc grown by the route margin then touches the
+    crossing aisle at every junction, which joins all the aisle's stretches into one. A lane
+    runs along the map's rows or columns, so the motion's main axis says which coordinate."""
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    if len(pts) < 2:
+        return pts
+    res = grid.resolution
+    ci = np.floor((pts[:, 0] - grid.origin_x) / res).astype(np.int64)
+    cj = np.floor((pts[:, 1] - grid.origin_y) / res).astype(np.int64)
+    inside = (ci >= 0) & (ci < grid.width) & (cj >= 0) & (cj < grid.height)
+    ctl = np.zeros(len(pts), dtype=bool)
+    ctl[inside] = np.asarray(controlled, dtype=bool)[cj[inside], ci[inside]]
+    if not ctl.any():
+        return pts
+    d = np.empty_like(pts)
+    d[1:-1] = pts[2:] - pts[:-2]
+    d[0], d[-1] = pts[1] - pts[0], pts[-1] - pts[-2]
+    along_x = np.abs(d[:, 0]) >= np.abs(d[:, 1])
+    out = pts.copy()
+    m = ctl & along_x
+    out[m, 1] = grid.origin_y + (cj[m] + 0.5) * res
+    m = ctl & ~along_x
+    out[m, 0] = grid.origin_x + (ci[m] + 0.5) * res
+    return out
+
+
+def route_cells(
+    grid, waypoints: np.ndarray, radius: float, step: float | None = None,
+    controlled: np.ndarray | None = None,
+) -> RouteCells:  # fmt: skip
     """The free cells a disc of ``radius`` overlaps along ``waypoints``, ordered by where it
-    enters them.
+    enters them. ``controlled``: the mask of ``lane_cells``; in those cells the disc is taken on
+    the cell's centre line (``centre_in_lanes``, where the robot drives); path lengths stay those
+    of the polyline.
 
     ``step`` [m]: the sampling of the polyline (default a quarter cell, at most 0.1 m).
     """
@@ -117,6 +155,8 @@ def route_cells(grid, waypoints: np.ndarray, radius: float, step: float | None =
     if len(pts) == 0:
         z = np.zeros(0)
         return RouteCells(np.zeros((0, 2), dtype=np.int64), z, z, 0.0)
+    if controlled is not None:
+        pts = centre_in_lanes(grid, pts, controlled)
     k, cells = _near_cells(grid, pts, float(radius))
     free = ~np.asarray(grid.blocked, dtype=bool)[cells[:, 1], cells[:, 0]]
     k, cells = k[free], cells[free]  # walls are nobody's to reserve
@@ -172,10 +212,12 @@ class RouteTrack:
     """A route's cells and a robot's progress along it, as the traffic layer and the DWA both
     see them: path length along the *plan* (not wherever local avoidance took the robot)."""
 
-    def __init__(self, grid, waypoints: np.ndarray, radius: float) -> None:
+    def __init__(
+        self, grid, waypoints: np.ndarray, radius: float, controlled: np.ndarray | None = None
+    ) -> None:
         wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
         self.grid = grid
-        self.cells = route_cells(grid, wp, radius)
+        self.cells = route_cells(grid, wp, radius, controlled=controlled)
         self.ids = cell_ids(self.cells.cells, grid.width)
         self.samples, self.sample_s = polyline_points(wp, 0.1)
         self.length = self.cells.length

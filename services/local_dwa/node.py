@@ -283,7 +283,8 @@ class DWACore:
             self._controlled = (g, lane_cells(g, self.robot_radius)[1].ravel())
         key = (id(g), self.path.stamp_ns, self.path.seq)
         if self._track is None or self._track[0] != key:
-            self._track = (key, RouteTrack(g, self.path.waypoints_array(), self.robot_radius + ROUTE_MARGIN))
+            self._track = (key, RouteTrack(g, self.path.waypoints_array(), self.robot_radius + ROUTE_MARGIN,
+                                           self._controlled[1].reshape(g.blocked.shape)))
         tr = self._track[1]
         s = tr.progress(odom.x, odom.y)
         idx = tr.ahead()

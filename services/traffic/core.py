@@ -85,7 +85,7 @@ class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
 class TrafficCounters:
     """What the traffic layer did, over its life."""
 
-    deadlocks: int = 0  # cycles of waiting robots found
+    deadlocks: int = 0  # cycles of waiting robots that lasted deadlock_time
     resolved: int = 0  # directives given to break one
     detours: int = 0
     bays: int = 0
@@ -236,7 +236,7 @@ class TrafficCore:
             return
         key = (plan.stamp_ns, plan.seq)
         if key != r.route_key:
-            r.track = RouteTrack(self.grid, plan.waypoints_array(), r.radius + self.p.margin)
+            r.track = RouteTrack(self.grid, plan.waypoints_array(), r.radius + self.p.margin, self.controlled)
             r.route_key = key
             r.goal_cell = self._cell_at(*plan.waypoints[-1])
         r.track.progress(o.x, o.y)
@@ -442,9 +442,13 @@ class TrafficCore:
     def _cycle(self, key: frozenset, cyc: list[str], by_id: dict, wait: dict, t: float) -> None:
         st = self._cycles.get(key)
         if st is None:
-            st = self._cycles[key] = {"since": t, "attempts": 0, "last": -math.inf}
-            self.counters.deadlocks += 1
-        if t - st["since"] < self.p.deadlock_time - 1e-9 or t - st["last"] < self.p.retry_time - 1e-9:
+            st = self._cycles[key] = {"since": t, "attempts": 0, "last": -math.inf, "counted": False}
+        if t - st["since"] < self.p.deadlock_time - 1e-9:
+            return  # it may still dissolve by itself (one of them was about to move on)
+        if not st["counted"]:
+            st["counted"] = True
+            self.counters.deadlocks += 1  # a deadlock: a cycle that lasted deadlock_time
+        if t - st["last"] < self.p.retry_time - 1e-9:
             return
         order = sorted(cyc, reverse=True)  # the lowest priority (the largest id) gives way first
         n = len(order)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 
 import numpy as np
+import pytest
 
 from messages.motion import Odometry
 from messages.navigation import Path
@@ -60,6 +61,35 @@ def test_route_cells_come_in_driving_order_and_a_cell_visited_twice_is_listed_tw
     assert (twice == ids[ids == 5 + 3 * g.width][0]).sum() == 2
     assert footprint_cells(g, 2.5, 3.5, R).tolist() == [[2, 3]]
     assert sorted(footprint_cells(g, 3.0, 3.5, R).tolist()) == [[2, 3], [3, 3]]
+
+
+def test_a_route_off_a_lanes_centre_line_is_taken_on_it_and_junctions_stay_places_to_stop() -> None:
+    # a one-cell aisle along row 2 (x 1 .. 20) with a crossing aisle going up from the junction
+    # at x = 10 (cells (10, 3), (10, 4)); a key-point line from the aisle's mouth corner runs off
+    # the centre line (y 2.95 at the mouth down to 2.5 at the far end)
+    from services.core.grid import Grid
+
+    b = np.ones((7, 22), dtype=bool)
+    b[2, 1:21] = False
+    b[3:6, 10] = False
+    b[5, 5:16] = False
+    g = Grid(b, 1.0)
+    lane, ctl = lane_cells(g, R)
+    assert lane[2, 5] and lane[3, 10] and not lane[2, 10]  # the junction is no lane cell
+    line = np.array([[19.5, 2.95], [1.5, 2.5]])
+    raw = {tuple(c) for c in route_cells(g, line, R + 0.1).cells.tolist()}
+    assert (10, 3) in raw  # the grown disc off the centre touches the crossing aisle
+    on = route_cells(g, line, R + 0.1, controlled=ctl)
+    cells = {tuple(c) for c in on.cells.tolist()}
+    assert (10, 3) not in cells and cells == {(i, 2) for i in range(1, 20)}
+    assert on.length == pytest.approx(float(np.hypot(*(line[1] - line[0]))))  # lengths of the plan
+    # the traffic layer reserves the aisle stretch by stretch: a robot at the mouth gets the
+    # stretch up to the junction, not the whole aisle
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", line.tolist()))
+    out = tc.update([_odom("agv1", 19.5, 2.9, 1, fleet=1)], 0.1)[0]
+    held = _cells(out)
+    assert (10, 2) in held and (9, 2) not in held
 
 
 def test_the_first_robot_gets_the_whole_corridor_and_the_other_waits_outside_it() -> None:
