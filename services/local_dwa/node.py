@@ -834,6 +834,20 @@ def _main(args: argparse.Namespace) -> int:
     with Service(f"dwa.{robots[0]}", args) as svc:
         s, keys, rej = svc.session, svc.keys, svc.rejections
         health = HealthMonitor(s, keys)
+        # the fleet's odometry and the traffic layer's states are decoded once for all the
+        # robots of this process (a subscription per robot decoded every sample once per robot)
+        cores: list[DWACore] = []
+
+        def on_peer_odom(odom: Odometry) -> None:
+            for c in cores:
+                c.on_peer_odom(odom)
+
+        def on_traffic(msg: TrafficState) -> None:
+            for c in cores:
+                c.on_traffic(msg)
+
+        subscribe(s, keys.odom("*"), Odometry, on_peer_odom, rej, keys=keys, direct=True)
+        subscribe(s, keys.traffic(), TrafficState, on_traffic, rej, direct=True)
 
         def serve(robot: str) -> None:
             """One robot's controller: its core, publishers, replan requester and subscriptions."""
@@ -974,9 +988,8 @@ def _main(args: argparse.Namespace) -> int:
             subscribe_latched(s, keys.plan(robot), Path, core.on_plan, rej, keys=keys)
             subscribe(s, keys.goal(robot), Goal, core.on_goal, rej, keys=keys)
             subscribe(s, keys.status(robot), NavStatus, core.on_planner_status, rej, keys=keys)
+            cores.append(core)  # the others' odometry and the traffic states reach it from now on
             subscribe(s, keys.odom(robot), Odometry, on_odom, rej, keys=keys)
-            subscribe(s, keys.odom("*"), Odometry, core.on_peer_odom, rej, keys=keys, direct=True)
-            subscribe(s, keys.traffic(), TrafficState, core.on_traffic, rej, direct=True)
             log.info("dwa for %s ready", robot)
 
         # every robot after the first announces itself with its own health token, as a DWA
