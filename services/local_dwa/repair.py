@@ -42,6 +42,26 @@ def _visible(model: ObstacleModel, a: np.ndarray, b: np.ndarray, need: float, st
     return bool((c >= min(need, c[0] - 0.01, c[-1] - 0.01)).all())
 
 
+def _visible_from(
+    model: ObstacleModel, a: np.ndarray, ends: np.ndarray, need: float, step: float
+) -> np.ndarray:
+    """``_visible(model, a, b, need, step)`` for every row ``b`` of ``ends`` (``(M, 2)``), with one
+    clearance query: the same points (``densify``'s arithmetic), the same test, the same answers."""
+    d = ends - a
+    n = np.maximum(1, np.ceil(np.hypot(d[:, 0], d[:, 1]) / step).astype(np.int64))
+    seg = np.repeat(np.arange(len(ends)), n)  # the segment of every densified point
+    first = np.concatenate(([0], np.cumsum(n)[:-1]))
+    i = np.arange(int(n.sum())) - np.repeat(first, n) + 1  # 1..n within each segment
+    t = (i / n[seg])[:, None]
+    c = _clear(model, np.vstack([a[None], a + t * d[seg]]))
+    c0, c = c[0], c[1:]
+    last = c[first + n - 1]  # the clearance of each segment's end point
+    lim = np.minimum(np.minimum(need, c0 - 0.01), last - 0.01)
+    ok = np.ones(len(ends), dtype=bool)
+    ok[seg[c < lim[seg]]] = False
+    return ok & (c0 >= lim)
+
+
 def repair_path(wp: np.ndarray, model: ObstacleModel, need: float, step: float = 0.1,
                 max_shift: float = 0.8, iterations: int = 8, overshoot: float = 0.1) -> np.ndarray:
     """Waypoints ``(N, 2)`` [m] whose segments keep ``need`` [m] of clearance where possible.
@@ -83,8 +103,15 @@ def repair_path(wp: np.ndarray, model: ObstacleModel, need: float, step: float =
     last = len(moved) - 1
     while k < last:
         j = k + 1
-        while j < last and _visible(model, moved[k], moved[j + 1], need - 0.02, step):
-            j += 1
+        batch = 8  # the next candidates' segments are checked together, in growing batches
+        while j < last:
+            ends = moved[j + 1 : min(last, j + batch) + 1]
+            hidden = np.flatnonzero(~_visible_from(model, moved[k], ends, need - 0.02, step))
+            if len(hidden):
+                j += int(hidden[0])  # the last point before the first hidden one
+                break
+            j += len(ends)
+            batch *= 2
         out.append(moved[j])
         k = j
     return np.array(out)
