@@ -2,8 +2,8 @@
 
 Starts ``agv-nav router`` on a free loopback port (or uses ``--connect``), the planner, the
 traffic layer (``agv-nav traffic``; ``--no-traffic`` leaves it out), the DWA process(es)
-(``--dwa-processes K`` split the robots over K processes; one serves
-them all by default) and the simulator with the task stream (``agv-nav sim --robots N --tasks
+(``--dwa-processes K`` split the robots over K processes; by default one per CPU core,
+at most one per robot) and the simulator with the task stream (``agv-nav sim --robots N --tasks
 ... --duration ...``: the simulator places the robots on parking cells and gives every robot its
 next goal when its last one ends, so that the run is a function of map, robots and seed). Waits
 until the simulator's run ends at the duration, prints the fleet report (per robot and in total:
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import sys
@@ -25,10 +26,21 @@ from typing import Any, TextIO
 
 from services.global_planner import registry
 
-__all__ = ["add_arguments", "main", "run_fleet", "split_robots", "format_report", "fleet_commands"]
+__all__ = [
+    "add_arguments", "main", "run_fleet", "split_robots", "default_dwa_processes", "format_report",
+    "fleet_commands",
+]  # fmt: skip
 
 DEFAULT_MAP = "warehouse-10-20-10-2-1"
 _PROGRESS_EVERY = 15.0  # [s] wall clock between two progress lines
+
+
+def default_dwa_processes(robots: int) -> int:
+    """DWA processes when ``--dwa-processes`` is not given: one per CPU core, at most one per
+    robot. The robots' cycles of a step share one GIL in one process; on two cores, ten robots
+    over two processes ran the lockstep fleet 1.2-2x faster than over one (and three or five
+    processes no faster than two)."""
+    return max(1, min(robots, os.cpu_count() or 1))
 
 
 def split_robots(ids: list[str], k: int) -> list[list[str]]:
@@ -47,7 +59,7 @@ def fleet_commands(args: argparse.Namespace, report: Path, traffic: bool) -> dic
     }
     if traffic:
         cmds["traffic"] = ["traffic"]
-    groups = split_robots(ids, args.dwa_processes)
+    groups = split_robots(ids, args.dwa_processes or default_dwa_processes(len(ids)))
     for n, group in enumerate(groups, 1):
         name = "dwa" if len(groups) == 1 else f"dwa-{n}"
         cmds[name] = ["dwa", *(a for r in group for a in ("--robot", r))]
@@ -81,9 +93,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dwa-processes",
         type=int,
-        default=1,
+        default=None,
         metavar="K",
-        help="split the robots' controllers over K DWA processes (default 1: one serves them all)",
+        help="split the robots' controllers over K DWA processes (default: one per CPU core, at most "
+        "one per robot)",
     )
     parser.add_argument("--no-traffic", action="store_true", help="do not start agv-nav traffic")
     registry.add_planner_argument(parser)
@@ -127,7 +140,7 @@ def _say(out: TextIO, text: str) -> None:
 def _check(args: argparse.Namespace) -> str | None:
     if args.robots < 1:
         return f"--robots must be at least 1, got {args.robots}"
-    if not 1 <= args.dwa_processes <= args.robots:
+    if args.dwa_processes is not None and not 1 <= args.dwa_processes <= args.robots:
         return f"--dwa-processes must be between 1 and the number of robots ({args.robots})"
     if not args.duration > 0:
         return f"--duration must be positive, got {args.duration:g}"

@@ -24,12 +24,13 @@ def test_fleet_defaults_are_the_issues_warehouse_hour_of_ten_robots() -> None:
         10,
         3600.0,
         "auto",
-        1,
+        None,
     )
     assert a.listen == "tcp/127.0.0.1:0" and a.connect is None and not a.no_traffic
 
 
-def test_one_dwa_process_serves_every_robot_by_default(tmp_path: Path) -> None:
+def test_one_dwa_process_per_core_serves_the_robots_by_default(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(fleet.os, "cpu_count", lambda: 1)
     cmds = fleet.fleet_commands(parse("fleet", "--robots", "3", "--seed", "4"), tmp_path / "r.json", False)
     assert cmds["dwa"] == ["dwa", "--robot", "agv1", "--robot", "agv2", "--robot", "agv3"]
     assert "traffic" not in cmds
@@ -47,6 +48,17 @@ def test_dwa_processes_split_the_robots_and_traffic_is_started_when_there(tmp_pa
     assert cmds["dwa-2"] == ["dwa", "--robot", "agv3", "--robot", "agv4", "--robot", "agv5"]
     assert cmds["traffic"] == ["traffic"]
     assert fleet.split_robots(["a", "b", "c"], 3) == [["a"], ["b"], ["c"]]
+
+
+def test_the_default_dwa_processes_are_one_per_core_and_at_most_one_per_robot(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(fleet.os, "cpu_count", lambda: 2)
+    cmds = fleet.fleet_commands(parse("fleet", "--robots", "5"), tmp_path / "r", True)
+    assert cmds["dwa-1"] == ["dwa", "--robot", "agv1", "--robot", "agv2"]
+    assert cmds["dwa-2"] == ["dwa", "--robot", "agv3", "--robot", "agv4", "--robot", "agv5"]
+    monkeypatch.setattr(fleet.os, "cpu_count", lambda: 8)
+    assert fleet.default_dwa_processes(3) == 3
+    monkeypatch.setattr(fleet.os, "cpu_count", lambda: None)
+    assert fleet.default_dwa_processes(10) == 1
 
 
 @pytest.mark.parametrize(
