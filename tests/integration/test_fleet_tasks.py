@@ -121,7 +121,7 @@ def _popen(args: list[str], sigint: signal.Handlers, **kw: Any) -> subprocess.Po
 def test_ctrl_c_stops_the_fleet_and_every_process_it_started(tmp_path: Path, sigint: signal.Handlers) -> None:
     p = _popen(
         [sys.executable, "-m", "services.cli", "fleet", "--map", "paper25", "--robots", "2",
-         "--duration", "3600", "--no-traffic", "--logs", str(tmp_path / "logs")],
+         "--duration", "3600", "--no-traffic", "--dwa-processes", "1", "--logs", str(tmp_path / "logs")],
         sigint, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env(),
         start_new_session=True,
     )  # fmt: skip
