@@ -211,8 +211,9 @@ def run_stack(n: int, seed: int, duration: float, folder: Path, dwa_processes: i
     from services.cli import build_parser
     from services.fleet import run_fleet
 
+    # with the warm-up: the kernels compile before the fleet is ready, not inside the measured run
     argv = ["fleet", "--robots", str(n), "--duration", str(duration), "--seed", str(seed),
-            "--dwa-processes", str(min(dwa_processes, n)), "--no-warm-up"]  # fmt: skip
+            "--dwa-processes", str(min(dwa_processes, n))]  # fmt: skip
     args = build_parser(argv).parse_args(argv)
     logdir = folder / f"fleet-{n}"
     logdir.mkdir(parents=True, exist_ok=True)
