@@ -211,11 +211,10 @@ class SimCore:
         self._parked: set[str] = set()  # robots given no more goals (they failed at once, again)
         self._run0: tuple[int, float] | None = None  # (step, wall clock) the stream began
         self._run1: tuple[int, float] | None = None  # (step, wall clock) it ended
-        # the traffic layer's states not yet acted on (its "move" directives to idle robots), and
-        # the newest step of a state held; the directive last acted on, per robot
+        # the traffic layer's states with a "move" directive not yet acted on, and the newest
+        # step of a state held (-1: none yet); the directive last acted on, per robot
         self._traffic_in: list[Any] = []
         self.traffic_step = -1
-        self.traffic_heard = False
         self._move_seen: dict[str, int] = {}
 
     # -- inputs (any thread) ------------------------------------------------------------------
@@ -557,9 +556,10 @@ class SimCore:
         into the recording, when they changed."""
         if 0 <= self.sim.k < msg.step:
             return  # ahead of our clock: a state of another run
-        self.traffic_heard = True
         self.traffic_step = max(self.traffic_step, msg.step)
-        if any(g.yield_kind == "move" for g in msg.grants):
+        # a directive stays in every grant until the next one: only a state with a new one is kept
+        seen = self._move_seen
+        if any(g.yield_kind == "move" and g.yield_seq > seen.get(g.robot_id, 0) for g in msg.grants):
             self._traffic_in.append(msg)
         if self.rec is None:
             return
@@ -710,10 +710,10 @@ class SimCore:
         """Start a mission for each new "move" directive of the states up to step ``k - 1``, to a
         robot with no mission (or on an earlier move): to ``yield_via[0]``. True when one started."""
         k = self.sim.k
-        now = [m for m in self._traffic_in if m.step < 0 or m.step <= k - 1]
+        now = [m for m in self._traffic_in if m.step <= k - 1]  # real time (step -1): all of them
         if not now:
             return False
-        self._traffic_in = [m for m in self._traffic_in if not (m.step < 0 or m.step <= k - 1)]
+        self._traffic_in = [m for m in self._traffic_in if m.step > k - 1]
         started = False
         for msg in sorted(now, key=lambda m: m.step):
             for g in msg.grants:

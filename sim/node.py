@@ -437,7 +437,7 @@ def _await_traffic(core: SimCore, health: Any, svc: Any, timeout: float) -> None
     """Lockstep: hold the traffic layer's state of step ``k - 1`` before ``close_step`` (its
     "move" directives start missions at step ``k``). Every controller drove step ``k`` under that
     state, so it is on its way; only a traffic layer that was heard and is alive is waited for."""
-    if not core.traffic_heard or core.k < 1:
+    if core.traffic_step < 0 or core.k < 1:  # no traffic layer heard (lockstep steps are >= 0)
         return
     deadline = time.perf_counter() + timeout
     while svc.running and core.traffic_step < core.k - 1 and health.is_alive("traffic"):
