@@ -252,7 +252,7 @@ def report(swaps: list[dict], tasks: list[dict], stack: list[dict], command: str
                 f"{sum(r['deadlocks'] for r in rs)} | {sum(r['waits'] for r in rs)} | "
                 f"{sum(r['cycles'] for r in rs)} / {sum(r['broken'] for r in rs)} "
                 f"({sum(r['bays'] for r in rs)}, {sum(r['detours'] for r in rs)}) | "
-                f"{sum(r.get('moves', 0) for r in rs)} | {sum(r['replans'] for r in rs)} | "
+                f"{sum(r['moves'] for r in rs)} | {sum(r['replans'] for r in rs)} | "
                 f"{_f(float(np.nanmean([r['ratio_mean'] for r in rs])))} / "
                 f"{_f(float(np.nanmax([r['ratio_max'] for r in rs])))} | "
                 f"{_f(min(r['min_gap'] for r in rs), '.3f')} | "

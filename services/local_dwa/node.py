@@ -165,7 +165,7 @@ class DWACore:
     _avoided: set = field(default_factory=set)
     # the traffic layer's states by step (lockstep: step k drives under the state of step k - 1)
     traffic: dict[int, TrafficState] = field(default_factory=dict)
-    _controlled: Any = None  # (grid, flat mask of the controlled cells) of the static map
+    _controlled: Any = None  # (grid, mask of the controlled cells) of the static map
     _yield_seen: int = 0  # the newest directive to give way acted on
     traffic_arrived: threading.Event = field(default_factory=threading.Event)
     _bay: tuple | None = None  # ((x, y), robot): the bay we were sent to, and for whom
@@ -280,11 +280,12 @@ class DWACore:
             return None
         g = self.ctrl.grid
         if self._controlled is None or self._controlled[0] is not g:
-            self._controlled = (g, lane_cells(g, self.robot_radius)[1].ravel())
+            self._controlled = (g, lane_cells(g, self.robot_radius)[1])
+        controlled = self._controlled[1]
         key = (id(g), self.path.stamp_ns, self.path.seq)
         if self._track is None or self._track[0] != key:
-            self._track = (key, RouteTrack(g, self.path.waypoints_array(), self.robot_radius + ROUTE_MARGIN,
-                                           self._controlled[1].reshape(g.blocked.shape)))
+            route = RouteTrack(g, self.path.waypoints_array(), self.robot_radius + ROUTE_MARGIN, controlled)
+            self._track = (key, route)
         tr = self._track[1]
         s = tr.progress(odom.x, odom.y)
         idx = tr.ahead()
@@ -292,7 +293,7 @@ class DWACore:
         ids = tr.ids[idx]
         here = cell_ids(footprint_cells(g, odom.x, odom.y, self.robot_radius), g.width)
         granted = cell_ids(np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2), g.width)
-        ok = ~self._controlled[1][ids] | np.isin(ids, granted) | np.isin(ids, here) | tr.behind()[idx]
+        ok = ~controlled.ravel()[ids] | np.isin(ids, granted) | np.isin(ids, here) | tr.behind()[idx]
         bad = np.flatnonzero(~ok)
         return max(float(tr.cells.s_in[idx[bad[0]]]) - s, 0.0) if len(bad) else None
 

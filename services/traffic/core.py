@@ -380,7 +380,7 @@ class TrafficCore:
         W = self.grid.width
         x, y = self.grid.cell_center(bay % W, bay // W)
         self._direct(o, "move", sorted(blocked), [(float(x), float(y))], r.rid, t)
-        around = {c + a + b * W for c in o.under for a in (-1, 0, 1) for b in (-1, 0, 1)}
+        around = self._grown(o.under)
         # moved again from a bay: it goes back to where it first stood, once both have passed
         home = old.home if old is not None else (float(o.odom.x), float(o.odom.y))
         o.moved = _Move(r.rid, home, around | (old.cells if old is not None else set()), o.yield_seq, t)
@@ -420,16 +420,7 @@ class TrafficCore:
                     continue
                 # its footprint and the cells around it: a way past it at a hand's breadth would
                 # reserve its cells again
-                W = self.grid.width
-                avoid = sorted(
-                    {
-                        c + a + b * W
-                        for c in o.under
-                        for a in (-1, 0, 1)
-                        for b in (-1, 0, 1)
-                        if 0 <= c + a + b * W < self.grid.width * self.grid.height
-                    }
-                )
+                avoid = sorted(self._grown(o.under))
                 key = (r.goal_cell, other)
                 if r.detoured.get(key, 0) >= _DETOURS:
                     continue  # sent around it twice for this goal and back again: wait for it to go
@@ -438,6 +429,12 @@ class TrafficCore:
                     self._direct(r, "detour", avoid, [], other, t)
                     self.counters.standing += 1
                     r.wait_since = t  # judged again only after another standing_time
+
+    def _grown(self, cells: set[int]) -> set[int]:
+        """``cells`` and their eight neighbours (ids on the map)."""
+        W, n = self.grid.width, self.grid.width * self.grid.height
+        offsets = tuple(a + b * W for a in (-1, 0, 1) for b in (-1, 0, 1))
+        return {c + d for c in cells for d in offsets if 0 <= c + d < n}
 
     def _cycle(self, key: frozenset, cyc: list[str], by_id: dict, wait: dict, t: float) -> None:
         st = self._cycles.get(key)
