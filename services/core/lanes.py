@@ -102,9 +102,29 @@ def _near_cells(grid, pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.nd
 
 
 def footprint_cells(grid, x: float, y: float, radius: float) -> np.ndarray:
-    """``(K, 2)`` cells whose square a disc of ``radius`` at ``(x, y)`` overlaps."""
-    _, cells = _near_cells(grid, np.array([[float(x), float(y)]]), float(radius))
-    return cells
+    """``(K, 2)`` cells whose square a disc of ``radius`` at ``(x, y)`` overlaps.
+
+    The cells and their order are ``_near_cells``'s for one point (the same float operations
+    on the same candidates), in plain Python: every robot asks this every step, in the
+    traffic layer and in its DWA, and a dozen numpy calls on 25 candidates cost more than
+    the loop.
+    """
+    x, y, radius = float(x), float(y), float(radius)
+    res = float(grid.resolution)
+    ox, oy = float(grid.origin_x), float(grid.origin_y)
+    n = int(math.ceil(radius / res)) + 1
+    ci = math.floor((x - ox) / res)
+    cj = math.floor((y - oy) / res)
+    half, r2 = 0.5 * res, radius * radius
+    w, h = grid.width, grid.height
+    out = []
+    for j in range(max(cj - n, 0), min(cj + n, h - 1) + 1):
+        dy = max(abs(oy + (j + 0.5) * res - y) - half, 0.0)
+        for i in range(max(ci - n, 0), min(ci + n, w - 1) + 1):
+            dx = max(abs(ox + (i + 0.5) * res - x) - half, 0.0)
+            if dx * dx + dy * dy < r2:
+                out.append((i, j))
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
 
 
 def centre_in_lanes(grid, pts: np.ndarray, controlled: np.ndarray) -> np.ndarray:

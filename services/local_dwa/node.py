@@ -46,6 +46,7 @@ log = logging.getLogger("agv_nav.dwa")
 # while the main or control thread computes waits up to this long (STACK_NOTES 1.4): in the
 # lockstep loop that is latency on every step.
 _SWITCH_INTERVAL = 0.0005
+_CYCLE_LOCK = threading.Lock()
 # [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
 # (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
 _LOCKSTEP_SCAN_WAIT = 10.0
@@ -170,6 +171,7 @@ class DWACore:
     traffic_arrived: threading.Event = field(default_factory=threading.Event)
     _bay: tuple | None = None  # ((x, y), robot): the bay we were sent to, and for whom
     _track: tuple | None = None  # (plan key, RouteTrack): the plan's cells and our progress
+    _mark: Any = None  # scratch mask of the map's cells for the traffic stop, all False between uses
     # the cells the traffic layer's detours of this mission keep us out of: every later replan
     # of the mission keeps out of them too (else a replan for another reason drives back there)
     _detour_avoid: set = field(default_factory=set)
@@ -292,8 +294,18 @@ class DWACore:
         idx = idx[tr.cells.s_in[idx] <= s + _TRAFFIC_REACH]  # a stop beyond is no stop yet
         ids = tr.ids[idx]
         here = cell_ids(footprint_cells(g, odom.x, odom.y, self.robot_radius), g.width)
-        granted = cell_ids(np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2), g.width)
-        ok = ~controlled.ravel()[ids] | np.isin(ids, granted) | np.isin(ids, here) | tr.behind()[idx]
+        gc = np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2)
+        gc = gc[(gc[:, 0] >= 0) & (gc[:, 0] < g.width) & (gc[:, 1] >= 0) & (gc[:, 1] < g.height)]
+        granted = cell_ids(gc, g.width)
+        # the cells this robot may enter, marked on a grid-sized scratch mask (cleared again)
+        mark = self._mark
+        if mark is None or len(mark) != g.width * g.height:
+            mark = self._mark = np.zeros(g.width * g.height, dtype=bool)
+        mark[granted] = True
+        mark[here] = True
+        ok = ~controlled.ravel()[ids] | mark[ids] | tr.behind()[idx]
+        mark[granted] = False
+        mark[here] = False
         bad = np.flatnonzero(~ok)
         return max(float(tr.cells.s_in[idx[bad[0]]]) - s, 0.0) if len(bad) else None
 

@@ -63,6 +63,24 @@ def test_route_cells_come_in_driving_order_and_a_cell_visited_twice_is_listed_tw
     assert sorted(footprint_cells(g, 3.0, 3.5, R).tolist()) == [[2, 3], [3, 3]]
 
 
+def test_a_footprint_is_the_swept_cells_of_a_single_point_and_keeps_off_the_map_edge() -> None:
+    # footprint_cells is a scalar loop (it runs every step for every robot); it must give the
+    # cells, and their order, of the vectorised sweep that route_cells uses
+    from services.core.lanes import _near_cells
+
+    rng = np.random.default_rng(7)
+    for g in (corridor(), load_map("warehouse")):
+        w, h = g.width * g.resolution, g.height * g.resolution
+        for _ in range(3000):
+            x = g.origin_x + rng.uniform(-1.0, w + 1.0)
+            y = g.origin_y + rng.uniform(-1.0, h + 1.0)
+            r = float(rng.choice([0.05, 0.3, 0.4, 0.5, 1.3]))
+            _, want = _near_cells(g, np.array([[x, y]]), r)
+            got = footprint_cells(g, x, y, r)
+            assert got.dtype == np.int64 and got.shape == want.shape and (got == want).all(), (x, y, r)
+    assert footprint_cells(corridor(), -5.0, -5.0, R).shape == (0, 2)  # off the map: no cells
+
+
 def test_a_route_off_a_lanes_centre_line_is_taken_on_it_and_junctions_stay_places_to_stop() -> None:
     # a one-cell aisle along row 2 (x 1 .. 20) with a crossing aisle going up from the junction
     # at x = 10 (cells (10, 3), (10, 4)); a key-point line from the aisle's mouth corner runs off
