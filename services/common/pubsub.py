@@ -64,8 +64,11 @@ RELIABLE = QoS(zenoh.CongestionControl.BLOCK, zenoh.Priority.DATA, False)  # map
 LATEST = QoS(zenoh.CongestionControl.DROP, zenoh.Priority.REAL_TIME, True)  # odom, scan, cmd_vel
 BEST_EFFORT = QoS(zenoh.CongestionControl.DROP, zenoh.Priority.DATA_LOW, False)  # debug
 # odom, scan and cmd_vel in lockstep: one sample in flight per robot and step, and every one is
-# awaited, so a dropped sample would stall the clock (a loaded router drops DROP samples)
-LOCKSTEP = QoS(zenoh.CongestionControl.BLOCK, zenoh.Priority.REAL_TIME, True)
+# awaited, so a dropped sample would stall the clock (a loaded router drops DROP samples). Not
+# express: a simulator step puts a burst (every robot's scan and odometry) that Zenoh then
+# batches into few writes; express put each on its own (about 4x the CPU per put here, and
+# 10 lockstep robots ran 2.2-2.5x real time with it against 2.6-2.9x without)
+LOCKSTEP = QoS(zenoh.CongestionControl.BLOCK, zenoh.Priority.REAL_TIME, False)
 
 
 class TypedPublisher(Generic[T]):
