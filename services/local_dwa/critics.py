@@ -108,6 +108,19 @@ def leg_polyline(leg: Leg, p: DWAParams) -> tuple[np.ndarray, np.ndarray, float,
     is the arc length of the current sub-target; ``rem_last`` the path length beyond the last
     real point (the next sub-target), 0 on the last leg.
     """
+    key = (leg, float(p.v_max), float(p.horizon), float(p.lookahead))
+    hit = _POLYLINES.get(key)
+    if hit is None:  # a leg stays the same for many cycles: built once (callers only read it)
+        if len(_POLYLINES) >= 256:
+            _POLYLINES.clear()
+        hit = _POLYLINES[key] = _leg_polyline(leg, p)
+    return hit
+
+
+_POLYLINES: dict[tuple, tuple[np.ndarray, np.ndarray, float, float]] = {}
+
+
+def _leg_polyline(leg: Leg, p: DWAParams) -> tuple[np.ndarray, np.ndarray, float, float]:
     pts = [leg.seg_from, leg.target] + ([leg.after] if leg.after is not None else [])
     poly = np.array(pts, dtype=float)
     seg = np.hypot(*(poly[1:] - poly[:-1]).T)
@@ -223,17 +236,30 @@ def weights(p: DWAParams) -> dict[str, float]:
     return {name: table.get(name, spec.weight) for name, spec in CRITICS.items()}
 
 
+# params (frozen: a Struct never changes) -> its critics; every control cycle scores with them
+_CRITICS_OF: dict[int, tuple[DWAParams, tuple[Critic, ...], tuple]] = {}
+
+
 def critics(p: DWAParams) -> list[Critic]:
     """The registered critics with their weights under ``p``, in scoring order."""
-    return [Critic(name, w, CRITICS[name].fn) for name, w in weights(p).items()]
+    hit = _CRITICS_OF.get(id(p))
+    registry = tuple(CRITICS.items())  # a critic registered later changes the answer
+    if hit is not None and hit[0] is p and hit[2] == registry:
+        return list(hit[1])
+    out = [Critic(name, w, CRITICS[name].fn) for name, w in weights(p).items()]
+    if len(_CRITICS_OF) >= 64:
+        _CRITICS_OF.clear()
+    _CRITICS_OF[id(p)] = (p, tuple(out), registry)
+    return out
 
 
 def normalise(raw: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``raw / sum(raw over mask)`` on the masked candidates, 0 elsewhere (and everywhere if the sum is 0)."""
     out = np.zeros_like(raw, dtype=float)
-    total = float(raw[mask].sum()) if mask.any() else 0.0
+    sel = raw[mask]
+    total = float(sel.sum()) if len(sel) else 0.0
     if total > 0.0:
-        out[mask] = raw[mask] / total
+        out[mask] = sel / total
     return out
 
 

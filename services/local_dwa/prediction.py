@@ -121,7 +121,9 @@ def braking_rollout(
     """
     v = np.ascontiguousarray(v, dtype=np.float64).reshape(-1)
     w = np.ascontiguousarray(w, dtype=np.float64).reshape(-1)
-    vy = np.ascontiguousarray(np.broadcast_to(np.asarray(vy, dtype=np.float64).reshape(-1), v.shape))
+    vy = np.asarray(vy, dtype=np.float64).reshape(-1)
+    if vy.shape != v.shape or not vy.flags.c_contiguous:  # a scalar (or one value) for all
+        vy = np.ascontiguousarray(np.broadcast_to(vy, v.shape))
     return _braking_rollout(float(x), float(y), float(theta), v, w, vy, float(dt), float(dec_v), float(dec_w))
 
 

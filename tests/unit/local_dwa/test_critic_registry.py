@@ -65,3 +65,16 @@ def test_a_params_file_may_carry_the_weight_table(tmp_path) -> None:
     f.write_text("[weights]\nspin = -1.0\n")
     with pytest.raises(ParamsError, match="dwa.toml: .*weights"):
         load_params(f)
+
+
+def test_one_params_object_scores_with_a_critic_registered_after_its_first_cycle(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the critics of a params object are kept between cycles; a registry change must show
+    p = DWAParams()
+    c, adm = _ctx(), np.array([True, True])
+    assert "spin" not in C.score(c, adm, p)[1]
+    monkeypatch.setitem(C.CRITICS, "spin", C.CriticSpec(lambda c, p: np.abs(c.w) + 1.0, weight=0.5))
+    assert "spin" in C.score(c, adm, p)[1]
+    monkeypatch.delitem(C.CRITICS, "spin")
+    assert [cr.name for cr in C.critics(p)] == list(C.CRITICS)
