@@ -41,8 +41,10 @@ def _simulator() -> None:
     from sim.simulator import Simulator
     from sim.world import World
 
-    sim = Simulator(World(load_map("paper25"), []), SimParams(), robots={"agv1": (1.5, 1.5, 0.0)}, seed=0)
-    sim.step({"agv1": (0.1, 0.0)})
+    # two robots: each one's scan meets the other's disc (the disc cast's kernel)
+    robots = {"agv1": (1.5, 1.5, 0.0), "agv2": (1.5, 3.5, 0.0)}
+    sim = Simulator(World(load_map("paper25"), []), SimParams(), robots=robots, seed=0)
+    sim.step({"agv1": (0.1, 0.0), "agv2": (0.0, 0.0)})
     sim.scan("agv1")
 
 

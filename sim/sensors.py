@@ -20,7 +20,7 @@ import numpy as np
 from sim.params import SensorParams
 from sim.world import World
 
-__all__ = ["Scan", "RangeSensor", "cast_grid", "cast_grid_numpy", "cast_discs"]
+__all__ = ["Scan", "RangeSensor", "cast_grid", "cast_grid_numpy", "cast_discs", "cast_discs_numpy"]
 
 
 HIT_DEPTH = 1e-6  # [cells] hit points lie this far inside the surface they hit
@@ -146,7 +146,45 @@ def cast_grid(
 
 
 def cast_discs(discs: np.ndarray, x: float, y: float, angles: np.ndarray) -> np.ndarray:
-    """Range [m] along each angle to the nearest disc (K, 3) surface; ``inf`` if none; 0 inside."""
+    """Range [m] along each angle to the nearest disc (K, 3) surface; ``inf`` if none; 0 inside.
+
+    ``cast_discs_numpy`` compiled: the same float operations, beam by beam, without the
+    (B, D) temporaries (every robot's scan meets every other robot's disc, every step). The
+    beam directions come from numpy's cos and sin, as there.
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    if len(discs) == 0:
+        return np.full(angles.shape, np.inf)
+    a = angles.reshape(-1)
+    out = _cast_discs(
+        np.ascontiguousarray(discs, dtype=np.float64).reshape(-1, 3), float(x), float(y), np.cos(a), np.sin(a)
+    )
+    return out.reshape(angles.shape)
+
+
+@numba.njit(cache=True)
+def _cast_discs(discs, x, y, dx, dy):  # pragma: no cover - compiled
+    n = dx.shape[0]
+    out = np.full(n, np.inf)
+    for k in range(discs.shape[0]):
+        mx = discs[k, 0] - x
+        my = discs[k, 1] - y
+        c = (mx * mx + my * my) - discs[k, 2] * discs[k, 2]
+        for b in range(n):
+            if c < 0:
+                out[b] = 0.0  # inside the disc
+                continue
+            p = dx[b] * mx + dy[b] * my
+            disc = p * p - c
+            if disc >= 0:
+                t = p - math.sqrt(disc)
+                if t >= 0 and t < out[b]:
+                    out[b] = t
+    return out
+
+
+def cast_discs_numpy(discs: np.ndarray, x: float, y: float, angles: np.ndarray) -> np.ndarray:
+    """``cast_discs`` in plain numpy, all beams and discs at once (the reference of the tests)."""
     if len(discs) == 0:
         return np.full(angles.shape, np.inf)
     d = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (B, 2)

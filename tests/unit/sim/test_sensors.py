@@ -69,6 +69,23 @@ def test_compiled_and_numpy_ray_casts_agree_on_a_random_world():
         np.testing.assert_allclose(a, c)
 
 
+def test_compiled_and_numpy_disc_casts_give_the_same_ranges():
+    # the compiled cast must be the numpy one bit for bit: lockstep runs replay exactly
+    from sim.sensors import cast_discs, cast_discs_numpy
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(1, 20))
+        discs = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 10, n), rng.uniform(0.05, 1.0, n)])
+        x, y = rng.uniform(0.0, 10.0, 2)
+        ang = rng.uniform(-4.0, 10.0, int(rng.integers(1, 200)))
+        a, b = cast_discs(discs, x, y, ang), cast_discs_numpy(discs, x, y, ang)
+        assert np.array_equal(a, b)
+    inside = np.array([[3.0, 3.0, 2.0], [1.0, 0.0, 0.1]])  # the sensor inside the first disc
+    assert (cast_discs(inside, 3.5, 3.0, np.linspace(0, 6, 7)) == 0.0).all()
+    assert np.isinf(cast_discs(np.zeros((0, 3)), 0.0, 0.0, np.zeros(4))).all()
+
+
 def test_hit_points_fall_in_the_cell_that_was_hit():
     b = np.zeros((10, 10), bool)
     b[5, 2] = True  # the beam going west hits this cell's east face x = 3 exactly
