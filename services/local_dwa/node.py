@@ -133,6 +133,9 @@ class DWACore:
     robot_radius: float = ROBOT_RADIUS  # [m] the AGV footprint (simulator default)
     params: Any = None  # DWAParams (None: the paper's defaults)
     debug_every: int = 5  # publish dwa/debug every N control cycles (0 = never)
+    # is anyone listening to dwa/debug? (Zenoh's matching status; None: always build it). The
+    # message only reports the cycle, so leaving it out changes no command
+    debug_wanted: Callable[[], bool] | None = None
     status_every: int = 10  # re-publish an unchanged status every N cycles
     plan_wait: float = 0.5  # [s] wall clock: longest hold of a command while a plan is awaited
     rejected: Callable[[], dict[str, int]] = dict
@@ -425,7 +428,7 @@ class DWACore:
                 self.ctrl.traffic_stop = self._traffic_stop(odom, grant)
                 waits = grant.waiting_for if grant is not None else ""
                 self.ctrl.traffic_reason = f"waiting for {waits}" if waits else ""
-                debug_cycle = bool(self.debug_every) and (self.cycles % self.debug_every == 0)
+                debug_cycle = self._debug_cycle()
                 self.ctrl.debug = debug_cycle  # rollouts are only kept on the cycles we publish
                 t0 = time.perf_counter()
                 out = self.ctrl.step(
@@ -449,7 +452,7 @@ class DWACore:
                 v, w = 0.0, 0.0
             if not between:  # between missions the last status (reached, failed) stands
                 self._publish_status(odom, out)
-            if out is not None and self.debug_every and self.cycles % self.debug_every == 0:
+            if out is not None and self.ctrl.debug:
                 self._debug(odom, out, v, w, nav_state(out.state))
             req = None
             if out is not None and getattr(out, "replan", False) and not self.replan_inflight:
@@ -566,6 +569,12 @@ class DWACore:
         if self.goal is not None:
             return self.goal.mission_id
         return self.path.mission_id if self.path is not None else ""
+
+    def _debug_cycle(self) -> bool:
+        """Is this a cycle whose rollouts go out on dwa/debug?"""
+        if not self.debug_every or self.cycles % self.debug_every:
+            return False
+        return self.debug_wanted is None or bool(self.debug_wanted())
 
     def _debug(self, odom: Odometry, out: Any, v: float, w: float, state: str) -> None:
         cand = getattr(out, "candidates", None)
@@ -921,6 +930,7 @@ def _main(args: argparse.Namespace) -> int:
                 robot_radius=args.radius,
                 params=params,
                 debug_every=max(0, args.debug_every),
+                debug_wanted=debug_pub.has_subscribers,
                 plan_wait=args.plan_wait,
                 rejected=rej.counts,
                 reject_error=rej.reject_error,

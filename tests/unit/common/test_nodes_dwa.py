@@ -114,6 +114,28 @@ def test_follows_a_plan_and_echoes_every_step(core) -> None:
     assert core.bus.debug and core.bus.debug[-1].n_candidates > 0  # throttled debug, with rollouts
 
 
+def test_no_debug_is_built_while_nobody_listens_and_the_commands_stay_the_same() -> None:
+    # the node passes Zenoh's matching status as debug_wanted: without a subscriber the cycle's
+    # rollouts are neither kept nor sent, and that must not change a single command
+    def run(wanted) -> tuple[list, list]:
+        bus = Bus()
+        c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                    bus.requests.append, debug_every=2, debug_wanted=wanted)  # fmt: skip
+        c.on_map(_open_grid())
+        c.on_goal(Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5, mission_id="m"))
+        c.on_plan(_path())
+        v = 0.0
+        for k in range(1, 30):
+            tw = c.step(_odom(k, v=v), None)
+            v = tw.v
+        return [(t.v, t.w) for t in bus.cmds], bus.debug
+
+    cmds_off, debug_off = run(lambda: False)
+    cmds_on, debug_on = run(lambda: True)
+    assert debug_off == [] and len(debug_on) >= 10
+    assert cmds_off == cmds_on
+
+
 def test_a_plan_that_comes_before_its_goal_is_not_awaited_again(core) -> None:
     """Goal and plan travel on different keys and callback threads: either may come first."""
     core.on_map(_open_grid())
