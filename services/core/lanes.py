@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 # [m] a route's cells are those the robot's disc grown by this sweeps (the traffic layer reserves
@@ -228,6 +229,32 @@ def lane_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np
     return lane, free & (lane | near)
 
 
+@numba.njit(cache=True)
+def _nearest_sample(samples, sample_s, s, x, y):  # pragma: no cover - compiled
+    """Index of the sample nearest ``(x, y)`` among those from ``s - 0.5`` to ``s + 2.0`` [m] of
+    path length; of all samples when that nearest one is more than 1.5 m away (the first of
+    equals, as ``np.argmin``)."""
+    lo = np.searchsorted(sample_s, s - 0.5)
+    hi = max(np.searchsorted(sample_s, s + 2.0), lo + 1)
+    hi = min(hi, len(sample_s))
+    k, best = -1, np.inf
+    for i in range(lo, hi):
+        dx = samples[i, 0] - x
+        dy = samples[i, 1] - y
+        d = dx * dx + dy * dy
+        if d < best:
+            k, best = i, d
+    if k < 0 or best > 1.5 * 1.5:
+        k, best = 0, np.inf
+        for i in range(len(sample_s)):
+            dx = samples[i, 0] - x
+            dy = samples[i, 1] - y
+            d = dx * dx + dy * dy
+            if d < best:
+                k, best = i, d
+    return k
+
+
 class RouteTrack:
     """A route's cells and a robot's progress along it, as the traffic layer and the DWA both
     see them: path length along the *plan* (not wherever local avoidance took the robot)."""
@@ -247,16 +274,7 @@ class RouteTrack:
         """Update and return the progress [m]: the nearest sample near the last progress (a
         route may pass a place twice, by way of a bay); the whole route only when the robot is
         far from that stretch."""
-        lo, hi = np.searchsorted(self.sample_s, [self.s - 0.5, self.s + 2.0])
-        hi = max(hi, lo + 1)
-        p = self.samples[lo:hi]
-        d = (p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2
-        k = int(np.argmin(d))
-        if d[k] > 1.5**2:
-            d = (self.samples[:, 0] - x) ** 2 + (self.samples[:, 1] - y) ** 2
-            k = int(np.argmin(d))
-        else:
-            k += int(lo)
+        k = _nearest_sample(self.samples, self.sample_s, float(self.s), float(x), float(y))
         # between the samples: along the route's direction at the nearest one
         j = min(k + 1, len(self.samples) - 1)
         i = j - 1 if j > 0 else 0

@@ -471,6 +471,10 @@ def warm_up(params: DWAParams | None = None, robot_radius: float = ROBOT_RADIUS)
         ctrl.debug = debug
         ctrl.step(state, pts)
     ctrl.step(state, None)
+    # the traffic stop's progress along the route (the traffic layer's kernel too)
+    from services.core.lanes import RouteTrack
+
+    RouteTrack(grid, np.array([[1.5, 5.5], [5.5, 9.5], [10.5, 5.5]]), robot_radius).progress(1.5, 5.5)
     # the moving-world path (issue 11): tracking, clearing and prediction kernels, with a disc
     # walking past a scanning sensor and another robot announced as a mover
     mw = DWAController(grid, msgspec.structs.replace(params or DWAParams(), moving_world=True),

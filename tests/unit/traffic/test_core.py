@@ -81,6 +81,39 @@ def test_a_footprint_is_the_swept_cells_of_a_single_point_and_keeps_off_the_map_
     assert footprint_cells(corridor(), -5.0, -5.0, R).shape == (0, 2)  # off the map: no cells
 
 
+def _progress_reference(samples, sample_s, s_prev, x, y) -> int:
+    """The nearest-sample rule of RouteTrack.progress written with numpy (its first version)."""
+    lo, hi = np.searchsorted(sample_s, [s_prev - 0.5, s_prev + 2.0])
+    hi = max(hi, lo + 1)
+    p = samples[lo:hi]
+    d = (p[:, 0] - x) ** 2 + (p[:, 1] - y) ** 2
+    k = int(np.argmin(d))
+    if d[k] > 1.5**2:
+        return int(np.argmin((samples[:, 0] - x) ** 2 + (samples[:, 1] - y) ** 2))
+    return k + int(lo)
+
+
+def test_progress_follows_the_route_near_the_last_progress_and_jumps_only_when_far_off() -> None:
+    from services.core.lanes import RouteTrack, _nearest_sample
+
+    g = load_map("warehouse")
+    # out along a row and back the same way: the far end is passed twice
+    wp = np.array([[2.5, 1.5], [12.5, 1.5], [12.5, 6.5], [2.5, 6.5], [2.5, 1.5]])
+    tr = RouteTrack(g, wp, R + 0.1)
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        s_prev = float(rng.uniform(0.0, tr.length))
+        x, y = rng.uniform(0.0, 15.0), rng.uniform(0.0, 9.0)
+        want = _progress_reference(tr.samples, tr.sample_s, s_prev, x, y)
+        assert _nearest_sample(tr.samples, tr.sample_s, s_prev, x, y) == want
+    tr.s = 0.0
+    assert tr.progress(3.0, 1.6) == pytest.approx(0.5, abs=1e-9)
+    tr.s = 29.0  # on the way back, near the start: the route's end, not its beginning
+    assert tr.progress(2.5, 2.0) == pytest.approx(29.5, abs=1e-9)
+    tr.s = 0.0  # far from the stretch near the last progress: the whole route
+    assert tr.progress(12.5, 4.0) == pytest.approx(12.5, abs=1e-9)
+
+
 def test_a_route_off_a_lanes_centre_line_is_taken_on_it_and_junctions_stay_places_to_stop() -> None:
     # a one-cell aisle along row 2 (x 1 .. 20) with a crossing aisle going up from the junction
     # at x = 10 (cells (10, 3), (10, 4)); a key-point line from the aisle's mouth corner runs off
