@@ -195,8 +195,8 @@ class TrafficCore:
             r.idle = o.plan_seq == 0
             self._follow(r)
             ids = cell_ids(footprint_cells(self.grid, o.x, o.y, r.radius), W)
-            r.under = {int(c) for c in ids}
-            r.footprint = {int(c) for c in ids[self._ctl_f[ids]]}
+            r.under = set(ids.tolist())
+            r.footprint = set(ids[self._ctl_f[ids]].tolist())
             moving = abs(o.v) > self.p.still_speed or abs(o.w) > 2 * self.p.still_speed
             r.still_since = None if moving else (r.still_since if r.still_since is not None else t)
             live.append(r)
@@ -247,7 +247,7 @@ class TrafficCore:
 
     def _ahead_ids(self, r: _Robot) -> set[int]:
         """The cells (ids) of the route still ahead of (or under) the robot."""
-        return set() if r.track is None else {int(c) for c in r.track.ids[r.track.ahead()]}
+        return set() if r.track is None else set(r.track.ids[r.track.ahead()].tolist())
 
     def _release(self, r: _Robot) -> None:
         keep = set(r.footprint)
