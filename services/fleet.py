@@ -44,9 +44,12 @@ def default_dwa_processes(robots: int) -> int:
 
 
 def split_robots(ids: list[str], k: int) -> list[list[str]]:
-    """``ids`` in ``k`` contiguous groups of nearly equal size (one DWA process each)."""
-    n = len(ids)
-    return [ids[i * n // k : (i + 1) * n // k] for i in range(k)]
+    """``ids`` dealt round-robin into ``k`` groups of nearly equal size (one DWA process each).
+
+    The simulator publishes a step's robots in id order: dealt out, every process gets its
+    first robot of the step at once, instead of the last process waiting for the scans of all
+    the robots before its own."""
+    return [ids[i::k] for i in range(k)]
 
 
 def fleet_commands(args: argparse.Namespace, report: Path, traffic: bool) -> dict[str, list[str]]:

@@ -44,8 +44,8 @@ def test_one_dwa_process_per_core_serves_the_robots_by_default(tmp_path: Path, m
 
 def test_dwa_processes_split_the_robots_and_traffic_is_started_when_there(tmp_path: Path) -> None:
     cmds = fleet.fleet_commands(parse("fleet", "--robots", "5", "--dwa-processes", "2"), tmp_path / "r", True)
-    assert cmds["dwa-1"] == ["dwa", "--robot", "agv1", "--robot", "agv2"]
-    assert cmds["dwa-2"] == ["dwa", "--robot", "agv3", "--robot", "agv4", "--robot", "agv5"]
+    assert cmds["dwa-1"] == ["dwa", "--robot", "agv1", "--robot", "agv3", "--robot", "agv5"]
+    assert cmds["dwa-2"] == ["dwa", "--robot", "agv2", "--robot", "agv4"]
     assert cmds["traffic"] == ["traffic"]
     assert fleet.split_robots(["a", "b", "c"], 3) == [["a"], ["b"], ["c"]]
 
@@ -53,8 +53,8 @@ def test_dwa_processes_split_the_robots_and_traffic_is_started_when_there(tmp_pa
 def test_the_default_dwa_processes_are_one_per_core_and_at_most_one_per_robot(tmp_path, monkeypatch) -> None:
     monkeypatch.setattr(fleet.os, "cpu_count", lambda: 2)
     cmds = fleet.fleet_commands(parse("fleet", "--robots", "5"), tmp_path / "r", True)
-    assert cmds["dwa-1"] == ["dwa", "--robot", "agv1", "--robot", "agv2"]
-    assert cmds["dwa-2"] == ["dwa", "--robot", "agv3", "--robot", "agv4", "--robot", "agv5"]
+    assert cmds["dwa-1"] == ["dwa", "--robot", "agv1", "--robot", "agv3", "--robot", "agv5"]
+    assert cmds["dwa-2"] == ["dwa", "--robot", "agv2", "--robot", "agv4"]
     monkeypatch.setattr(fleet.os, "cpu_count", lambda: 8)
     assert fleet.default_dwa_processes(3) == 3
     monkeypatch.setattr(fleet.os, "cpu_count", lambda: None)
