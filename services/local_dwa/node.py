@@ -36,7 +36,8 @@ from messages.navigation import NAV_STATES, Goal, NavStatus, Path, PlanReply, Pl
 from messages.perception import MAX_TRACKS, Tracks
 from messages.perception import Track as WireTrack
 from messages.traffic import Grant, TrafficState
-from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells, lane_cells
+from services.core.junctions import traffic_cells
+from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells
 from services.core.limits import ROBOT_RADIUS
 from services.local_dwa.replan_guard import LOOP_REASON, ReplanGuard
 
@@ -282,7 +283,7 @@ class DWACore:
             return None
         g = self.ctrl.grid
         if self._controlled is None or self._controlled[0] is not g:
-            self._controlled = (g, lane_cells(g, self.robot_radius)[1])
+            self._controlled = (g, traffic_cells(g, self.robot_radius)[1])
         controlled = self._controlled[1]
         key = (id(g), self.path.stamp_ns, self.path.seq)
         if self._track is None or self._track[0] != key:

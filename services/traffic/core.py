@@ -48,7 +48,8 @@ from messages.motion import Odometry
 from messages.navigation import Path
 from messages.traffic import Grant, move_mission_id
 from services.core.grid import inflate
-from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells, lane_cells
+from services.core.junctions import traffic_cells
+from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells
 
 __all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
 
@@ -154,7 +155,7 @@ class TrafficCore:
     def set_map(self, grid: Any) -> None:
         """The static map: lanes, controlled cells and where a robot fits."""
         self.grid = grid
-        self.lane, self.controlled = lane_cells(grid, self.radius)
+        self.lane, self.controlled = traffic_cells(grid, self.radius)
         self._lane_f = self.lane.ravel()
         self._ctl_f = self.controlled.ravel()
         self._free_f = (~inflate(grid.blocked, self.radius, grid.resolution)).ravel()

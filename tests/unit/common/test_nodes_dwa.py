@@ -314,6 +314,29 @@ def _west(k: int, x: float, v: float = 0.0) -> Odometry:
                     step=k, plan_seq=1, fleet=2)  # fmt: skip
 
 
+def test_the_stop_line_comes_before_the_pocket_between_lane_mouths_when_it_is_not_granted() -> None:
+    # paper25: down the north lane (x 11-12) and south-west through the free cell (11, 14)
+    # between the three mouths there; granted the lane and its mouth (11, 15), not the pocket.
+    # The traffic layer controls that cell (services.core.junctions): the DWA stops before it.
+    from services.global_planner import load_map
+
+    grid = load_map("paper25")
+    bus = Bus()
+    c = DWACore("agv2", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                bus.requests.append, debug_every=0)  # fmt: skip
+    c.on_map(OccupancyGrid.from_grid(grid, stamp_ns=1))
+    wp = [(11.5, 18.5), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]
+    c.on_goal(Goal(stamp_ns=1, robot_id="agv2", x=10.0, y=10.5, mission_id="m"))
+    c.on_plan(Path(stamp_ns=1, robot_id="agv2", algorithm="improved", waypoints=wp, length=9.5,
+                   turning_points=2, planning_time_ms=0.1, seq=1, mission_id="m"))  # fmt: skip
+    c.on_traffic(_traffic(0, [(11, 18), (12, 18), (11, 17), (12, 17), (11, 16), (12, 16), (11, 15)]))
+    odom = Odometry(stamp_ns=100_000_000, robot_id="agv2", x=11.5, y=18.5, theta=-math.pi / 2, v=0.5,
+                    w=0.0, step=1, plan_seq=1, fleet=2)  # fmt: skip
+    stop = c._traffic_stop(odom, c._grant(odom))
+    # the footprint grown by 0.1 m touches row 14 (y < 15) 3.1 m ahead
+    assert stop == pytest.approx(18.5 - 15.0 - 0.4, abs=0.11)
+
+
 def test_a_robot_stops_before_the_first_cell_it_was_not_granted_and_waits_without_replanning() -> None:
     c, bus = _corridor_core()
     # granted its own cell and the room's; the corridor's mouth (16, 3) and the lane are not

@@ -298,3 +298,23 @@ def test_the_service_decides_a_step_once_it_has_every_robot_and_starts_afresh_on
     svc.on_odom(_odom("agv1", 2.5, 3.5, 0))
     svc.on_odom(_odom("agv2", 19.5, 3.5, 0))
     assert out[-1].step == 0 and out[-1].grant("agv1") is not None
+
+
+def test_a_robot_in_the_pocket_between_three_lane_mouths_holds_it_and_is_waited_for() -> None:
+    # paper25's junction where the lanes from the north (x 11-12), the south-west (x 9-10) and
+    # the east (y 14-15) meet: agv2, coming from the east, stands with its footprint on the one
+    # free cell between the mouths, (11, 14); agv1 comes down the north lane and turns south-west
+    # through that cell. The cell was open space, nobody's: agv1 was granted the way on past
+    # agv2 and drove into it, three robots ended nose to nose there (the 4- and 6-robot swap
+    # stalls). Now agv2 holds the cell, and agv1 waits for it before the pocket.
+    g = load_map("paper25")
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(11.5, 18.5), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]))
+    tc.on_plan(_plan("agv2", [(16.5, 14.5), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]))
+    grants = {
+        gr.robot_id: gr
+        for gr in tc.update([_odom("agv1", 11.5, 18.0, 1, v=0.5), _odom("agv2", 11.5, 14.5, 1, v=0.3)], 0.1)
+    }
+    assert (11, 14) in _cells(grants["agv2"]) and (11, 14) not in _cells(grants["agv1"])
+    assert grants["agv1"].waiting_for == "agv2"
+    assert not ({(9, 14), (10, 14), (9, 13), (10, 13)} & _cells(grants["agv1"]))  # nothing past agv2
