@@ -21,7 +21,7 @@ from scipy import ndimage
 
 from services.core.lanes import lane_cells
 
-__all__ = ["traffic_cells"]
+__all__ = ["traffic_cells", "lane_sections", "junction_groups"]
 
 
 def traffic_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -38,3 +38,71 @@ def traffic_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray,
         rows, cols = box
         small[k] = min(rows.stop - rows.start, cols.stop - cols.start) < need
     return lane, controlled | small[label]
+
+
+def lane_sections(grid, radius: float, margin: float = 1.0) -> dict[int, tuple[int, ...]]:
+    """For each lane cell of a passage more than one cell wide, the other lane cells across it
+    (cell ids ``i + j * width``): the free run along the row (a passage running along the
+    columns) or the column (along the rows) that made it a lane.
+
+    One robot fills a passage's width: a robot's disc in one column of a 2 m lane touches that
+    column only, and the other column was another robot's to reserve, side by side with it or
+    head-on (paper25's lanes are mostly two cells wide). The traffic layer therefore takes a lane
+    cell together with the cells across it."""
+    lane, _ = lane_cells(grid, radius, margin)
+    free = ~np.asarray(grid.blocked, dtype=bool)
+    need = (4.0 * float(radius) + float(margin)) / grid.resolution
+    H, W = free.shape
+    out: dict[int, set[int]] = {}
+
+    def runs(line: np.ndarray):
+        n, i = len(line), 0
+        while i < n:
+            if not line[i]:
+                i += 1
+                continue
+            k = i
+            while k < n and line[k]:
+                k += 1
+            yield i, k
+            i = k
+
+    for j in range(H):  # runs along a row: the width of a passage along the columns
+        for a, b in runs(free[j]):
+            if 1 < b - a < need:
+                ids = [j * W + i for i in range(a, b) if lane[j, i]]
+                for c in ids:
+                    out.setdefault(c, set()).update(ids)
+    for i in range(W):  # runs along a column: the width of a passage along the rows
+        for a, b in runs(free[:, i]):
+            if 1 < b - a < need:
+                ids = [j * W + i for j in range(a, b) if lane[j, i]]
+                for c in ids:
+                    out.setdefault(c, set()).update(ids)
+    return {c: tuple(sorted(m - {c})) for c, m in out.items() if len(m) > 1}
+
+
+def junction_groups(grid, radius: float, margin: float = 1.0) -> dict[int, tuple[int, ...]]:
+    """For each cell of a small junction, the other cells of it (ids ``i + j * width``).
+
+    A junction is a 4-connected piece of the controlled cells that are no lane cells (the
+    mouths, the junctions and pockets of ``traffic_cells``); a small one is narrower than a lane
+    along the rows or the columns and has more than one cell. One robot fills it: robots that
+    each left their own lane into the same small junction (each "where its footprint has left
+    the lane", each on a cell of its own) stood there nose to nose, each in the way of the lane
+    the other needed (paper25's junction of three lanes at x 9-12, y 14-15). A one-cell
+    junction (the Moving AI warehouse's aisle crossings) is every robot's one exit cell already."""
+    lane, controlled = traffic_cells(grid, radius, margin)
+    need = (4.0 * float(radius) + float(margin)) / grid.resolution
+    label, _ = ndimage.label(controlled & ~lane)
+    W = grid.width
+    out: dict[int, tuple[int, ...]] = {}
+    for k, (rows, cols) in enumerate(ndimage.find_objects(label), start=1):
+        if min(rows.stop - rows.start, cols.stop - cols.start) >= need:
+            continue
+        jj, ii = np.nonzero(label[rows, cols] == k)
+        ids = sorted(int(i + cols.start + (j + rows.start) * W) for i, j in zip(ii, jj, strict=True))
+        if len(ids) > 1:
+            for c in ids:
+                out[c] = tuple(m for m in ids if m != c)
+    return out

@@ -14,7 +14,8 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    cell the footprint touches until it has left the stretch (the junction, mouth or open space
    at its end), or not at all. A robot therefore
    waits only where another can get by or is not on its way: two robots never meet head-on
-   inside a one-cell aisle.
+   inside a one-cell aisle. One robot fills a lane's width and a small junction of several
+   cells (``services.core.junctions``): a cell of either is taken with the rest of it.
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
    it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them, the one
    with the lowest priority (the largest id) first: it *detours* (replans keeping out of the
@@ -48,7 +49,7 @@ from messages.motion import Odometry
 from messages.navigation import Path
 from messages.traffic import Grant, move_mission_id
 from services.core.grid import inflate
-from services.core.junctions import traffic_cells
+from services.core.junctions import junction_groups, lane_sections, traffic_cells
 from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_cells
 
 __all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
@@ -159,6 +160,16 @@ class TrafficCore:
         self._lane_f = self.lane.ravel()
         self._ctl_f = self.controlled.ravel()
         self._free_f = (~inflate(grid.blocked, self.radius, grid.resolution)).ravel()
+        # the cells one robot fills with any of them, taken together: the lane cells across a
+        # passage wider than one cell, the cells of a small junction of several
+        self._across = lane_sections(grid, self.radius)
+        for c, more in junction_groups(grid, self.radius).items():
+            self._across[c] = tuple(sorted({*self._across.get(c, ()), *more}))
+        # a place to stop needs a sample of the route (route_cells: every min(0.1, res / 4) m)
+        # between the footprint leaving the lane and touching the next cell; without one the
+        # disc only jumped from one cell's centre line to the next (centre_in_lanes, in a lane
+        # two cells wide), inside the lane
+        self._stop_gap = 1.5 * min(0.1, 0.25 * grid.resolution)
         for r in self.robots.values():
             r.track, r.route_key, r.held = None, (), set()
 
@@ -196,8 +207,9 @@ class TrafficCore:
             r.idle = o.plan_seq == 0
             self._follow(r)
             ids = cell_ids(footprint_cells(self.grid, o.x, o.y, r.radius), W)
-            r.under = {int(c) for c in ids}
-            r.footprint = {int(c) for c in ids[self._ctl_f[ids]]}
+            # the cells it stands on, with the rest of a lane's width or small junction it fills
+            r.under = self._with_across({int(c) for c in ids})
+            r.footprint = {c for c in r.under if self._ctl_f[c]}
             moving = abs(o.v) > self.p.still_speed or abs(o.w) > 2 * self.p.still_speed
             r.still_since = None if moving else (r.still_since if r.still_since is not None else t)
             live.append(r)
@@ -250,10 +262,18 @@ class TrafficCore:
         """The cells (ids) of the route still ahead of (or under) the robot."""
         return set() if r.track is None else {int(c) for c in r.track.ids[r.track.ahead()]}
 
+    def _with_across(self, cells: set[int]) -> set[int]:
+        """``cells`` and the cells one robot fills with them: the rest of a lane's width, of a
+        small junction (``services.core.junctions``)."""
+        out = set(cells)
+        for c in cells:
+            out.update(self._across.get(c, ()))
+        return out
+
     def _release(self, r: _Robot) -> None:
         keep = set(r.footprint)
         if r.track is not None and r.held and r.track.length - r.track.s > _AT_END:
-            keep |= r.held & self._ahead_ids(r)
+            keep |= self._with_across(r.held & self._ahead_ids(r)) & r.held
         r.held = keep
 
     def _extend(self, r: _Robot, holder: dict[int, str], t: float, standing: dict[int, str]) -> None:
@@ -278,17 +298,19 @@ class TrafficCore:
             if si <= pos + 1e-9 and s_out[n] <= pos + behind and c not in r.footprint:
                 continue  # touched only where the robot is now: behind it, not on its way
             if self._ctl_f[c] and c not in r.held:
-                other = holder.get(c)
-                if other is not None and other != r.rid:
+                # a cell comes with the others of its passage's width or its small junction
+                take = [c, *(m for m in self._across.get(c, ()) if m not in r.held)]
+                other = next((o for o in map(holder.get, take) if o is not None and o != r.rid), None)
+                if other is not None:
                     r.waiting_for, r.wait_s = other, (first if tentative else si) - pos
                     break
                 if not tentative:
                     first = si
-                tentative.append(c)
+                tentative.extend(take)
             if self._lane_f[c]:
                 need = max(need, float(s_out[n]))
             # a place to stop: every cell touched until the footprint has left the lane is in
-            if n == last or float(s_in[n + 1]) > need:
+            if n == last or float(s_in[n + 1]) > need + self._stop_gap:
                 for k in tentative:
                     r.held.add(k)
                     holder[k] = r.rid
@@ -313,7 +335,7 @@ class TrafficCore:
 
     def _route_ahead(self, r: _Robot) -> set[int]:
         """Every cell (controlled or not) of ``r``'s route still ahead, and its footprint."""
-        return r.footprint | self._ahead_ids(r)
+        return r.footprint | self._with_across(self._ahead_ids(r))
 
     # -- giving way ---------------------------------------------------------------------------
     def _end_yields(self, live: list[_Robot], t: float) -> None:
@@ -551,7 +573,7 @@ class TrafficCore:
         for c, d in dist.items():
             # the robot stops within its goal tolerance of the bay's centre: the cells next to
             # the bay must be off the other's route too
-            if c == start or c in w_route or any(n in w_route for n in self._neighbours(c)):
+            if c == start or c in w_route or self._with_across({c, *self._neighbours(c)}) & w_route:
                 continue
             if best is None or (d, c) < best:
                 best = (d, c)

@@ -318,3 +318,61 @@ def test_a_robot_in_the_pocket_between_three_lane_mouths_holds_it_and_is_waited_
     assert (11, 14) in _cells(grants["agv2"]) and (11, 14) not in _cells(grants["agv1"])
     assert grants["agv1"].waiting_for == "agv2"
     assert not ({(9, 14), (10, 14), (9, 13), (10, 13)} & _cells(grants["agv1"]))  # nothing past agv2
+
+
+# paper25's lane from the north (x 11-12, y 16-18): a passage two cells wide, mouths at y 15, 19
+_NORTH_LANE = {(i, j) for i in (11, 12) for j in (16, 17, 18)}
+
+
+def test_a_lane_two_cells_wide_is_granted_across_its_width_to_one_robot() -> None:
+    # paper25's lane along the west edge (x 0-1, y 16-17), mouths at y 15 and 18: agv1 goes
+    # down its west column, agv2 up its east column. Each disc touches its own column only, and
+    # each was granted its column: they met in the lane, side by side or nose to nose (the
+    # 4-robot swap, seed 12, in the lane from the north)
+    g = load_map("paper25")
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(0.5, 19.5), (0.5, 13.5)]))
+    tc.on_plan(_plan("agv2", [(1.5, 13.5), (1.5, 19.5)]))
+    grants = {
+        gr.robot_id: gr
+        for gr in tc.update([_odom("agv1", 0.5, 19.5, 1, v=0.5), _odom("agv2", 1.5, 13.5, 1, v=0.5)], 0.1)
+    }
+    lane = {(i, j) for i in (0, 1) for j in (16, 17)}
+    assert lane | {(0, 15), (1, 15)} <= _cells(grants["agv1"])  # the lane and its mouth, whole
+    assert not (lane & _cells(grants["agv2"])) and grants["agv2"].waiting_for == "agv1"
+
+
+def test_one_robot_at_a_time_in_a_small_junction_of_several_lanes() -> None:
+    # agv1 comes up the south-west lane (x 9-10) and turns east through the junction (x 9-12,
+    # y 14-15) to the east passage; agv2 comes down the lane from the north (x 11-12), whose
+    # mouth (11, 15) is off agv1's route. Each was granted its lane up to its own mouth cells:
+    # both stood in the junction, nose to nose (the 4-robot swap, seed 1). The junction is one
+    # robot's: agv2 waits above its lane.
+    g = load_map("paper25")
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(10.0, 11.5), (10.0, 14.5), (16.5, 14.5)]))
+    tc.on_plan(_plan("agv2", [(11.5, 20.0), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]))
+    grants = {
+        gr.robot_id: gr
+        for gr in tc.update([_odom("agv1", 10.0, 12.0, 1, v=0.5), _odom("agv2", 11.5, 19.8, 1, v=0.5)], 0.1)
+    }
+    junction = {(9, 14), (10, 14), (11, 14), (12, 14), (11, 15), (12, 15)}
+    assert junction <= _cells(grants["agv1"])
+    assert not (junction & _cells(grants["agv2"])) and grants["agv2"].waiting_for == "agv1"
+    assert not (_NORTH_LANE & _cells(grants["agv2"]))
+
+
+def test_a_route_crossing_from_one_column_of_a_lane_to_the_other_gets_no_stop_inside_it() -> None:
+    # down the east column, over to the west one halfway (the plan's line, taken on each cell's
+    # centre line, jumps from x 12.5 to 11.5 there); the mouth below is agv2's: agv1 must wait
+    # above the lane, not be granted its upper half and stop inside
+    g = load_map("paper25")
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(12.5, 19.6), (12.5, 17.2), (11.5, 16.6), (11.5, 14.5), (9.5, 14.5)]))
+    tc.on_plan(_plan("agv2", [(11.5, 15.4), (11.5, 15.3)]))
+    grants = {
+        gr.robot_id: gr
+        for gr in tc.update([_odom("agv1", 12.5, 19.6, 1, v=0.5), _odom("agv2", 11.5, 15.4, 1)], 0.1)
+    }
+    assert grants["agv1"].waiting_for == "agv2"
+    assert not (_NORTH_LANE & _cells(grants["agv1"]))
