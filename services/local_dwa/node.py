@@ -47,6 +47,9 @@ log = logging.getLogger("agv_nav.dwa")
 # while the main or control thread computes waits up to this long (STACK_NOTES 1.4): in the
 # lockstep loop that is latency on every step.
 _SWITCH_INTERVAL = 0.0005
+# [s] wall clock: how long a replan is asked again while the planner answers that it has no map
+# (a planner restarted mid-run gets the simulator's latched map a moment after its token)
+_PLANNER_MAP_WAIT = 30.0
 _CYCLE_LOCK = threading.Lock()
 # [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
 # (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
@@ -948,6 +951,7 @@ def _main(args: argparse.Namespace) -> int:
                             continue
                         req, ask = requests.pop(0)
                     reply = None
+                    map_by = time.monotonic() + _PLANNER_MAP_WAIT
                     while svc.running:
                         if not health.is_alive("planner"):
                             health.wait_for(["planner"], timeout=0.5, stop=svc.stop)
@@ -960,6 +964,12 @@ def _main(args: argparse.Namespace) -> int:
                             continue
                         if reply is None:  # the planner vanished between the check and the query
                             time.sleep(0.05)
+                            continue
+                        if not reply.ok and reply.code == "no_map" and time.monotonic() < map_by:
+                            # a planner (re)started just now: the latched map is on its way to it
+                            log.info("%s: the planner has no map yet: asking again", robot)
+                            reply = None
+                            time.sleep(0.2)
                             continue
                         break
                     late = ask is None
