@@ -50,7 +50,6 @@ _SWITCH_INTERVAL = 0.0005
 # [s] wall clock: how long a replan is asked again while the planner answers that it has no map
 # (a planner restarted mid-run gets the simulator's latched map a moment after its token)
 _PLANNER_MAP_WAIT = 30.0
-_CYCLE_LOCK = threading.Lock()
 # [s] wall clock: lockstep waits this long for a step's scan before it drives on the last one
 # (a dead or wedged simulator; a loaded machine delays a sample by milliseconds, not seconds)
 _LOCKSTEP_SCAN_WAIT = 10.0
