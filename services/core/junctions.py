@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from services.core.lanes import lane_cells
+from services.core.lanes import free_runs, lane_cells, lane_width_cells
 
 __all__ = ["traffic_cells", "lane_sections", "junction_groups"]
 
@@ -29,7 +29,7 @@ def traffic_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray,
     space narrower than a lane (``2 * (2 radius) + margin``) along the rows or the columns."""
     lane, controlled = lane_cells(grid, radius, margin)
     free = ~np.asarray(grid.blocked, dtype=bool)
-    need = (4.0 * float(radius) + float(margin)) / grid.resolution
+    need = lane_width_cells(grid, radius, margin)
     label, n = ndimage.label(free & ~controlled)  # 4-connected pieces of open space
     if n == 0:
         return lane, controlled
@@ -51,34 +51,20 @@ def lane_sections(grid, radius: float, margin: float = 1.0) -> dict[int, tuple[i
     cell together with the cells across it."""
     lane, _ = lane_cells(grid, radius, margin)
     free = ~np.asarray(grid.blocked, dtype=bool)
-    need = (4.0 * float(radius) + float(margin)) / grid.resolution
-    H, W = free.shape
+    need = lane_width_cells(grid, radius, margin)
     out: dict[int, set[int]] = {}
-
-    def runs(line: np.ndarray):
-        n, i = len(line), 0
-        while i < n:
-            if not line[i]:
-                i += 1
-                continue
-            k = i
-            while k < n and line[k]:
-                k += 1
-            yield i, k
-            i = k
-
-    for j in range(H):  # runs along a row: the width of a passage along the columns
-        for a, b in runs(free[j]):
-            if 1 < b - a < need:
-                ids = [j * W + i for i in range(a, b) if lane[j, i]]
-                for c in ids:
-                    out.setdefault(c, set()).update(ids)
-    for i in range(W):  # runs along a column: the width of a passage along the rows
-        for a, b in runs(free[:, i]):
-            if 1 < b - a < need:
-                ids = [j * W + i for j in range(a, b) if lane[j, i]]
-                for c in ids:
-                    out.setdefault(c, set()).update(ids)
+    # runs along a row (axis 1): the width of a passage along the columns; along a column (0):
+    # of one along the rows. The lane cells of one such run are a passage's cross-section
+    for axis in (1, 0):
+        label, length = free_runs(free, axis)
+        ids = np.flatnonzero((lane & (length > 1) & (length < need)).ravel())  # i + j * width
+        runs = label.ravel()[ids]
+        order = np.argsort(runs, kind="stable")
+        ids, runs = ids[order], runs[order]
+        for section in np.split(ids, np.flatnonzero(np.diff(runs)) + 1):
+            members = section.tolist()
+            for c in members:
+                out.setdefault(c, set()).update(members)
     return {c: tuple(sorted(m - {c})) for c, m in out.items() if len(m) > 1}
 
 
@@ -93,7 +79,7 @@ def junction_groups(grid, radius: float, margin: float = 1.0) -> dict[int, tuple
     the other needed (paper25's junction of three lanes at x 9-12, y 14-15). A one-cell
     junction (the Moving AI warehouse's aisle crossings) is every robot's one exit cell already."""
     lane, controlled = traffic_cells(grid, radius, margin)
-    need = (4.0 * float(radius) + float(margin)) / grid.resolution
+    need = lane_width_cells(grid, radius, margin)
     label, _ = ndimage.label(controlled & ~lane)
     W = grid.width
     out: dict[int, tuple[int, ...]] = {}

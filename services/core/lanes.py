@@ -31,6 +31,8 @@ __all__ = [
     "footprint_cells",
     "route_cells",
     "lane_cells",
+    "lane_width_cells",
+    "free_runs",
     "cell_ids",
     "polyline_points",
     "centre_in_lanes",
@@ -196,14 +198,28 @@ def route_cells(
     return RouteCells(out, s_in, s_out, float(s[-1]))
 
 
-def _runs(free: np.ndarray, axis: int) -> np.ndarray:
-    """Length (in cells) of the run of free cells along ``axis`` that each cell belongs to."""
+def free_runs(free: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, the run of free cells along ``axis`` it belongs to: ``(label, length)`` (a label
+    unique to the run; -1 and 0 on blocked cells)."""
     f = np.moveaxis(free, axis, -1)
     padded = np.concatenate([f, np.zeros(f.shape[:-1] + (1,), dtype=bool)], axis=-1).ravel()
     label = np.cumsum(~padded)  # every blocked cell (and row end) starts a new label
     counts = np.bincount(label[padded], minlength=int(label[-1]) + 1)
-    out = np.where(padded, counts[label], 0).reshape(f.shape[:-1] + (f.shape[-1] + 1,))[..., :-1]
-    return np.moveaxis(out, -1, axis)
+    shape = f.shape[:-1] + (f.shape[-1] + 1,)
+    lab = np.where(padded, label, -1).reshape(shape)[..., :-1]
+    length = np.where(padded, counts[label], 0).reshape(shape)[..., :-1]
+    return np.moveaxis(lab, -1, axis), np.moveaxis(length, -1, axis)
+
+
+def _runs(free: np.ndarray, axis: int) -> np.ndarray:
+    """Length (in cells) of the run of free cells along ``axis`` that each cell belongs to."""
+    return free_runs(free, axis)[1]
+
+
+def lane_width_cells(grid, radius: float, margin: float = 1.0) -> float:
+    """The width [cells] a passage needs for two robots of ``radius`` to pass with ``margin``
+    [m] to spare, ``2 * (2 radius) + margin``: a narrower free run makes a lane."""
+    return (4.0 * float(radius) + float(margin)) / grid.resolution
 
 
 def lane_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -217,7 +233,7 @@ def lane_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np
     mouth): the traffic layer reserves those; it leaves open space to local avoidance.
     """
     free = ~np.asarray(grid.blocked, dtype=bool)
-    need = (4.0 * float(radius) + float(margin)) / grid.resolution
+    need = lane_width_cells(grid, radius, margin)
     across_x = _runs(free, axis=1)  # run along the row: the width of a vertical passage
     across_y = _runs(free, axis=0)  # run along the column: the width of a horizontal passage
     lane = free & ((across_x < need) | (across_y < need))
@@ -230,13 +246,9 @@ def lane_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np
 
 
 @numba.njit(cache=True)
-def _nearest_sample(samples, sample_s, s, x, y):  # pragma: no cover - compiled
-    """Index of the sample nearest ``(x, y)`` among those from ``s - 0.5`` to ``s + 2.0`` [m] of
-    path length; of all samples when that nearest one is more than 1.5 m away (the first of
-    equals, as ``np.argmin``)."""
-    lo = np.searchsorted(sample_s, s - 0.5)
-    hi = max(np.searchsorted(sample_s, s + 2.0), lo + 1)
-    hi = min(hi, len(sample_s))
+def _nearest_between(samples, x, y, lo, hi):  # pragma: no cover - compiled
+    """``(index, squared distance)`` of the sample in ``[lo, hi)`` nearest ``(x, y)``, the first
+    of equals as ``np.argmin`` (-1, inf when the range is empty)."""
     k, best = -1, np.inf
     for i in range(lo, hi):
         dx = samples[i, 0] - x
@@ -244,14 +256,18 @@ def _nearest_sample(samples, sample_s, s, x, y):  # pragma: no cover - compiled
         d = dx * dx + dy * dy
         if d < best:
             k, best = i, d
+    return k, best
+
+
+@numba.njit(cache=True)
+def _nearest_sample(samples, sample_s, s, x, y):  # pragma: no cover - compiled
+    """Index of the sample nearest ``(x, y)`` among those from ``s - 0.5`` to ``s + 2.0`` [m] of
+    path length; of all samples when that nearest one is more than 1.5 m away."""
+    lo = np.searchsorted(sample_s, s - 0.5)
+    hi = min(max(np.searchsorted(sample_s, s + 2.0), lo + 1), len(sample_s))
+    k, best = _nearest_between(samples, x, y, lo, hi)
     if k < 0 or best > 1.5 * 1.5:
-        k, best = 0, np.inf
-        for i in range(len(sample_s)):
-            dx = samples[i, 0] - x
-            dy = samples[i, 1] - y
-            d = dx * dx + dy * dy
-            if d < best:
-                k, best = i, d
+        k, best = _nearest_between(samples, x, y, 0, len(sample_s))
     return k
 
 
