@@ -85,6 +85,12 @@ class Grid:
     def in_bounds(self, i: int, j: int) -> bool:
         return 0 <= i < self.width and 0 <= j < self.height
 
+    def cells_inside(self, ij: np.ndarray) -> np.ndarray:
+        """The ``(N, 2)`` cells ``(i, j)`` of ``ij`` that lie on the map (others dropped)."""
+        ij = np.asarray(ij).reshape(-1, 2)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < self.width) & (ij[:, 1] >= 0) & (ij[:, 1] < self.height)
+        return ij[ok]
+
     def contains(self, x: float, y: float) -> bool:
         """True when the point lies on the map."""
         i, j = self.world_to_cell(x, y)

@@ -111,8 +111,8 @@ class PlannerCore:
         if self.planner is None:
             return
         changed = self.planner.update(
-            blocked=_inside(msg.blocked_array(), self.planner.grid),
-            freed=_inside(msg.freed_array(), self.planner.grid),
+            blocked=self.planner.grid.cells_inside(msg.blocked_array()),
+            freed=self.planner.grid.cells_inside(msg.freed_array()),
         )
         if len(changed) == 0:
             return
@@ -183,11 +183,11 @@ class PlannerCore:
         if req.blocked or req.freed:  # what the requester sensed, applied before planning (no race
             # with map/updates)
             self.planner.update(
-                blocked=_inside(np.asarray(req.blocked, dtype=np.int64).reshape(-1, 2), self.planner.grid),
-                freed=_inside(np.asarray(req.freed, dtype=np.int64).reshape(-1, 2), self.planner.grid),
+                blocked=self.planner.grid.cells_inside(np.asarray(req.blocked, dtype=np.int64)),
+                freed=self.planner.grid.cells_inside(np.asarray(req.freed, dtype=np.int64)),
             )
         # cells kept out of this plan only: blocked for it, then given back exactly as they were
-        avoid = _inside(np.asarray(req.avoid, dtype=np.int64).reshape(-1, 2), self.planner.grid)
+        avoid = self.planner.grid.cells_inside(np.asarray(req.avoid, dtype=np.int64))
         if len(avoid):
             avoid = avoid[~self.planner.raw_blocked(avoid)]
             self.planner.update(blocked=avoid)
@@ -321,11 +321,8 @@ class PlannerCore:
         for a, b in zip(wp[:-1], wp[1:], strict=True):
             n = max(int(np.ceil(np.hypot(*(b - a)) / step)), 1)
             pts = a + (np.arange(n + 1)[:, None] / n) * (b - a)
-            ij = inflated.world_to_cells(pts)
-            ok = (
-                (ij[:, 0] >= 0) & (ij[:, 0] < inflated.width) & (ij[:, 1] >= 0) & (ij[:, 1] < inflated.height)
-            )
-            if inflated.blocked[ij[ok, 1], ij[ok, 0]].any():
+            ij = inflated.cells_inside(inflated.world_to_cells(pts))
+            if inflated.blocked[ij[:, 1], ij[:, 0]].any():
                 return True
         return False
 
@@ -345,10 +342,6 @@ class PlannerCore:
         )
 
 
-def _inside(cells: np.ndarray, grid: Any) -> np.ndarray:
-    """Cells of ``cells`` that lie on the grid (receivers ignore the others, see MapUpdate)."""
-    ok = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
-    return cells[ok]
 
 
 def _code(code: str) -> str:

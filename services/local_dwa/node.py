@@ -300,9 +300,7 @@ class DWACore:
         idx = idx[tr.cells.s_in[idx] <= s + _TRAFFIC_REACH]  # a stop beyond is no stop yet
         ids = tr.ids[idx]
         here = cell_ids(footprint_cells(g, odom.x, odom.y, self.robot_radius), g.width)
-        gc = np.asarray(grant.cells, dtype=np.int64).reshape(-1, 2)
-        gc = gc[(gc[:, 0] >= 0) & (gc[:, 0] < g.width) & (gc[:, 1] >= 0) & (gc[:, 1] < g.height)]
-        granted = cell_ids(gc, g.width)
+        granted = cell_ids(g.cells_inside(np.asarray(grant.cells, dtype=np.int64)), g.width)
         # the cells this robot may enter, marked on a grid-sized scratch mask (cleared again)
         mark = self._mark
         if mark is None or len(mark) != g.width * g.height:
@@ -493,7 +491,7 @@ class DWACore:
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
         if len(c) and self.ctrl is not None:
             g = self.ctrl.grid
-            c = c[(c[:, 0] >= 0) & (c[:, 0] < g.width) & (c[:, 1] >= 0) & (c[:, 1] < g.height)]
+            c = g.cells_inside(c)
             if len(c):  # the map edge is a wall the planner knows already
                 (self.pending_cells if into is None else into).append(c)
 
