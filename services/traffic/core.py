@@ -12,13 +12,13 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    served in id order, so two robots that reach a free cell in one step get it by id.
 3. **Nobody stops in a lane.** A stretch of lane cells is granted whole, together with every
    cell the footprint touches until it has left the stretch (the junction, mouth or open space
-   at its end), or not at all. A robot therefore
-   waits only where another can get by or is not on its way: two robots never meet head-on
-   inside a one-cell aisle. One robot fills a lane's width and a small junction of several
+   at its end), or not at all; a lane's mouth onto open space is no place to stop either. A
+   robot therefore waits only where another can get by or is not on its way: two robots never
+   meet head-on inside a one-cell aisle, and nobody waiting at a lane's end closes it. One robot fills a lane's width and a small junction of several
    cells (``services.core.junctions``): a cell of either is taken with the rest of it.
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
-   it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them, the one
-   with the lowest priority (the largest id) first: it *detours* (replans keeping out of the
+   it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
+   open space before one in a lane, then the lowest priority (the largest id) first. It *detours* (replans keeping out of the
    route of the robot waiting for it, when such a way exists and is not much longer), or it
    drives into a *bay* (the nearest free cell off that route, its neighbours too) and waits
    there until the other has left every cell the two routes shared; then it plans on to its
@@ -159,7 +159,18 @@ class TrafficCore:
         self.lane, self.controlled = traffic_cells(grid, self.radius)
         self._lane_f = self.lane.ravel()
         self._ctl_f = self.controlled.ravel()
-        self._free_f = (~inflate(grid.blocked, self.radius, grid.resolution)).ravel()
+        free = ~inflate(grid.blocked, self.radius, grid.resolution)
+        self._free_f = free.ravel()
+        # a lane's mouth onto open space: a controlled cell next to free cells nobody reserves.
+        # A robot stopped on it would close the lane to the robot coming out (rule 3)
+        open_ = np.pad(free & ~self.controlled, 1)
+        H, W = free.shape
+        near_open = np.zeros_like(free)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                near_open |= open_[1 + dj : 1 + dj + H, 1 + di : 1 + di + W]
+        self._mouth_f = (self.controlled & ~self.lane & near_open).ravel()
+        self._nostop_f = self._lane_f | self._mouth_f  # no place to stop on these
         # the cells one robot fills with any of them, taken together: the lane cells across a
         # passage wider than one cell, the cells of a small junction of several
         self._across = lane_sections(grid, self.radius)
@@ -307,7 +318,7 @@ class TrafficCore:
                 if not tentative:
                     first = si
                 tentative.extend(take)
-            if self._lane_f[c]:
+            if self._nostop_f[c]:
                 need = max(need, float(s_out[n]))
             # a place to stop: every cell touched until the footprint has left the lane is in
             if n == last or float(s_in[n + 1]) > need + self._stop_gap:
@@ -470,7 +481,9 @@ class TrafficCore:
             self.counters.deadlocks += 1  # a deadlock: a cycle that lasted deadlock_time
         if t - st["last"] < self.p.retry_time - 1e-9:
             return
-        order = sorted(cyc, reverse=True)  # the lowest priority (the largest id) gives way first
+        # a robot in open space gives way before one in a lane (that one would back out through
+        # it, past the robots waiting at its mouth); then the lowest priority (the largest id)
+        order = sorted(sorted(cyc, reverse=True), key=lambda rid: self._in_lane(by_id[rid]))
         n = len(order)
         for k in range(n):
             y = by_id[order[(st["attempts"] + k) % n]]
@@ -481,6 +494,10 @@ class TrafficCore:
                 self.counters.resolved += 1
                 return
         st["last"] = t  # nobody can give way now: try again after retry_time
+
+    def _in_lane(self, r: _Robot) -> bool:
+        """Does ``r`` stand on a lane cell?"""
+        return any(self._lane_f[c] for c in r.under)
 
     def _give_way(self, y: _Robot, w: _Robot, by_id: dict, t: float) -> bool:
         """Direct ``y`` out of ``w``'s way: a detour or a bay, whichever is shorter."""

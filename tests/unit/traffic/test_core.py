@@ -409,3 +409,48 @@ def test_a_route_crossing_from_one_column_of_a_lane_to_the_other_gets_no_stop_in
     }
     assert grants["agv1"].waiting_for == "agv2"
     assert not (_NORTH_LANE & _cells(grants["agv1"]))
+
+
+def test_nobody_stops_on_a_lane_mouth_that_opens_onto_open_space() -> None:
+    # agv2 stands on the corridor's east mouth, bound west; agv1 comes from the west room, bound
+    # east. The west mouth was a place to stop: agv1 took it and waited there, and agv2 could
+    # not leave the corridor past it (the head-on at paper25's lane x 9-10, 4-robot swap seed
+    # 10). A mouth onto open space is granted with the lane now: agv2 gets the corridor and the
+    # mouth at its end, agv1 waits in the room.
+    g = corridor()
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(3.0, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv2", [(16.5, 3.5), (2.5, 3.5)]))
+    grants = {
+        gr.robot_id: gr
+        for gr in tc.update([_odom("agv1", 3.0, 3.5, 1, v=0.5), _odom("agv2", 16.5, 3.5, 1, v=0.5)], 0.1)
+    }
+    assert {(i, 3) for i in range(5, 16)} <= _cells(grants["agv2"])
+    assert grants["agv2"].waiting_for == ""
+    assert grants["agv1"].waiting_for == "agv2" and not _cells(grants["agv1"])
+
+
+def _head_on_at_the_mouth(tc: TrafficCore, extra=(), plans=()) -> dict:
+    """agv1 stands on the corridor's west mouth bound east, agv2 in the corridor bound west:
+    each waits for the other. Steps until someone is told to give way."""
+    tc.on_plan(_plan("agv1", [(5.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv2", [(9.5, 3.5), (2.5, 3.5)]))
+    for p in plans:
+        tc.on_plan(p)
+    out: dict = {}
+    for k in range(1, 40):
+        odoms = [_odom("agv1", 5.5, 3.5, k), _odom("agv2", 9.5, 3.5, k)]
+        odoms += [_odom(rid, x, y, k, v=0.5, fleet=3) for rid, x, y in extra]
+        out = {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+        if any(gr.yield_seq for gr in out.values()):
+            break
+    return out
+
+
+def test_of_two_robots_waiting_for_each_other_the_one_in_open_space_gives_way_before_the_one_in_a_lane() -> None:
+    # by id, agv2 would back out through the corridor; agv1, on the mouth, steps into the room
+    tc = TrafficCore(corridor(), R)
+    out = _head_on_at_the_mouth(tc)
+    assert tc.counters.deadlocks == 1
+    assert out["agv1"].yield_kind == "bay" and out["agv1"].yield_to == "agv2"
+    assert out["agv2"].yield_seq == 0
