@@ -20,7 +20,8 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
    open space before one in a lane, then the lowest priority (the largest id) first. It *detours* (replans keeping out of the
    route of the robot waiting for it, when such a way exists and is not much longer), or it
-   drives into a *bay* (the nearest free cell off that route, its neighbours too) and waits
+   drives into a *bay* (the nearest free cell off that route, and off every other robot's route
+   where there is one, its neighbours too) and waits
    there until the other has left every cell the two routes shared; then it plans on to its
    goal. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
 5. **Standing robots are driven around.** A robot that waits for ``standing_time`` on one that
@@ -28,8 +29,8 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
 6. **Idle robots make way.** A robot without a mission (parked at its goal, done) that another
    waits on for ``standing_time`` is told to *move* to the nearest bay off the waiting robot's
    route (a ``move`` directive, which whoever gives that robot its missions carries out: a
-   mission of its own); once the other robot has left the cells around the place it stood, it
-   is told to move back there. Where no bay is found, the waiting robot detours (rule 5).
+   mission of its own); once the other robot, and every other robot's route, has left the
+   cells around the place it stood, it is told to move back there. Where no bay is found, the waiting robot detours (rule 5).
 
 Every decision is a function of the step's odometry and plans, so a fleet run is the same in
 process and through Zenoh.
@@ -386,6 +387,12 @@ class TrafficCore:
             done = other is None or other.track is None or t - mv.since > self.p.yield_timeout
             if not done:
                 done = not (mv.cells & (self._route_ahead(other) | other.under))
+            if done and t - mv.since <= self.p.yield_timeout:
+                # nobody else's route runs through the place either: back there, it would stand
+                # in the way of the next robot, and be moved again
+                done = not any(
+                    mv.cells & (self._route_ahead(q) | q.under) for q in live if q is not r and q.track is not None
+                )
             if done:
                 r.moved = None
                 self._direct(r, "move", [], [mv.home], "", t)
@@ -511,7 +518,15 @@ class TrafficCore:
         mine = y.under
         goal = y.goal_cell
         detour = self._reachable(y, (w_route | others) - mine, goal)
-        bay, to_bay = self._bay(y, others - mine, w_route)
+        # a bay off every other robot's route where there is one (a robot waiting in a lane
+        # another comes through later closes it), else off ``w``'s
+        routes: set[int] = set()
+        for r in by_id.values():
+            if r.rid != y.rid:
+                routes |= self._route_ahead(r)
+        bay, to_bay = self._bay(y, others - mine, w_route | routes) if routes else (None, math.inf)
+        if bay is None:
+            bay, to_bay = self._bay(y, others - mine, w_route)
         via_cost = math.inf
         if bay is not None:
             back = self._bfs(bay, set()).get(goal)  # the others move on: the static map

@@ -454,3 +454,58 @@ def test_of_two_robots_waiting_for_each_other_the_one_in_open_space_gives_way_be
     assert tc.counters.deadlocks == 1
     assert out["agv1"].yield_kind == "bay" and out["agv1"].yield_to == "agv2"
     assert out["agv2"].yield_seq == 0
+
+
+def test_a_bay_is_taken_off_every_other_robots_route_where_there_is_one() -> None:
+    g = corridor()
+    tc = TrafficCore(g, R)
+    first = g.world_to_cell(*_head_on_at_the_mouth(tc)["agv1"].yield_via[0])
+    # agv3 crosses the west room through that bay: the bay is another cell, off agv3's way
+    bx, by = g.cell_center(*first)
+    way = [(1.5, 1.5), (float(bx), float(by)), (1.5, 5.5)]
+    tc = TrafficCore(g, R)
+    out = _head_on_at_the_mouth(tc, extra=[("agv3", 1.5, 1.5)], plans=[_plan("agv3", way)])
+    bay = g.world_to_cell(*out["agv1"].yield_via[0])
+    on_way = {tuple(c) for c in route_cells(g, np.asarray(way), R + tc.p.margin).cells.tolist()}
+    assert out["agv1"].yield_kind == "bay" and tuple(first) in on_way
+    assert tuple(bay) not in on_way
+
+
+def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_its_place() -> None:
+    from messages.traffic import move_mission_id
+
+    g = _two_corridors()
+    tc = TrafficCore(g, R)
+    route = [(2.5, 2.5), (19.5, 2.5)]
+    tc.on_plan(_plan("agv1", route))
+    home = (10.5, 2.5)
+    out, k = {}, 0
+    for k in range(1, 60):  # agv2 stands in the corridor without a mission
+        out = {gr.robot_id: gr for gr in tc.update(
+            [_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=0, fleet=3)], k * 0.1)}  # fmt: skip
+        if out["agv2"].yield_seq:
+            break
+    d = out["agv2"]
+    assert d.yield_kind == "move" and d.yield_to == "agv1"
+    bx, by = d.yield_via[0]
+    tc.on_plan(msgspec_replace(_plan("agv2", [home, (bx, by)], seq=2), mission_id=move_mission_id(d.yield_seq)))
+    k += 1
+    tc.update([_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=2, fleet=3)], k * 0.1)
+    # agv3 comes along the same corridor behind agv1
+    tc.on_plan(_plan("agv3", [(2.5, 4.5), (2.5, 2.5), (19.5, 2.5)]))
+
+    def step(a1, a3):
+        nonlocal k
+        k += 1
+        odoms = [_odom("agv1", *a1, k, v=0.5, fleet=3), _odom("agv2", bx, by, k, seq=0, fleet=3),
+                 _odom("agv3", *a3, k, v=0.5, fleet=3)]  # fmt: skip
+        return {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+
+    step((6.0, 2.5), (2.5, 4.0))
+    # agv1 has passed, agv3 has not: agv2 would stand in agv3's way again, it stays in the bay
+    out = step((18.5, 4.5), (3.0, 2.5))
+    assert out["agv2"].yield_seq == d.yield_seq
+    out = step((18.5, 4.5), (17.5, 2.5))  # both have passed: back home
+    back = out["agv2"]
+    assert back.yield_seq == d.yield_seq + 1 and back.yield_kind == "move"
+    assert tuple(back.yield_via[0]) == home
