@@ -36,14 +36,15 @@ class Evaluation(NamedTuple):
     best: int  # index of the chosen candidate, -1 when none is admissible
 
 
-def collision_limit(c0: float, radius: float, p: DWAParams) -> float:
+def collision_limit(c0: float, radius: float, p: DWAParams, creep: float = 1e-3) -> float:
     """Clearance [m] every rollout point must keep, given the clearance ``c0`` of the AGV now.
 
     Normally the footprint radius plus the safety margin. An AGV that stopped right at that
     limit (beside a wall of sensed points, say) could then move nowhere, so near it a dip of
     ``eps`` = 1 cm below the current clearance is tolerated, never deeper than half the margin;
     inside half the margin only rollouts that do not get closer than now are allowed, so it
-    can turn and move away instead of freezing. The footprint itself (``radius``) is never
+    can turn and move away instead of freezing (``creep``: how much closer a rollout may come
+    there, for the distance map's rounding). The footprint itself (``radius``) is never
     entered by choice.
     """
     eps = 0.01
@@ -53,12 +54,21 @@ def collision_limit(c0: float, radius: float, p: DWAParams) -> float:
         return limit
     if c0 > hard + eps:
         return max(min(limit, c0 - eps), hard)
-    return max(c0 - 1e-3, 0.0)
+    return max(c0 - creep, 0.0)
+
+
+# [m] a mover's clearance is exact (no distance map): inside half the margin a rollout may come
+# no closer to it at all. With 1 mm, two robots nose to nose, each turning on the spot to find a
+# way out, closed their gap by a third of a millimetre a cycle until they touched (4-robot swap
+# on paper25, seed 33)
+_MOVER_CREEP = 1e-6
 
 
 def collision_limits(c0: np.ndarray, radius: float, p: DWAParams) -> np.ndarray:
     """``collision_limit`` of each clearance in ``c0`` (one per mover: a few)."""
-    return np.array([collision_limit(float(c), radius, p) for c in np.asarray(c0, dtype=float).ravel()])
+    return np.array(
+        [collision_limit(float(c), radius, p, _MOVER_CREEP) for c in np.asarray(c0, dtype=float).ravel()]
+    )
 
 
 def evaluate(x: float, y: float, theta: float, v0: float, w0: float, win: Window,

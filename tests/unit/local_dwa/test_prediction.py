@@ -181,3 +181,26 @@ def test_a_walker_that_stood_still_for_a_while_becomes_an_obstacle_for_the_plann
     # it arrives after 3 s; still then for 3 s (a walker again: its points were moving), plus the
     # static classification and the report delay: about 8 s; nothing before
     assert reported_at and 6.0 <= reported_at[0] <= 9.0
+
+
+def test_inside_half_the_margin_no_command_brings_the_agv_closer_to_a_mover() -> None:
+    # two robots nose to nose, 5 mm apart, each turning and creeping to find a way out: no
+    # admissible command may close the gap within its control period (1 mm of slack a cycle
+    # had let them touch: 4-robot swap on paper25, seed 33)
+    from services.local_dwa.evaluate import evaluate
+    from services.local_dwa.rollout import ObstacleModel
+    from services.local_dwa.subtargets import SubTargets
+    from services.local_dwa.window import dynamic_window
+
+    p, r = DWAParams(), 0.3
+    x0, gap0 = 5.0, 0.005
+    peer = np.array([[x0 + 2 * r + gap0, 7.5, 0.0, 0.0, r]])
+    leg = SubTargets(np.array([[x0, 7.5], [13.0, 7.5]]), p).leg()
+    for heading in (0.0, 0.4, -1.5, 2.0):  # facing it, at an angle, across, away
+        for v0 in (0.0, 0.02):
+            win = dynamic_window(v0, 0.0, p)
+            ev = evaluate(x0, 7.5, heading, v0, 0.0, win, leg, ObstacleModel(_open()), r, p, 0.0, peer)
+            adm = np.flatnonzero(ev.admissible)
+            assert len(adm)  # braking and turning stay admissible
+            gap = np.hypot(ev.xs[adm, 0] - peer[0, 0], ev.ys[adm, 0] - peer[0, 1]) - 2 * r
+            assert (gap >= gap0 - 1e-5).all(), (heading, v0, gap.min())
