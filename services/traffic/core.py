@@ -9,7 +9,11 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
 2. **Reservations run ahead along the route, first come first served.** A robot holds the
    controlled cells under its footprint, plus the cells of its route up to ``horizon`` metres
    ahead, as far as no other robot holds them; cells behind it are given back. Robots are
-   served in id order, so two robots that reach a free cell in one step get it by id.
+   served longest waiting first, then in id order, so two robots that reach a free cell in one
+   step get it by id. A robot that has waited ``claim_time`` at its stop line *claims* the
+   stretch it waits for (up to ``horizon`` beyond the stop line): no robot that came later is
+   granted a cell of it, so robots that need less of a junction do not get in first again and
+   again.
 3. **Nobody stops in a lane.** A stretch of lane cells is granted whole, together with every
    cell the footprint touches until it has left the stretch (the junction, mouth or open space
    at its end), or not at all; a lane's mouth onto open space is no place to stop either. A
@@ -82,6 +86,10 @@ class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
     move_start: float = 3.0  # [s] a move directive whose mission has not begun by then is dropped
     detour_factor: float = 1.5  # a detour is taken when not longer than this x the bay's way + detour_slack
     detour_slack: float = 6.0  # [m]
+    # [s] a robot stopped waiting this long claims the lane stretch it waits for, up to horizon
+    # beyond its stop line: no robot that came later is granted a cell of it (robots that needed
+    # less of a junction got in first, again and again)
+    claim_time: float = 10.0
 
 
 @dataclass
@@ -242,9 +250,14 @@ class TrafficCore:
             if r.still_since is not None:
                 for c in r.under:
                     standing.setdefault(c, r.rid)
-        # robots backing into a bay first: the robot they make way for must not close it
-        for r in sorted(live, key=lambda r: (r.bay < 0, r.rid)):
-            self._extend(r, holder, t, standing)
+        # robots backing into a bay first: the robot they make way for must not close it; then
+        # the robots stopped waiting, the longest first (rule 2: first come, first served)
+        def turn(r: _Robot) -> tuple:
+            return (r.bay < 0, math.inf if r.wait_since is None else r.wait_since, r.rid)
+
+        claims: dict[int, str] = {}
+        for r in sorted(live, key=turn):
+            self._extend(r, holder, t, standing, claims)
         self._deadlocks(live, t)
         return [self._grant(r) for r in live]
 
@@ -288,8 +301,11 @@ class TrafficCore:
             keep |= self._with_across(r.held & self._ahead_ids(r)) & r.held
         r.held = keep
 
-    def _extend(self, r: _Robot, holder: dict[int, str], t: float, standing: dict[int, str]) -> None:
-        """Reserve ahead along the route (rules 2 and 3); note what the robot waits for."""
+    def _extend(
+        self, r: _Robot, holder: dict[int, str], t: float, standing: dict[int, str], claims: dict[int, str]
+    ) -> None:
+        """Reserve ahead along the route (rules 2 and 3); note what the robot waits for. A robot
+        that has waited ``claim_time`` at its stop line claims the stretch it waits for."""
         was = r.waiting_for
         r.waiting_for, r.wait_s = "", math.inf
         if r.track is None:
@@ -312,9 +328,15 @@ class TrafficCore:
             if self._ctl_f[c] and c not in r.held:
                 # a cell comes with the others of its passage's width or its small junction
                 take = [c, *(m for m in self._across.get(c, ()) if m not in r.held)]
-                other = next((o for o in map(holder.get, take) if o is not None and o != r.rid), None)
+                other = next(
+                    (o for k in take if (o := holder.get(k, claims.get(k))) is not None and o != r.rid), None
+                )
                 if other is not None:
                     r.waiting_for, r.wait_s = other, (first if tentative else si) - pos
+                    if r.wait_since is not None and t - r.wait_since >= self.p.claim_time - 1e-9:
+                        lim = r.wait_s + pos + self.p.horizon
+                        for k in tentative + self._rest_of_stretch(r, cells, s_in, s_out, n, need, lim):
+                            claims.setdefault(k, r.rid)
                     break
                 if not tentative:
                     first = si
@@ -344,6 +366,28 @@ class TrafficCore:
             r.wait_since = None
         elif r.wait_since is None:
             r.wait_since = t
+
+    def _rest_of_stretch(
+        self, r: _Robot, cells: np.ndarray, s_in: np.ndarray, s_out: np.ndarray, n: int, need: float,
+        lim: float,
+    ) -> list[int]:
+        """The controlled cells of the stretch from route index ``n`` on, to the next place to
+        stop (the same rule as ``_extend``) or the route length ``lim``, with the cells one robot
+        fills with them."""
+        out: list[int] = []
+        last = len(cells) - 1
+        for m in range(n, last + 1):
+            if float(s_in[m]) > lim:
+                break
+            c = int(cells[m])
+            if self._ctl_f[c] and c not in r.held:
+                out.append(c)
+                out.extend(self._across.get(c, ()))
+            if self._nostop_f[c]:
+                need = max(need, float(s_out[m]))
+            if m == last or float(s_in[m + 1]) > need + self._stop_gap:
+                break
+        return out
 
     def _route_ahead(self, r: _Robot) -> set[int]:
         """Every cell (controlled or not) of ``r``'s route still ahead, and its footprint."""

@@ -509,3 +509,35 @@ def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_
     back = out["agv2"]
     assert back.yield_seq == d.yield_seq + 1 and back.yield_kind == "move"
     assert tuple(back.yield_via[0]) == home
+
+
+def _late_arrival(params=None) -> dict:
+    """agv3 drives east through the corridor; agv1 waits at its west mouth, bound east (the
+    corridor is one stretch: it waits until agv3 is out); 11 s later agv2 comes to the same
+    mouth, bound for a goal in the corridor's free west end, short of agv3."""
+    from services.traffic.core import TrafficParams
+
+    tc = TrafficCore(corridor(), R, params or TrafficParams())
+    tc.on_plan(_plan("agv3", [(9.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv1", [(4.0, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv2", [(3.5, 1.5), (5.0, 3.5), (8.5, 3.5)]))
+    out: dict = {}
+    for k in range(1, 122):
+        odoms = [_odom("agv1", 4.0, 3.5, k, fleet=3), _odom("agv3", 12.5 + 0.002 * k, 3.5, k, v=0.1, fleet=3)]
+        if k > 110:
+            odoms.append(_odom("agv2", 3.5, 1.5, k, v=0.5, fleet=3))
+        out = {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+    return out
+
+
+def test_a_robot_that_waited_long_at_a_lane_is_not_passed_by_one_that_came_later() -> None:
+    from services.traffic.core import TrafficParams
+
+    # without the claim, agv2 gets the free cells agv1 waits for and drives in ahead of it
+    first_come = _late_arrival(TrafficParams(claim_time=float("inf")))
+    assert {(6, 3), (7, 3)} <= _cells(first_come["agv2"])
+    assert first_come["agv1"].waiting_for == "agv2"
+    # agv1 has waited over claim_time: the stretch is its own, agv2 waits behind it
+    out = _late_arrival()
+    assert out["agv1"].waiting_for == "agv3"
+    assert out["agv2"].waiting_for == "agv1" and not ({(6, 3), (7, 3)} & _cells(out["agv2"]))
