@@ -25,9 +25,9 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    open space before one in a lane, then the lowest priority (the largest id) first. It *detours* (replans keeping out of the
    route of the robot waiting for it, when such a way exists and is not much longer), or it
    drives into a *bay* (the nearest free cell off that route, and off every other robot's route
-   where there is one, its neighbours too) and waits
-   there until the other has left every cell the two routes shared; then it plans on to its
-   goal. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
+   where there is one, its neighbours too) and waits there until the other's route no longer
+   runs through a cell the two routes shared near the bay (within 2.5 m); then it plans on to
+   its goal, behind the other where both go the same way. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
 5. **Standing robots are driven around.** A robot that waits for ``standing_time`` on one that
    stands still and waits for nothing (failed, dead) is told to detour around it.
 6. **Idle robots make way.** A robot without a mission (parked at its goal, done) that another
@@ -59,6 +59,8 @@ from services.core.lanes import ROUTE_MARGIN, RouteTrack, cell_ids, footprint_ce
 
 __all__ = ["TrafficParams", "TrafficCore", "TrafficCounters"]
 
+# [m] a robot in a bay goes on once the other's route has left the shared cells this near it
+_BAY_NEAR = 2.5
 # detours around one standing robot, for one goal: where a third would lead back to it (no way
 # around it after all), the robot waits for it to move on
 _DETOURS = 2
@@ -396,16 +398,26 @@ class TrafficCore:
     # -- giving way ---------------------------------------------------------------------------
     def _end_yields(self, live: list[_Robot], t: float) -> None:
         """A robot in a bay goes on once the other has passed it (or has no route, or after
-        ``yield_timeout``): the other has passed every cell the two routes shared."""
+        ``yield_timeout``): the other's route no longer runs through a cell the two routes
+        shared near the bay (every shared cell, where none is near). Going the same way, it
+        follows the other by the reservations (it waited for the other to leave a whole aisle)."""
         for r in live:
             if r.bay < 0:
                 continue
             other = self.robots.get(r.yield_to)
             done = other is None or other.track is None or t - r.yield_since > self.p.yield_timeout
-            if not done:  # the other robot has left every cell both routes shared
-                done = not (r.conflict & (self._route_ahead(other) | other.under))
+            if not done:
+                near = self._near(r.conflict, r.bay, _BAY_NEAR) or r.conflict
+                done = not (near & (self._route_ahead(other) | other.under))
             if done:
                 r.yield_to, r.bay, r.yield_via = "", -1, []
+
+    def _near(self, cells: set[int], c: int, reach: float) -> set[int]:
+        """The cells of ``cells`` whose centres lie within ``reach`` [m] of cell ``c``'s."""
+        W, res = self.grid.width, self.grid.resolution
+        ci, cj = c % W, c // W
+        lim = (reach / res) ** 2
+        return {k for k in cells if (k % W - ci) ** 2 + (k // W - cj) ** 2 <= lim}
 
     def _end_moves(self, live: list[_Robot], t: float) -> None:
         """Rule 6's second half: a robot moved out of another's way goes back to where it stood

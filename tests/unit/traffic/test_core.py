@@ -541,3 +541,37 @@ def test_a_robot_that_waited_long_at_a_lane_is_not_passed_by_one_that_came_later
     out = _late_arrival()
     assert out["agv1"].waiting_for == "agv3"
     assert out["agv2"].waiting_for == "agv1" and not ({(6, 3), (7, 3)} & _cells(out["agv2"]))
+
+
+def test_a_robot_in_a_bay_goes_on_once_the_other_has_passed_it_not_once_it_has_left_the_aisle() -> None:
+    # a corridor 24 m long with a niche above it at x 12; agv2 waits in the niche (a bay) for
+    # agv1, and both go east the whole corridor. It went on only once agv1 had left every cell
+    # the two routes shared, the whole corridor: more than 60 s on a warehouse aisle (10
+    # robots, one hour). Now it follows agv1 as soon as agv1 has passed the niche.
+    from services.core.grid import Grid
+    from services.core.lanes import cell_ids as ids_of
+
+    b = np.ones((5, 32), dtype=bool)
+    b[1:4, 1:6] = False  # a room at the west end
+    b[2, 6:31] = False  # the corridor
+    b[3, 12] = False  # the niche
+    g = Grid(b, 1.0)
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(2.5, 2.5), (29.5, 2.5)]))
+    tc.on_plan(_plan("agv2", [(12.5, 3.5), (12.5, 2.5), (29.5, 2.5)]))
+    niche = (12.5, 3.5)
+
+    def step(k: int, x1: float) -> dict:
+        odoms = [_odom("agv1", x1, 2.5, k, v=0.5), _odom("agv2", *niche, k)]
+        return {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+
+    step(1, 8.0)
+    a1, a2 = tc.robots["agv1"], tc.robots["agv2"]
+    # agv2 is in the bay for agv1, as _give_way leaves it
+    a2.bay = int(ids_of(np.array([g.world_to_cell(*niche)]), g.width)[0])
+    a2.yield_to, a2.yield_kind, a2.yield_via, a2.yield_since = "agv1", "bay", [niche], 0.1
+    a2.conflict = tc._route_ahead(a1) & tc._route_ahead(a2)
+    assert step(2, 11.0)["agv2"].yield_via  # agv1 is about to pass: it stays
+    out = step(3, 16.0)  # 3.5 m past it, with most of the shared corridor still ahead of it
+    assert a2.conflict & tc._route_ahead(a1)
+    assert out["agv2"].yield_via == []
