@@ -3,9 +3,9 @@
 Pure (no transport). ``TrafficCore.update`` takes every robot's odometry of one step and the
 plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/fleet.md):
 
-1. **Only lanes are reserved.** Controlled cells (``services.core.lanes``: one-robot-wide lanes,
-   the junctions and mouths next to them) are reserved; open space is left to each DWA's local
-   avoidance of the other robots.
+1. **Only lanes are reserved.** Controlled cells (``services.core.lanes``: one-robot-wide
+   lanes, the junctions and mouths next to them) are reserved; open space is left to each DWA's
+   local avoidance of the other robots.
 2. **Reservations run ahead along the route, first come first served.** A robot holds the
    controlled cells under its footprint, plus the cells of its route up to ``horizon`` metres
    ahead, as far as no other robot holds them; cells behind it are given back. Robots are
@@ -18,23 +18,26 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    cell the footprint touches until it has left the stretch (the junction, mouth or open space
    at its end), or not at all; a lane's mouth onto open space is no place to stop either. A
    robot therefore waits only where another can get by or is not on its way: two robots never
-   meet head-on inside a one-cell aisle, and nobody waiting at a lane's end closes it. One robot fills a lane's width and a small junction of several
-   cells (``services.core.junctions``): a cell of either is taken with the rest of it.
+   meet head-on inside a one-cell aisle, and nobody waiting at a lane's end closes it. One
+   robot fills a lane's width and a small junction of several cells
+   (``services.core.junctions``): a cell of either is taken with the rest of it.
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
    it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
-   open space before one in a lane, then the lowest priority (the largest id) first. It *detours* (replans keeping out of the
-   route of the robot waiting for it, when such a way exists and is not much longer), or it
-   drives into a *bay* (the nearest free cell off that route, and off every other robot's route
-   where there is one, its neighbours too) and waits there until the other's route no longer
-   runs through a cell the two routes shared near the bay (within 2.5 m); then it plans on to
-   its goal, behind the other where both go the same way. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
+   open space before one in a lane, then the lowest priority (the largest id) first. It
+   *detours* (replans keeping out of the route of the robot waiting for it, when such a way
+   exists and is not much longer), or it drives into a *bay* (the nearest free cell off that
+   route, and off every other robot's route where there is one, its neighbours too) and waits
+   there until the other's route no longer runs through a cell the two routes shared near the
+   bay (within 2.5 m); then it plans on to its goal, behind the other where both go the same
+   way. The same cycle gets another directive, for the next robot in it, after ``retry_time``.
 5. **Standing robots are driven around.** A robot that waits for ``standing_time`` on one that
    stands still and waits for nothing (failed, dead) is told to detour around it.
 6. **Idle robots make way.** A robot without a mission (parked at its goal, done) that another
    waits on for ``standing_time`` is told to *move* to the nearest bay off the waiting robot's
    route (a ``move`` directive, which whoever gives that robot its missions carries out: a
-   mission of its own); once the other robot, and every other robot's route, has left the
-   cells around the place it stood, it is told to move back there. Where no bay is found, the waiting robot detours (rule 5).
+   mission of its own); once the other robot, and every other robot's route, has left the cells
+   around the place it stood, it is told to move back there. Where no bay is found, the waiting
+   robot detours (rule 5).
 
 Every decision is a function of the step's odometry and plans, so a fleet run is the same in
 process and through Zenoh.
@@ -252,6 +255,7 @@ class TrafficCore:
             if r.still_since is not None:
                 for c in r.under:
                     standing.setdefault(c, r.rid)
+
         # robots backing into a bay first: the robot they make way for must not close it; then
         # the robots stopped waiting, the longest first (rule 2: first come, first served)
         def turn(r: _Robot) -> tuple:
@@ -370,7 +374,13 @@ class TrafficCore:
             r.wait_since = t
 
     def _rest_of_stretch(
-        self, r: _Robot, cells: np.ndarray, s_in: np.ndarray, s_out: np.ndarray, n: int, need: float,
+        self,
+        r: _Robot,
+        cells: np.ndarray,
+        s_in: np.ndarray,
+        s_out: np.ndarray,
+        n: int,
+        need: float,
         lim: float,
     ) -> list[int]:
         """The controlled cells of the stretch from route index ``n`` on, to the next place to
@@ -447,7 +457,9 @@ class TrafficCore:
                 # nobody else's route runs through the place either: back there, it would stand
                 # in the way of the next robot, and be moved again
                 done = not any(
-                    mv.cells & (self._route_ahead(q) | q.under) for q in live if q is not r and q.track is not None
+                    mv.cells & (self._route_ahead(q) | q.under)
+                    for q in live
+                    if q is not r and q.track is not None
                 )
             if done:
                 r.moved = None

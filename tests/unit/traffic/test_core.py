@@ -447,7 +447,7 @@ def _head_on_at_the_mouth(tc: TrafficCore, extra=(), plans=()) -> dict:
     return out
 
 
-def test_of_two_robots_waiting_for_each_other_the_one_in_open_space_gives_way_before_the_one_in_a_lane() -> None:
+def test_of_two_waiting_for_each_other_the_one_in_open_space_gives_way_before_the_one_in_a_lane() -> None:
     # by id, agv2 would back out through the corridor; agv1, on the mouth, steps into the room
     tc = TrafficCore(corridor(), R)
     out = _head_on_at_the_mouth(tc)
@@ -482,13 +482,15 @@ def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_
     out, k = {}, 0
     for k in range(1, 60):  # agv2 stands in the corridor without a mission
         out = {gr.robot_id: gr for gr in tc.update(
-            [_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=0, fleet=3)], k * 0.1)}  # fmt: skip
+            [_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=0, fleet=3)],
+            k * 0.1)}  # fmt: skip
         if out["agv2"].yield_seq:
             break
     d = out["agv2"]
     assert d.yield_kind == "move" and d.yield_to == "agv1"
     bx, by = d.yield_via[0]
-    tc.on_plan(msgspec_replace(_plan("agv2", [home, (bx, by)], seq=2), mission_id=move_mission_id(d.yield_seq)))
+    move = _plan("agv2", [home, (bx, by)], seq=2)
+    tc.on_plan(msgspec_replace(move, mission_id=move_mission_id(d.yield_seq)))
     k += 1
     tc.update([_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=2, fleet=3)], k * 0.1)
     # agv3 comes along the same corridor behind agv1
