@@ -52,6 +52,7 @@ from typing import Any
 
 import msgspec
 import numpy as np
+from scipy import ndimage
 
 from messages.motion import Odometry
 from messages.navigation import Path
@@ -177,12 +178,7 @@ class TrafficCore:
         self._free_f = free.ravel()
         # a lane's mouth onto open space: a controlled cell next to free cells nobody reserves.
         # A robot stopped on it would close the lane to the robot coming out (rule 3)
-        open_ = np.pad(free & ~self.controlled, 1)
-        H, W = free.shape
-        near_open = np.zeros_like(free)
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                near_open |= open_[1 + dj : 1 + dj + H, 1 + di : 1 + di + W]
+        near_open = ndimage.binary_dilation(free & ~self.controlled, structure=np.ones((3, 3), dtype=bool))
         self._mouth_f = (self.controlled & ~self.lane & near_open).ravel()
         self._nostop_f = self._lane_f | self._mouth_f  # no place to stop on these
         # the cells one robot fills with any of them, taken together: the lane cells across a
@@ -332,8 +328,7 @@ class TrafficCore:
             if si <= pos + 1e-9 and s_out[n] <= pos + behind and c not in r.footprint:
                 continue  # touched only where the robot is now: behind it, not on its way
             if self._ctl_f[c] and c not in r.held:
-                # a cell comes with the others of its passage's width or its small junction
-                take = [c, *(m for m in self._across.get(c, ()) if m not in r.held)]
+                take = self._take(r, c)
                 other = next(
                     (o for k in take if (o := holder.get(k, claims.get(k))) is not None and o != r.rid), None
                 )
@@ -347,10 +342,8 @@ class TrafficCore:
                 if not tentative:
                     first = si
                 tentative.extend(take)
-            if self._nostop_f[c]:
-                need = max(need, float(s_out[n]))
-            # a place to stop: every cell touched until the footprint has left the lane is in
-            if n == last or float(s_in[n + 1]) > need + self._stop_gap:
+            need = self._need(c, float(s_out[n]), need)
+            if self._stop_after(n, last, s_in, need):
                 for k in tentative:
                     r.held.add(k)
                     holder[k] = r.rid
@@ -384,7 +377,7 @@ class TrafficCore:
         lim: float,
     ) -> list[int]:
         """The controlled cells of the stretch from route index ``n`` on, to the next place to
-        stop (the same rule as ``_extend``) or the route length ``lim``, with the cells one robot
+        stop (as ``_extend`` finds it) or the route length ``lim``, with the cells one robot
         fills with them."""
         out: list[int] = []
         last = len(cells) - 1
@@ -393,13 +386,26 @@ class TrafficCore:
                 break
             c = int(cells[m])
             if self._ctl_f[c] and c not in r.held:
-                out.append(c)
-                out.extend(self._across.get(c, ()))
-            if self._nostop_f[c]:
-                need = max(need, float(s_out[m]))
-            if m == last or float(s_in[m + 1]) > need + self._stop_gap:
+                out.extend(self._take(r, c))
+            need = self._need(c, float(s_out[m]), need)
+            if self._stop_after(m, last, s_in, need):
                 break
         return out
+
+    def _take(self, r: _Robot, c: int) -> list[int]:
+        """Controlled cell ``c``, not ``r``'s yet, with the others of its passage's width or its
+        small junction that are not ``r``'s: a cell comes with them."""
+        return [c, *(m for m in self._across.get(c, ()) if m not in r.held)]
+
+    def _need(self, c: int, s_out: float, need: float) -> float:
+        """[m] where the footprint has left the stretch being granted, with route cell ``c``
+        (left at ``s_out``) in it: no stop on a lane cell or a lane's mouth."""
+        return max(need, s_out) if self._nostop_f[c] else need
+
+    def _stop_after(self, n: int, last: int, s_in: np.ndarray, need: float) -> bool:
+        """A place to stop after route index ``n``: every cell touched until the footprint has
+        left the lane is in (the route's end, or the next cell entered only beyond ``need``)."""
+        return n == last or float(s_in[n + 1]) > need + self._stop_gap
 
     def _route_ahead(self, r: _Robot) -> set[int]:
         """Every cell (controlled or not) of ``r``'s route still ahead, and its footprint."""
@@ -431,8 +437,8 @@ class TrafficCore:
 
     def _end_moves(self, live: list[_Robot], t: float) -> None:
         """Rule 6's second half: a robot moved out of another's way goes back to where it stood
-        once that robot has left the cells around that place (or has no route, or after
-        ``yield_timeout``). A move whose mission never began (nobody carried it out), or a robot
+        once that robot's route, and every other robot's, has left the cells around that place
+        (or after ``yield_timeout``). A move whose mission never began (nobody carried it out), or a robot
         given another mission meanwhile, is forgotten."""
         for r in live:
             mv = r.moved
@@ -449,18 +455,15 @@ class TrafficCore:
                 continue
             if not r.idle:
                 continue  # on its way to the bay
+            # the robot it made way for, and every other: back in the way of the next robot, it
+            # would be moved again
+            routed = [q for q in live if q is not r and q.track is not None]
             other = self.robots.get(mv.to)
-            done = other is None or other.track is None or t - mv.since > self.p.yield_timeout
-            if not done:
-                done = not (mv.cells & (self._route_ahead(other) | other.under))
-            if done and t - mv.since <= self.p.yield_timeout:
-                # nobody else's route runs through the place either: back there, it would stand
-                # in the way of the next robot, and be moved again
-                done = not any(
-                    mv.cells & (self._route_ahead(q) | q.under)
-                    for q in live
-                    if q is not r and q.track is not None
-                )
+            if other is not None and other.track is not None and all(q is not other for q in routed):
+                routed.append(other)
+            done = t - mv.since > self.p.yield_timeout or not any(
+                mv.cells & (self._route_ahead(q) | q.under) for q in routed
+            )
             if done:
                 r.moved = None
                 self._direct(r, "move", [], [mv.home], "", t)
@@ -578,20 +581,18 @@ class TrafficCore:
         """Direct ``y`` out of ``w``'s way: a detour or a bay, whichever is shorter."""
         if y.track is None:
             return False
-        others = set()
+        # the cells under the other robots; their routes ahead: a bay off every one where there is
+        # one (a robot waiting in a lane another comes through later closes it), else off ``w``'s
+        others: set[int] = set()
+        routes: set[int] = set()
         for r in by_id.values():
             if r.rid != y.rid:
                 others |= r.under
+                routes |= self._route_ahead(r)
         w_route = self._route_ahead(w) | w.under
         mine = y.under
         goal = y.goal_cell
         detour = self._reachable(y, (w_route | others) - mine, goal)
-        # a bay off every other robot's route where there is one (a robot waiting in a lane
-        # another comes through later closes it), else off ``w``'s
-        routes: set[int] = set()
-        for r in by_id.values():
-            if r.rid != y.rid:
-                routes |= self._route_ahead(r)
         bay, to_bay = self._bay(y, others - mine, w_route | routes) if routes else (None, math.inf)
         if bay is None:
             bay, to_bay = self._bay(y, others - mine, w_route)
