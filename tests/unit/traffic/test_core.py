@@ -39,6 +39,11 @@ def _cells(grant) -> set[tuple[int, int]]:
     return {tuple(c) for c in grant.cells}
 
 
+def _grants(tc: TrafficCore, odoms: list[Odometry], t: float) -> dict:
+    """Each robot's grant after one step, by robot id."""
+    return {gr.robot_id: gr for gr in tc.update(odoms, t)}
+
+
 def test_lanes_are_the_one_robot_passages_and_their_mouths_are_controlled() -> None:
     g = corridor()
     lane, ctl = lane_cells(g, R)
@@ -148,9 +153,7 @@ def test_the_first_robot_gets_the_whole_corridor_and_the_other_waits_outside_it(
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(2.5, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv2", [(19.5, 3.5), (2.5, 3.5)]))
-    grants = {
-        gr.robot_id: gr for gr in tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 3.5, 1)], 0.1)
-    }
+    grants = _grants(tc, [_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 3.5, 1)], 0.1)
     lane, _ = lane_cells(g, R)
     corridor_cells = {(i, 3) for i in range(6, 16)}
     assert corridor_cells <= _cells(grants["agv1"])  # granted whole, and the mouth beyond it
@@ -168,9 +171,7 @@ def test_cells_behind_a_robot_are_given_back_and_the_other_gets_them() -> None:
     tc.on_plan(_plan("agv2", [(19.5, 2.5), (2.5, 3.5)]))
     tc.update([_odom("agv1", 2.5, 3.5, 1), _odom("agv2", 19.5, 2.5, 1)], 0.1)
     # agv1 has crossed and stands in the east room; agv2 may now have the corridor
-    grants = {
-        gr.robot_id: gr for gr in tc.update([_odom("agv1", 18.5, 4.5, 2), _odom("agv2", 19.5, 2.5, 2)], 0.2)
-    }
+    grants = _grants(tc, [_odom("agv1", 18.5, 4.5, 2), _odom("agv2", 19.5, 2.5, 2)], 0.2)
     assert not any(i < 16 for i, _ in grants["agv1"].cells)
     assert {(i, 3) for i in range(6, 16)} <= _cells(grants["agv2"])
 
@@ -204,10 +205,7 @@ def test_a_cycle_of_waiting_robots_is_broken_by_the_later_id_going_to_a_bay_off_
     tc.update([_odom("agv3", 12.5, 16.5, 40), _odom("agv4", bx, by, 40)], 4.0)
     assert tc.robots["agv4"].bay >= 0
     tc.on_plan(_plan("agv3", [(12.5, 23.0), (11.5, 22.5)], seq=2))
-    out = {
-        gr.robot_id: gr
-        for gr in tc.update([_odom("agv3", 12.5, 23.0, 41, seq=2), _odom("agv4", bx, by, 41)], 4.1)
-    }
+    out = _grants(tc, [_odom("agv3", 12.5, 23.0, 41, seq=2), _odom("agv4", bx, by, 41)], 4.1)
     assert tc.robots["agv4"].bay < 0 and out["agv4"].yield_via == []
 
 
@@ -225,8 +223,7 @@ def test_a_robot_waiting_on_one_that_stands_is_sent_around_it_when_there_is_a_wa
     tc.on_plan(_plan("agv2", [(10.5, 2.5), (19.5, 2.5)]))  # on a mission, and it stopped (failed, dead)
     out = {}
     for k in range(1, 60):
-        out = {gr.robot_id: gr for gr in tc.update(
-            [_odom("agv1", 5.0, 2.5, k), _odom("agv2", 10.5, 2.5, k)], k * 0.1)}  # fmt: skip
+        out = _grants(tc, [_odom("agv1", 5.0, 2.5, k), _odom("agv2", 10.5, 2.5, k)], k * 0.1)
         if out["agv1"].yield_seq:
             break
     d = out["agv1"]
@@ -246,47 +243,63 @@ def _two_corridors():
     return Grid(b, 1.0)
 
 
-def test_an_idle_robot_in_the_way_is_moved_to_a_bay_off_the_route_and_back_once_the_other_passed() -> None:
+_HOME = (10.5, 2.5)  # where agv2 stands idle, in the upper corridor of _two_corridors
+_EAST = [(2.5, 2.5), (19.5, 2.5)]  # agv1's route through that corridor
+
+
+def _idle_robot_told_to_move(tc: TrafficCore, fleet: int = 2) -> tuple[dict, int]:
+    """agv1 bound east through the corridor, agv2 standing in it without a mission (plan_seq
+    0): steps until agv2 is told to move; the last grants and step."""
+    tc.on_plan(_plan("agv1", _EAST))
+    out, k = {}, 0
+    for k in range(1, 60):
+        odoms = [_odom("agv1", 5.0, 2.5, k, fleet=fleet), _odom("agv2", *_HOME, k, seq=0, fleet=fleet)]
+        out = _grants(tc, odoms, k * 0.1)
+        if out["agv2"].yield_seq:
+            break
+    return out, k
+
+
+def _start_move(tc: TrafficCore, d, k: int, fleet: int = 2) -> int:
+    """agv2 takes up the move mission of directive ``d``: its plan, one step under it; the step."""
     from messages.traffic import move_mission_id
+
+    move = _plan("agv2", [_HOME, tuple(d.yield_via[0])], seq=2)
+    tc.on_plan(msgspec_replace(move, mission_id=move_mission_id(d.yield_seq)))
+    k += 1
+    tc.update(
+        [_odom("agv1", 5.0, 2.5, k, fleet=fleet), _odom("agv2", *_HOME, k, seq=2, fleet=fleet)], k * 0.1
+    )
+    return k
+
+
+def test_an_idle_robot_in_the_way_is_moved_to_a_bay_off_the_route_and_back_once_the_other_passed() -> None:
     from services.core.lanes import route_cells
 
     g = _two_corridors()
     tc = TrafficCore(g, R)
-    route = [(2.5, 2.5), (19.5, 2.5)]
-    tc.on_plan(_plan("agv1", route))
-    home = (10.5, 2.5)
-    out, k = {}, 0
-    for k in range(1, 60):  # agv2 stands in the corridor without a mission (plan_seq 0)
-        out = {gr.robot_id: gr for gr in tc.update(
-            [_odom("agv1", 5.0, 2.5, k), _odom("agv2", *home, k, seq=0)], k * 0.1)}  # fmt: skip
-        if out["agv2"].yield_seq:
-            break
+    out, k = _idle_robot_told_to_move(tc)
     d = out["agv2"]
     assert d.yield_kind == "move" and d.yield_to == "agv1" and len(d.yield_via) == 1
     assert out["agv1"].yield_seq == 0  # the waiting robot keeps its way
     assert k * 0.1 >= tc.p.standing_time
     bay = g.world_to_cell(*d.yield_via[0])
-    on_route = {tuple(c) for c in route_cells(g, np.asarray(route), R + tc.p.margin).cells.tolist()}
+    on_route = {tuple(c) for c in route_cells(g, np.asarray(_EAST), R + tc.p.margin).cells.tolist()}
     assert tuple(bay) not in on_route
     assert tc.counters.moves == 1
     # agv2 drives its move mission to the bay and stands there; nothing more is asked of it while
     # agv1 still needs the cells around where agv2 stood
     bx, by = d.yield_via[0]
-    mission = move_mission_id(d.yield_seq)
-    tc.on_plan(msgspec_replace(_plan("agv2", [home, (bx, by)], seq=2), mission_id=mission))
-    k += 1
-    tc.update([_odom("agv1", 5.0, 2.5, k), _odom("agv2", *home, k, seq=2)], k * 0.1)
+    k = _start_move(tc, d, k)
     for k in range(k + 1, k + 20):  # noqa: B020
-        out = {gr.robot_id: gr for gr in tc.update(
-            [_odom("agv1", 6.0, 2.5, k, v=0.5), _odom("agv2", bx, by, k, seq=0)], k * 0.1)}  # fmt: skip
+        out = _grants(tc, [_odom("agv1", 6.0, 2.5, k, v=0.5), _odom("agv2", bx, by, k, seq=0)], k * 0.1)
     assert out["agv2"].yield_seq == d.yield_seq
     # agv1 has passed: agv2 is told to move back
     k += 1
-    out = {gr.robot_id: gr for gr in tc.update(
-        [_odom("agv1", 17.5, 2.5, k, v=0.5), _odom("agv2", bx, by, k, seq=0)], k * 0.1)}  # fmt: skip
+    out = _grants(tc, [_odom("agv1", 17.5, 2.5, k, v=0.5), _odom("agv2", bx, by, k, seq=0)], k * 0.1)
     back = out["agv2"]
     assert back.yield_seq == d.yield_seq + 1 and back.yield_kind == "move"
-    assert tuple(back.yield_via[0]) == home
+    assert tuple(back.yield_via[0]) == _HOME
     assert tc.counters.returns == 1
 
 
@@ -344,10 +357,7 @@ def test_a_robot_in_the_pocket_between_three_lane_mouths_holds_it_and_is_waited_
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(11.5, 18.5), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]))
     tc.on_plan(_plan("agv2", [(16.5, 14.5), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]))
-    grants = {
-        gr.robot_id: gr
-        for gr in tc.update([_odom("agv1", 11.5, 18.0, 1, v=0.5), _odom("agv2", 11.5, 14.5, 1, v=0.3)], 0.1)
-    }
+    grants = _grants(tc, [_odom("agv1", 11.5, 18.0, 1, v=0.5), _odom("agv2", 11.5, 14.5, 1, v=0.3)], 0.1)
     assert (11, 14) in _cells(grants["agv2"]) and (11, 14) not in _cells(grants["agv1"])
     assert grants["agv1"].waiting_for == "agv2"
     assert not ({(9, 14), (10, 14), (9, 13), (10, 13)} & _cells(grants["agv1"]))  # nothing past agv2
@@ -366,10 +376,7 @@ def test_a_lane_two_cells_wide_is_granted_across_its_width_to_one_robot() -> Non
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(0.5, 19.5), (0.5, 13.5)]))
     tc.on_plan(_plan("agv2", [(1.5, 13.5), (1.5, 19.5)]))
-    grants = {
-        gr.robot_id: gr
-        for gr in tc.update([_odom("agv1", 0.5, 19.5, 1, v=0.5), _odom("agv2", 1.5, 13.5, 1, v=0.5)], 0.1)
-    }
+    grants = _grants(tc, [_odom("agv1", 0.5, 19.5, 1, v=0.5), _odom("agv2", 1.5, 13.5, 1, v=0.5)], 0.1)
     lane = {(i, j) for i in (0, 1) for j in (16, 17)}
     assert lane | {(0, 15), (1, 15)} <= _cells(grants["agv1"])  # the lane and its mouth, whole
     assert not (lane & _cells(grants["agv2"])) and grants["agv2"].waiting_for == "agv1"
@@ -385,10 +392,7 @@ def test_one_robot_at_a_time_in_a_small_junction_of_several_lanes() -> None:
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(10.0, 11.5), (10.0, 14.5), (16.5, 14.5)]))
     tc.on_plan(_plan("agv2", [(11.5, 20.0), (11.5, 14.5), (10.0, 14.5), (10.0, 10.5)]))
-    grants = {
-        gr.robot_id: gr
-        for gr in tc.update([_odom("agv1", 10.0, 12.0, 1, v=0.5), _odom("agv2", 11.5, 19.8, 1, v=0.5)], 0.1)
-    }
+    grants = _grants(tc, [_odom("agv1", 10.0, 12.0, 1, v=0.5), _odom("agv2", 11.5, 19.8, 1, v=0.5)], 0.1)
     junction = {(9, 14), (10, 14), (11, 14), (12, 14), (11, 15), (12, 15)}
     assert junction <= _cells(grants["agv1"])
     assert not (junction & _cells(grants["agv2"])) and grants["agv2"].waiting_for == "agv1"
@@ -403,10 +407,7 @@ def test_a_route_crossing_from_one_column_of_a_lane_to_the_other_gets_no_stop_in
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(12.5, 19.6), (12.5, 17.2), (11.5, 16.6), (11.5, 14.5), (9.5, 14.5)]))
     tc.on_plan(_plan("agv2", [(11.5, 15.4), (11.5, 15.3)]))
-    grants = {
-        gr.robot_id: gr
-        for gr in tc.update([_odom("agv1", 12.5, 19.6, 1, v=0.5), _odom("agv2", 11.5, 15.4, 1)], 0.1)
-    }
+    grants = _grants(tc, [_odom("agv1", 12.5, 19.6, 1, v=0.5), _odom("agv2", 11.5, 15.4, 1)], 0.1)
     assert grants["agv1"].waiting_for == "agv2"
     assert not (_NORTH_LANE & _cells(grants["agv1"]))
 
@@ -421,10 +422,7 @@ def test_nobody_stops_on_a_lane_mouth_that_opens_onto_open_space() -> None:
     tc = TrafficCore(g, R)
     tc.on_plan(_plan("agv1", [(3.0, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv2", [(16.5, 3.5), (2.5, 3.5)]))
-    grants = {
-        gr.robot_id: gr
-        for gr in tc.update([_odom("agv1", 3.0, 3.5, 1, v=0.5), _odom("agv2", 16.5, 3.5, 1, v=0.5)], 0.1)
-    }
+    grants = _grants(tc, [_odom("agv1", 3.0, 3.5, 1, v=0.5), _odom("agv2", 16.5, 3.5, 1, v=0.5)], 0.1)
     assert {(i, 3) for i in range(5, 16)} <= _cells(grants["agv2"])
     assert grants["agv2"].waiting_for == ""
     assert grants["agv1"].waiting_for == "agv2" and not _cells(grants["agv1"])
@@ -441,7 +439,7 @@ def _head_on_at_the_mouth(tc: TrafficCore, extra=(), plans=()) -> dict:
     for k in range(1, 40):
         odoms = [_odom("agv1", 5.5, 3.5, k), _odom("agv2", 9.5, 3.5, k)]
         odoms += [_odom(rid, x, y, k, v=0.5, fleet=3) for rid, x, y in extra]
-        out = {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+        out = _grants(tc, odoms, k * 0.1)
         if any(gr.yield_seq for gr in out.values()):
             break
     return out
@@ -472,27 +470,12 @@ def test_a_bay_is_taken_off_every_other_robots_route_where_there_is_one() -> Non
 
 
 def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_its_place() -> None:
-    from messages.traffic import move_mission_id
-
-    g = _two_corridors()
-    tc = TrafficCore(g, R)
-    route = [(2.5, 2.5), (19.5, 2.5)]
-    tc.on_plan(_plan("agv1", route))
-    home = (10.5, 2.5)
-    out, k = {}, 0
-    for k in range(1, 60):  # agv2 stands in the corridor without a mission
-        out = {gr.robot_id: gr for gr in tc.update(
-            [_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=0, fleet=3)],
-            k * 0.1)}  # fmt: skip
-        if out["agv2"].yield_seq:
-            break
+    tc = TrafficCore(_two_corridors(), R)
+    out, k = _idle_robot_told_to_move(tc, fleet=3)
     d = out["agv2"]
     assert d.yield_kind == "move" and d.yield_to == "agv1"
     bx, by = d.yield_via[0]
-    move = _plan("agv2", [home, (bx, by)], seq=2)
-    tc.on_plan(msgspec_replace(move, mission_id=move_mission_id(d.yield_seq)))
-    k += 1
-    tc.update([_odom("agv1", 5.0, 2.5, k, fleet=3), _odom("agv2", *home, k, seq=2, fleet=3)], k * 0.1)
+    k = _start_move(tc, d, k, fleet=3)
     # agv3 comes along the same corridor behind agv1
     tc.on_plan(_plan("agv3", [(2.5, 4.5), (2.5, 2.5), (19.5, 2.5)]))
 
@@ -501,7 +484,7 @@ def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_
         k += 1
         odoms = [_odom("agv1", *a1, k, v=0.5, fleet=3), _odom("agv2", bx, by, k, seq=0, fleet=3),
                  _odom("agv3", *a3, k, v=0.5, fleet=3)]  # fmt: skip
-        return {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+        return _grants(tc, odoms, k * 0.1)
 
     step((6.0, 2.5), (2.5, 4.0))
     # agv1 has passed, agv3 has not: agv2 would stand in agv3's way again, it stays in the bay
@@ -510,7 +493,7 @@ def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_
     out = step((18.5, 4.5), (17.5, 2.5))  # both have passed: back home
     back = out["agv2"]
     assert back.yield_seq == d.yield_seq + 1 and back.yield_kind == "move"
-    assert tuple(back.yield_via[0]) == home
+    assert tuple(back.yield_via[0]) == _HOME
 
 
 def _late_arrival(params=None) -> dict:
@@ -528,7 +511,7 @@ def _late_arrival(params=None) -> dict:
         odoms = [_odom("agv1", 4.0, 3.5, k, fleet=3), _odom("agv3", 12.5 + 0.002 * k, 3.5, k, v=0.1, fleet=3)]
         if k > 110:
             odoms.append(_odom("agv2", 3.5, 1.5, k, v=0.5, fleet=3))
-        out = {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+        out = _grants(tc, odoms, k * 0.1)
     return out
 
 
@@ -565,7 +548,7 @@ def test_a_robot_in_a_bay_goes_on_once_the_other_has_passed_it_not_once_it_has_l
 
     def step(k: int, x1: float) -> dict:
         odoms = [_odom("agv1", x1, 2.5, k, v=0.5), _odom("agv2", *niche, k)]
-        return {gr.robot_id: gr for gr in tc.update(odoms, k * 0.1)}
+        return _grants(tc, odoms, k * 0.1)
 
     step(1, 8.0)
     a1, a2 = tc.robots["agv1"], tc.robots["agv2"]
