@@ -211,11 +211,6 @@ def free_runs(free: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     return np.moveaxis(lab, -1, axis), np.moveaxis(length, -1, axis)
 
 
-def _runs(free: np.ndarray, axis: int) -> np.ndarray:
-    """Length (in cells) of the run of free cells along ``axis`` that each cell belongs to."""
-    return free_runs(free, axis)[1]
-
-
 def lane_width_cells(grid, radius: float, margin: float = 1.0) -> float:
     """The width [cells] a passage needs for two robots of ``radius`` to pass with ``margin``
     [m] to spare, ``2 * (2 radius) + margin``: a narrower free run makes a lane."""
@@ -234,8 +229,8 @@ def lane_cells(grid, radius: float, margin: float = 1.0) -> tuple[np.ndarray, np
     """
     free = ~np.asarray(grid.blocked, dtype=bool)
     need = lane_width_cells(grid, radius, margin)
-    across_x = _runs(free, axis=1)  # run along the row: the width of a vertical passage
-    across_y = _runs(free, axis=0)  # run along the column: the width of a horizontal passage
+    across_x = free_runs(free, axis=1)[1]  # run along the row: the width of a vertical passage
+    across_y = free_runs(free, axis=0)[1]  # run along the column: the width of a horizontal passage
     lane = free & ((across_x < need) | (across_y < need))
     near = np.zeros_like(lane)
     near[1:, :] |= lane[:-1, :]
