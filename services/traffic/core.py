@@ -8,7 +8,9 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    local avoidance of the other robots.
 2. **Reservations run ahead along the route, first come first served.** A robot holds the
    controlled cells under its footprint, plus the cells of its route up to ``horizon`` metres
-   ahead, as far as no other robot holds them; cells behind it are given back. Robots are
+   ahead, as far as no other robot holds them; cells behind it are given back, and so is every
+   held cell beyond the first controlled cell ahead it does not hold (a replanned route keeps
+   no cell it reaches only later). Robots are
    served longest waiting first, then in id order, so two robots that reach a free cell in one
    step get it by id. A robot that has waited ``claim_time`` at its stop line *claims* the
    stretch it waits for (up to ``horizon`` beyond the stop line): no robot that came later is
@@ -298,9 +300,20 @@ class TrafficCore:
         return out
 
     def _release(self, r: _Robot) -> None:
+        """Keep the controlled cells under the footprint and the held cells of the route ahead
+        up to the first controlled cell ahead it does not hold; the rest is given back. (A robot
+        that replanned kept cells its new route reached only much later, on another aisle,
+        and closed that aisle to the others meanwhile.)"""
         keep = set(r.footprint)
         if r.track is not None and r.held and r.track.length - r.track.s > _AT_END:
-            keep |= self._with_across(r.held & self._ahead_ids(r)) & r.held
+            idx = self._ahead(r)
+            ids = r.track.ids[idx]
+            held = np.isin(ids, np.fromiter(r.held, dtype=np.int64, count=len(r.held)))
+            gap = self._ctl_f[ids] & ~held & (r.track.cells.s_in[idx] > r.track.s + 1e-9)
+            if r.footprint:
+                gap &= ~np.isin(ids, np.fromiter(r.footprint, dtype=np.int64, count=len(r.footprint)))
+            k = int(np.argmax(gap)) if gap.any() else len(ids)
+            keep |= self._with_across(set(ids[:k][held[:k]].tolist())) & r.held
         r.held = keep
 
     def _extend(

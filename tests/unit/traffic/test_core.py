@@ -560,3 +560,19 @@ def test_a_robot_in_a_bay_goes_on_once_the_other_has_passed_it_not_once_it_has_l
     out = step(3, 16.0)  # 3.5 m past it, with most of the shared corridor still ahead of it
     assert a2.conflict & tc._route_ahead(a1)
     assert out["agv2"].yield_via == []
+
+
+def test_a_replanned_robot_gives_back_the_cells_its_new_route_reaches_only_later() -> None:
+    tc = TrafficCore(_two_corridors(), R)
+    tc.on_plan(_plan("agv1", [(3.5, 2.5), (19.5, 2.5)]))
+    upper = {(i, 2) for i in range(7, 15)}
+    out = _grants(tc, [_odom("agv1", 3.5, 2.5, 1, fleet=1)], 0.1)
+    assert upper <= _cells(out["agv1"])
+    # a new route by the lower corridor, back into the upper one from its east end: the upper
+    # corridor's cells are on it, but only after the lower corridor and the east room
+    tc.on_plan(_plan("agv1", [(3.5, 2.5), (3.5, 6.5), (18.5, 6.5), (18.5, 2.5), (12.5, 2.5)], seq=2))
+    out = _grants(tc, [_odom("agv1", 3.5, 2.5, 2, seq=2, fleet=1)], 0.2)
+    assert not upper & _cells(out["agv1"])
+    out = _grants(tc, [_odom("agv1", 3.5, 6.0, 3, seq=2, fleet=1)], 0.3)
+    mine = _cells(out["agv1"])
+    assert {(i, 6) for i in range(7, 15)} <= mine and not upper & mine
