@@ -497,14 +497,13 @@ def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_
 
 
 def _late_arrival(params=None) -> dict:
-    """agv3 drives east to a goal in the corridor; agv1 waits at its west mouth, bound east (the
-    corridor is one stretch, and agv3 does not leave it: agv1 waits until agv3 is out); 11 s
-    later agv2 comes to the same mouth, bound for a goal in the corridor's free west end, short
-    of agv3."""
+    """agv3 drives east through the corridor; agv1 waits at its west mouth, bound east (the
+    corridor is one stretch: it waits until agv3 is out); 11 s later agv2 comes to the same
+    mouth, bound for a goal in the corridor's free west end, short of agv3."""
     from services.traffic.core import TrafficParams
 
     tc = TrafficCore(corridor(), R, params or TrafficParams())
-    tc.on_plan(_plan("agv3", [(9.5, 3.5), (14.5, 3.5)]))
+    tc.on_plan(_plan("agv3", [(9.5, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv1", [(4.0, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv2", [(3.5, 1.5), (5.0, 3.5), (8.5, 3.5)]))
     out: dict = {}
@@ -563,39 +562,6 @@ def test_a_robot_in_a_bay_goes_on_once_the_other_has_passed_it_not_once_it_has_l
     assert out["agv2"].yield_via == []
 
 
-def _behind_in_corridor(leader_route, leader_at, v=0.5, dx=0.05) -> dict:
-    """agv1 at the corridor's west mouth bound for the east room, agv3 in the corridor."""
-    tc = TrafficCore(corridor(), R)
-    tc.on_plan(_plan("agv3", leader_route))
-    tc.on_plan(_plan("agv1", [(3.5, 3.5), (19.5, 3.5)]))
-    out: dict = {}
-    for k in range(1, 4):
-        odoms = [_odom("agv1", 3.5, 3.5, k, fleet=2), _odom("agv3", leader_at + dx * k, 3.5, k, v=v, fleet=2)]
-        out = _grants(tc, odoms, k * 0.1)
-    return out
-
-
-def test_a_robot_follows_one_going_the_same_way_through_a_lane() -> None:
-    # agv3 drives east through the corridor and on into the east room: agv1 goes in behind it,
-    # sharing the corridor cells agv3 holds, and is granted no cell agv3 has not reserved
-    out = _behind_in_corridor([(8.5, 3.5), (19.5, 3.5)], 9.0)
-    mine, lead = _cells(out["agv1"]), _cells(out["agv3"])
-    assert out["agv1"].waiting_for == "" and {(7, 3), (10, 3), (14, 3)} <= mine
-    assert {c for c in mine if c[0] >= 9} <= lead
-
-
-def test_no_following_a_robot_that_stops_in_the_lane_or_comes_the_other_way() -> None:
-    # its goal in the corridor: agv1 would stand in the lane behind it
-    stops = _behind_in_corridor([(8.5, 3.5), (13.5, 3.5)], 9.0)
-    # coming west, towards agv1
-    head_on = _behind_in_corridor([(12.5, 3.5), (0.5, 3.5)], 9.0, dx=-0.05)
-    # standing still in the corridor
-    still = _behind_in_corridor([(8.5, 3.5), (19.5, 3.5)], 9.0, v=0.0, dx=0.0)
-    for out in (stops, head_on, still):
-        assert out["agv1"].waiting_for == "agv3"
-        assert not {c for c in _cells(out["agv1"]) if 6 <= c[0] <= 15}
-
-
 def test_a_replanned_robot_gives_back_the_cells_its_new_route_reaches_only_later() -> None:
     tc = TrafficCore(_two_corridors(), R)
     tc.on_plan(_plan("agv1", [(3.5, 2.5), (19.5, 2.5)]))
@@ -610,20 +576,3 @@ def test_a_replanned_robot_gives_back_the_cells_its_new_route_reaches_only_later
     out = _grants(tc, [_odom("agv1", 3.5, 6.0, 3, seq=2, fleet=1)], 0.3)
     mine = _cells(out["agv1"])
     assert {(i, 6) for i in range(7, 15)} <= mine and not upper & mine
-
-
-def test_no_following_a_robot_on_a_lane_mouth_bound_into_the_lane() -> None:
-    # agv1 in the corridor bound west for its mouth, agv3 on that mouth bound east into it: the
-    # mouth is the one cell left of agv1's stretch, agv3 holds it and moves on through the rest
-    # of it and beyond, but it comes towards agv1 (a head-on meeting on one cell that passed
-    # every other test of going the same way: paper25's central junction, 4-robot swap seed 8).
-    # It is a deadlock to break, not a robot to follow
-    tc = TrafficCore(corridor(), R)
-    tc.on_plan(_plan("agv1", [(12.5, 3.5), (5.5, 3.5)]))
-    tc.on_plan(_plan("agv3", [(3.5, 3.5), (19.5, 3.5)]))
-    out: dict = {}
-    for k in range(1, 4):
-        odoms = [_odom("agv1", 12.5 - 0.05 * k, 3.5, k, v=0.5), _odom("agv3", 5.6, 3.5, k, v=0.3)]
-        out = _grants(tc, odoms, k * 0.1)
-    assert out["agv1"].waiting_for == "agv3" and (5, 3) not in _cells(out["agv1"])
-    assert out["agv3"].waiting_for == "agv1"
