@@ -534,7 +534,6 @@ def test_a_robot_in_a_bay_goes_on_once_the_other_has_passed_it_not_once_it_has_l
     # the two routes shared, the whole corridor: more than 60 s on a warehouse aisle (10
     # robots, one hour). Now it follows agv1 as soon as agv1 has passed the niche.
     from services.core.grid import Grid
-    from services.core.lanes import cell_ids as ids_of
 
     b = np.ones((5, 32), dtype=bool)
     b[1:4, 1:6] = False  # a room at the west end
@@ -553,7 +552,7 @@ def test_a_robot_in_a_bay_goes_on_once_the_other_has_passed_it_not_once_it_has_l
     step(1, 8.0)
     a1, a2 = tc.robots["agv1"], tc.robots["agv2"]
     # agv2 is in the bay for agv1, as _give_way leaves it
-    a2.bay = int(ids_of(np.array([g.world_to_cell(*niche)]), g.width)[0])
+    a2.bay = tc._cell_at(*niche)
     a2.yield_to, a2.yield_kind, a2.yield_via, a2.yield_since = "agv1", "bay", [niche], 0.1
     a2.conflict = tc._route_ahead(a1) & tc._route_ahead(a2)
     assert step(2, 11.0)["agv2"].yield_via  # agv1 is about to pass: it stays
