@@ -56,6 +56,18 @@ class OccupancyGrid(msgspec.Struct, frozen=True, kw_only=True):
         if self.data.translate(None, _VALID_VALUES):
             raise ValueError("grid data holds cell values other than 0..100 and 255 (unknown)")
 
+    def same_map(self, other: OccupancyGrid | None) -> bool:
+        """Does ``other`` describe the same map (cells, resolution, origin, frame), whatever its stamp?
+
+        A latched map reaches a subscriber twice at times (history and live, or a publisher's
+        restart): a consumer that rebuilt its state each time would lose what it built on it
+        at an arbitrary, load-dependent moment.
+        """
+        return other is not None and (
+            self.width, self.height, self.resolution, self.origin_x, self.origin_y, self.frame_id, self.data
+        ) == (other.width, other.height, other.resolution, other.origin_x, other.origin_y, other.frame_id,
+              other.data)  # fmt: skip
+
     def to_numpy(self) -> np.ndarray:
         """Read-only ``uint8`` view of shape ``(height, width)``, indexed ``[j, i]``."""
         import numpy as np

@@ -145,6 +145,7 @@ class DWACore:
     reject_error: Callable[[Any], None] = lambda err: None  # Rejections.reject_error
     clock: Callable[[], float] = time.monotonic
     ctrl: Any = None
+    map_msg: OccupancyGrid | None = None  # the static map the controller was built on
     path: Path | None = None
     goal: Goal | None = None
     awaiting_since: float | None = None  # a plan is awaited since (clock)
@@ -186,8 +187,12 @@ class DWACore:
     def on_map(self, msg: OccupancyGrid) -> None:
         from services.local_dwa import DWAController, DWAParams
 
-        grid = msg.to_grid()
         with self._lock:
+            if self.ctrl is not None and msg.same_map(self.map_msg):
+                log.info("%s: the same map again (latched history and live, or republished)", self.robot)
+                return  # nothing new: rebuilding would reset the path's progress mid-mission
+            grid = msg.to_grid()
+            self.map_msg = msg
             if self.ctrl is not None:
                 self.ctrl.update_map(grid)
             else:
@@ -206,6 +211,7 @@ class DWACore:
             wp = path.waypoints_array()
             if replaced is None or replaced.mission_id != path.mission_id:
                 self.guard.reset(wp, path.length)
+                self._start_mission()  # the first plan of a mission (its goal may still be on its way)
                 verdict = "ok"
             else:
                 verdict = self.guard.observe(wp, path.length, self._told)
@@ -223,6 +229,14 @@ class DWACore:
             )
             self.plan_arrived.set()
 
+    def _start_mission(self) -> None:
+        """What a new mission starts without (the lock is held): called once per mission, by
+        its goal or by its first plan, whichever comes first."""
+        self.cycle_ms.clear()  # cycle times are reported per mission
+        self._avoided.clear()  # a new mission plans around whoever stands in its way anew
+        self._bay = None
+        self._detour_avoid.clear()
+
     def on_goal(self, goal: Goal) -> None:
         """A new mission starts: await its plan. Goals off the map or inside an obstacle are
         rejected (counted, dropped): the planner refuses them too, the mission goes on."""
@@ -237,13 +251,13 @@ class DWACore:
                     self.reject_error(err)
                     return
             self.goal = goal
-            self.cycle_ms.clear()  # cycle times are reported per mission
-            self.guard.reset()
-            self._avoided.clear()  # a new mission plans around whoever stands in its way anew
-            self._bay = None
-            self._detour_avoid.clear()
             if goal.mission_id and self.path is not None and self.path.mission_id == goal.mission_id:
-                return  # its plan came first (another key, another callback thread): nothing to await
+                # its plan came first (another key, another callback thread) and started the
+                # mission already: resetting now would forget what its first cycles did, at a
+                # moment that depends on the machine's load
+                return
+            self.guard.reset()
+            self._start_mission()
             self.awaiting_since = self.clock()
             self.plan_arrived.clear()
 

@@ -55,12 +55,17 @@ class TrafficService:
     clock: Callable[[], float] = time.monotonic
     last: TrafficState | None = None
     late: int = 0  # steps decided with odometry or plans missing (wall-clock fallback)
+    map_msg: OccupancyGrid | None = None  # the static map the core was built on
 
     def on_map(self, msg: OccupancyGrid) -> None:
         from services.traffic.core import TrafficCore
 
         with self._lock:
+            if self.core is not None and msg.same_map(self.map_msg):
+                log.info("traffic: the same map again (latched history and live, or republished): kept")
+                return  # set_map would drop every robot's reservations
             grid = msg.to_grid()
+            self.map_msg = msg
             if self.core is None:
                 self.core = TrafficCore(grid, self.robot_radius, self.params)
             else:

@@ -82,12 +82,34 @@ def test_stack_and_in_process_give_the_same_trace_and_metrics(tmp_path: Path, wh
     assert len(stack["paths"]) == len(tr.paths) == m.replans + 1
 
 
+def _why_different(a: dict, b: dict, logs: list[Path]) -> str:
+    """Where two stack runs part (a short message instead of two full traces), with what the
+    nodes logged when a wall-clock limit decided (a run is only reproducible without one)."""
+    from services.bench.stack import wall_clock_warnings
+
+    ta, tb = a["trace"], b["trace"]
+    n = min(len(ta["x"]), len(tb["x"]))
+    k = next((i for i in range(n) if any(ta[f][i] != tb[f][i] for f in POSE)), n)
+    keys = ("status", "reason", "steps", "replans", "time_to_goal")
+    lines = [
+        f"steps {len(ta['x'])} and {len(tb['x'])}; first different sample {k}"
+        + (f" (t {ta['t'][k]:.1f} s)" if k < n else ""),
+        f"run 0: {dict((m, a['metrics'].get(m)) for m in keys)}",
+        f"run k: {dict((m, b['metrics'].get(m)) for m in keys)}",
+    ]
+    warned = [f"{d.name}: {w}" for d in logs for w in wall_clock_warnings(d)]
+    lines += warned or ["no wall-clock limit logged"]
+    return "\n".join(lines)
+
+
 def test_ten_stack_runs_of_the_livelock_scenario_are_identical(tmp_path: Path) -> None:
     first = _stack(LIVELOCK, tmp_path / "run0.json")
     assert first["metrics"]["reached"], first["metrics"]["status"]
     for k in range(1, 10):
         again = _stack(LIVELOCK, tmp_path / f"run{k}.json")
-        assert again["trace"] == first["trace"], f"run {k} differs from run 0"
+        logs = [tmp_path / "run0.logs", tmp_path / f"run{k}.logs"]
+        same = again["trace"] == first["trace"]  # a bool: two full traces would bury the message
+        assert same, f"run {k} differs from run 0: " + _why_different(first, again, logs)
         assert again["paths"] == first["paths"], f"run {k} planned differently"
         assert json.dumps({n: again["metrics"][n] for n in SAME}) == json.dumps(
             {n: first["metrics"][n] for n in SAME}

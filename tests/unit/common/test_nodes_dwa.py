@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import numpy as np
 import pytest
 
@@ -147,7 +148,77 @@ def test_a_plan_that_comes_before_its_goal_is_not_awaited_again(core) -> None:
     assert core.holding()
 
 
-def test_the_same_plan_twice_is_applied_once(core) -> None:
+def _drive(c: DWACore, steps: int, at: dict | None = None) -> list[tuple[float, float, int]]:
+    """Lockstep cycles of ``c`` on the unicycle it commands; ``at``: step -> call made before it.
+    Returns each step's command and the sub-target index of the status it published."""
+    x, y, th, v, w = 1.5, 1.5, 0.0, 0.0, 0.0
+    out = []
+    for k in range(1, steps):
+        if at and k in at:
+            at[k]()
+        odom = Odometry(stamp_ns=k * 100_000_000, robot_id="r1", x=x, y=y, theta=th, v=v, w=w,
+                        step=k, plan_seq=1)  # fmt: skip
+        tw = c.step(odom, None)
+        v, w = tw.v, tw.w
+        th += w * 0.1
+        x, y = x + v * math.cos(th) * 0.1, y + v * math.sin(th) * 0.1
+        out.append((tw.v, tw.w, c.bus.statuses[-1].subtarget_index))
+    return out
+
+
+@pytest.mark.parametrize("stamp", [1, 9], ids=["the-same-message", "republished"])
+def test_the_latched_map_again_mid_mission_changes_no_command(stamp: int) -> None:
+    # a latched map reaches a subscriber twice at times (history and live): the controller was
+    # rebuilt and its path set anew, back to the first sub-target, at a moment set by the load
+    def run(again: bool) -> list:
+        bus = Bus()
+        c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                    bus.requests.append, debug_every=0)  # fmt: skip
+        c.bus = bus  # type: ignore[attr-defined]
+        c.on_map(_open_grid())
+        c.on_goal(Goal(stamp_ns=1, robot_id="r1", x=7.0, y=7.0, mission_id="m"))
+        bent = [(1.5, 1.5), (6.0, 1.5), (7.0, 7.0)]
+        c.on_plan(msgspec.structs.replace(_path(), waypoints=bent, length=10.1, turning_points=1))
+
+        def again_now() -> None:
+            kept = (c.ctrl, c.ctrl.sub, c.ctrl.monitor.__dict__.copy())
+            c.on_map(_open_grid_at(stamp))
+            # its progress (sub-target, the no-progress monitor that starts a recovery) is kept
+            assert (c.ctrl, c.ctrl.sub, c.ctrl.monitor.__dict__) == kept
+
+        return _drive(c, 160, {110: again_now} if again else None)
+
+    plain = run(False)
+    assert plain[108][2] >= 2  # past the turning point when the map comes again
+    assert run(True) == plain
+
+
+def _open_grid_at(stamp: int) -> OccupancyGrid:
+    return msgspec.structs.replace(_open_grid(), stamp_ns=stamp)
+
+
+def test_a_goal_that_comes_after_its_plan_and_first_cycles_changes_no_command(core) -> None:
+    # goal and plan travel on different keys: when the plan came first and the controller ran
+    # on it, the goal arriving later started the mission over (replan guard, avoided robots)
+    def run(goal_at: int | None) -> list:
+        bus = Bus()
+        c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                    bus.requests.append, debug_every=0)  # fmt: skip
+        c.bus = bus  # type: ignore[attr-defined]
+        c.on_map(_open_grid())
+        goal = Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5, mission_id="m")
+        if goal_at is None:
+            c.on_goal(goal)
+        c.on_plan(_path())
+        c.guard.observe(np.array([[1.5, 1.5], [8.0, 1.5]]), 6.5)  # a replan that returned the same way
+        repeats = c.guard.repeats
+        _drive(c, 20, {goal_at: lambda: c.on_goal(goal)} if goal_at else None)
+        return [repeats, c.guard.repeats, len(c.guard._recent)]
+
+    first = run(None)
+    assert first[0] == 1
+    assert run(10) == first
+
     core.on_map(_open_grid())
     core.on_plan(_path())
     first = core.path

@@ -346,6 +346,34 @@ def test_the_service_decides_a_step_once_it_has_every_robot_and_starts_afresh_on
     assert out[-1].step == 0 and out[-1].grant("agv1") is not None
 
 
+def test_the_latched_map_again_keeps_every_reservation() -> None:
+    # a latched map reaches a subscriber twice at times (history and live): rebuilding the core's
+    # map then dropped every robot's held cells at a moment set by the machine's load
+    from messages.map import OccupancyGrid
+    from services.traffic.node import TrafficService
+
+    def run(again: OccupancyGrid | None) -> list:
+        out = []
+        svc = TrafficService(out.append, robot_radius=R)
+        svc.on_map(OccupancyGrid.from_grid(corridor(), stamp_ns=1))
+        svc.on_plan(_plan("agv1", [(2.5, 3.5), (19.5, 3.5)]))
+        svc.on_plan(_plan("agv2", [(19.5, 3.5), (2.5, 3.5)]))
+        for k in range(1, 40):
+            if k == 20 and again is not None:
+                before = {r: set(s.held) for r, s in svc.core.robots.items()}
+                svc.on_map(again)
+                assert {r: set(s.held) for r, s in svc.core.robots.items()} == before
+            svc.on_odom(_odom("agv1", min(2.5 + 0.1 * k, 8.0), 3.5, k, v=0.5))
+            svc.on_odom(_odom("agv2", 19.5, 3.5, k))
+        return out
+
+    plain = run(None)
+    held = {tuple(c) for c in plain[18].grant("agv1").cells}
+    assert held and any(i >= 6 for i, _ in held)  # agv1 holds corridor cells before the map comes again
+    assert run(OccupancyGrid.from_grid(corridor(), stamp_ns=1)) == plain  # the same message again
+    assert run(OccupancyGrid.from_grid(corridor(), stamp_ns=7)) == plain  # a republication
+
+
 def test_a_robot_in_the_pocket_between_three_lane_mouths_holds_it_and_is_waited_for() -> None:
     # paper25's junction where the lanes from the north (x 11-12), the south-west (x 9-10) and
     # the east (y 14-15) meet: agv2, coming from the east, stands with its footprint on the one
