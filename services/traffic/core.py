@@ -26,8 +26,9 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
    it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
    open space before one in a lane, then the lowest priority (the largest id) first. It
-   *detours* (replans keeping out of the route of the robot waiting for it, when such a way
-   exists and is not much longer), or it drives into a *bay* (the nearest free cell off that
+   *detours* (replans keeping out of the route of the robot waiting for it, and of the cells
+   held or claimed by every robot whose waits lead to it, when such a way exists and is not
+   much longer), or it drives into a *bay* (the nearest free cell off that
    route, and off every other robot's route where there is one, its neighbours too) and waits
    there until the other's route no longer runs through a cell the two routes shared near the
    bay (within 2.5 m); then it plans on to its goal, behind the other where both go the same
@@ -167,6 +168,8 @@ class TrafficCore:
         self.robots: dict[str, _Robot] = {}
         self.counters = TrafficCounters()
         self._cycles: dict[frozenset, dict] = {}  # live cycles: since, attempts, last directive time
+        self._claims: dict[int, str] = {}  # cell -> the robot that claims it, this step (rule 2)
+        self._wait: dict[str, str] = {}  # robot -> the robot it waits for, this step (rule 4)
         self.set_map(grid)
 
     # -- inputs -------------------------------------------------------------------------------
@@ -262,6 +265,7 @@ class TrafficCore:
         claims: dict[int, str] = {}
         for r in sorted(live, key=turn):
             self._extend(r, holder, t, standing, claims)
+        self._claims = claims
         self._deadlocks(live, t)
         return [self._grant(r) for r in live]
 
@@ -516,6 +520,7 @@ class TrafficCore:
     def _deadlocks(self, live: list[_Robot], t: float) -> None:
         by_id = {r.rid: r for r in live}
         wait = {r.rid: r.waiting_for for r in live if r.wait_since is not None and r.waiting_for in by_id}
+        self._wait = wait
         seen: set[frozenset] = set()
         for start in sorted(wait):
             path, node = [], start
@@ -605,7 +610,14 @@ class TrafficCore:
         w_route = self._route_ahead(w) | w.under
         mine = y.under
         goal = y.goal_cell
-        detour = self._reachable(y, (w_route | others) - mine, goal)
+        # a detour through cells held or claimed by a robot that waits (in the end) for ``y``
+        # would have ``y`` wait for it there: a new cycle (paper25, 4 robots, seed 16)
+        up = self._upstream(y.rid)
+        taken = {c for c, rid in self._claims.items() if rid in up}
+        for rid in up:
+            taken |= by_id[rid].held if rid in by_id else set()
+        keep_out = (w_route | others | taken) - mine
+        detour = self._reachable(y, keep_out, goal)
         bay, to_bay = self._bay(y, others - mine, w_route | routes) if routes else (None, math.inf)
         if bay is None:
             bay, to_bay = self._bay(y, others - mine, w_route)
@@ -614,7 +626,7 @@ class TrafficCore:
             back = self._bfs(bay, set()).get(goal)  # the others move on: the static map
             via_cost = to_bay + back if back is not None else math.inf
         if detour is not None and detour <= self.p.detour_factor * via_cost + self.p.detour_slack:
-            avoid = sorted((w_route | others) - mine)
+            avoid = sorted(keep_out)
             self._direct(y, "detour", avoid, [], w.rid, t)
             self.counters.detours += 1
             return True
@@ -629,6 +641,19 @@ class TrafficCore:
             y.held = set(y.footprint)
             return True
         return False
+
+    def _upstream(self, rid: str) -> set[str]:
+        """The robots whose chain of waits (this step) leads to ``rid``."""
+        up: set[str] = set()
+        for start in self._wait:
+            chain, node = [], start
+            while node in self._wait and node not in chain and node != rid:
+                chain.append(node)
+                node = self._wait[node]
+            if node == rid:
+                up.update(chain)
+        up.discard(rid)
+        return up
 
     def _direct(self, r: _Robot, kind: str, avoid: Any, via: list, to: str, t: float) -> None:
         W = self.grid.width

@@ -603,3 +603,38 @@ def test_a_replanned_robot_gives_back_the_cells_its_new_route_reaches_only_later
     out = _grants(tc, [_odom("agv1", 3.5, 6.0, 3, seq=2, fleet=1)], 0.3)
     mine = _cells(out["agv1"])
     assert {(i, 6) for i in range(7, 15)} <= mine and not upper & mine
+
+
+def test_a_detour_keeps_out_of_the_cells_of_robots_that_wait_for_the_one_giving_way() -> None:
+    # paper25, 4 robots, seed 16: agv3, sent round agv2 by a detour, took a way through the
+    # stretch agv1 held (agv1 waited for agv3): agv3 then waited for agv1, a new cycle, broken
+    # only by a bay 20 s later, and agv1 made no progress for a minute
+    g = _two_corridors()
+    tc = TrafficCore(g, R)
+    tc.on_plan(_plan("agv1", [(17.5, 6.5), (2.5, 6.5)]))  # in the east room, bound west
+    tc.on_plan(_plan("agv2", [(10.5, 2.5), (2.5, 2.5)]))  # in the upper one, bound west
+    tc.on_plan(_plan("agv3", [(3.5, 4.5), (5.5, 2.5), (16.5, 2.5), (19.5, 4.5)]))  # in the west room
+    odoms = [_odom("agv1", 17.5, 6.5, 1, fleet=3), _odom("agv2", 10.5, 2.5, 1, fleet=3),
+             _odom("agv3", 3.5, 4.5, 1, fleet=3)]  # fmt: skip
+    tc.update(odoms, 0.1)
+    a1, a2, a3 = (tc.robots[r] for r in ("agv1", "agv2", "agv3"))
+    lower = {c for c in a1.held if c // g.width == 6}
+    assert len(lower) >= 10  # agv1 holds the lower corridor ahead of it, all of it
+    by_id = {r.rid: r for r in (a1, a2, a3)}
+    # agv2 and agv3 wait for each other; agv1 waits for agv3
+    tc._wait = {"agv1": "agv3", "agv2": "agv3", "agv3": "agv2"}
+    assert tc._upstream("agv3") == {"agv1", "agv2"} and tc._upstream("agv1") == set()
+    assert tc._give_way(a3, a2, by_id, 0.2)
+    if a3.yield_kind == "detour":  # a way round, if any, keeps out of agv1's corridor
+        assert lower <= {c[0] + c[1] * g.width for c in a3.yield_avoid}
+    else:
+        assert a3.yield_kind == "bay"
+    # without agv1 waiting for agv3, the lower corridor is a way round agv2
+    b3 = TrafficCore(g, R)
+    for r in ("agv1", "agv2", "agv3"):
+        b3.on_plan(tc.robots[r].plans[-1])
+    b3.update(odoms, 0.1)
+    b3._wait = {"agv2": "agv3", "agv3": "agv2"}
+    y = b3.robots["agv3"]
+    assert b3._give_way(y, b3.robots["agv2"], dict(b3.robots), 0.2)
+    assert y.yield_kind == "detour" and not lower & {c[0] + c[1] * g.width for c in y.yield_avoid}
