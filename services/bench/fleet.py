@@ -373,6 +373,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--swap-robots", type=_sizes, default=[2, 4, 6], help="paper25 fleet sizes (default 2,4,6)"
     )
     parser.add_argument("--swap-seeds", type=int, default=20, help="swap sets per fleet size (default 20)")
+    parser.add_argument("--swap-seed-start", type=int, default=0,
+                        help="the first swap set's seed (default 0): --swap-seed-start 20 --swap-seeds 20 "
+                             "runs sets 20-39")  # fmt: skip
     parser.add_argument("--warehouse-robots", type=_sizes, default=[1, 5, 10, 20],
                         help="warehouse fleet sizes (default 1,5,10,20; 1: the solo reference)")  # fmt: skip
     parser.add_argument("--duration", type=float, default=3600.0, help="[s] simulated per warehouse run")
@@ -394,14 +397,16 @@ def main(args: argparse.Namespace) -> int:
 
     from services.bench.progress import Progress
 
-    if args.swap_seeds < 0 or not args.duration > 0 or args.workers < 1 or args.dwa_processes < 1:
-        print("agv-nav bench fleet: --swap-seeds >= 0, --duration > 0, --workers >= 1, --dwa-processes >= 1",
-              file=sys.stderr)  # fmt: skip
+    start = getattr(args, "swap_seed_start", 0)
+    bad = args.swap_seeds < 0 or start < 0 or not args.duration > 0
+    if bad or args.workers < 1 or args.dwa_processes < 1:
+        print("agv-nav bench fleet: --swap-seeds >= 0, --swap-seed-start >= 0, --duration > 0, "
+              "--workers >= 1, --dwa-processes >= 1", file=sys.stderr)  # fmt: skip
         return 2
     jobs: list[tuple] = [
         ("tasks", (n, args.seed, args.duration)) for n in sorted(args.warehouse_robots, reverse=True)
     ]
-    jobs += [("swap", (n, s)) for n in args.swap_robots for s in range(args.swap_seeds)]
+    jobs += [("swap", (n, s)) for n in args.swap_robots for s in range(start, start + args.swap_seeds)]
     swaps, tasks = [], []
     t0 = time.perf_counter()
     with Progress(total=len(jobs), label="fleet") as bar:

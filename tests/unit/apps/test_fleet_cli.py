@@ -133,3 +133,24 @@ def test_sim_duration_needs_tasks() -> None:
     with pytest.raises(SystemExit, match="--duration needs --tasks"):
         _task_stream(a, None, ["agv1"], 0.3)
     assert _task_stream(parse("sim"), None, ["agv1"], 0.3) is None
+
+
+def test_bench_fleet_runs_the_swap_sets_from_the_seed_it_is_given(tmp_path: Path) -> None:
+    import json
+
+    from services.bench import fleet as bench
+
+    args = parse("bench", "fleet", "--swap-robots", "2", "--swap-seeds", "1", "--swap-seed-start", "3",
+                 "--warehouse-robots", "", "--out", str(tmp_path))  # fmt: skip
+    assert bench.main(args) == 0
+    recs = [json.loads(line) for line in (tmp_path / "bench-fleet.jsonl").read_text().splitlines()]
+    assert [(r["suite"], r["robots"], r["seed"]) for r in recs] == [("swap", 2, 3)]
+    assert recs[0]["reached"] == recs[0]["missions"] == 2 and recs[0]["robot_collisions"] == 0
+    assert "| 2 | 1 | 2/2 |" in (tmp_path / "bench-fleet.md").read_text()
+
+
+def test_bench_fleet_refuses_a_negative_first_seed(capsys) -> None:
+    from services.bench import fleet as bench
+
+    assert bench.main(parse("bench", "fleet", "--swap-seed-start", "-1", "--warehouse-robots", "")) == 2
+    assert "--swap-seed-start >= 0" in capsys.readouterr().err
