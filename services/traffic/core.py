@@ -24,7 +24,7 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    robot fills a lane's width and a small junction of several cells
    (``services.core.junctions``): a cell of either is taken with the rest of it.
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
-   it. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
+   it, or when it stopped with a standing robot on its route within ``_BLOCK_REACH``. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
    open space before one in a lane, then the lowest priority (the largest id) first. It
    *detours* (replans keeping out of the route of the robot waiting for it, and of the cells
    held or claimed by every robot whose waits lead to it, when such a way exists and is not
