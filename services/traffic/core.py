@@ -13,7 +13,7 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    no cell it reaches only later). Robots are
    served longest waiting first, then in id order, so two robots that reach a free cell in one
    step get it by id. A robot that has waited ``claim_time`` at its stop line *claims* the
-   stretch it waits for (up to ``horizon`` beyond the stop line): no robot that came later is
+   stretch it waits for (to the stretch's next place to stop): no robot that came later is
    granted a cell of it, so robots that need less of a junction do not get in first again and
    again.
 3. **Nobody stops in a lane.** A stretch of lane cells is granted whole, together with every
@@ -24,8 +24,9 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    robot fills a lane's width and a small junction of several cells
    (``services.core.junctions``): a cell of either is taken with the rest of it.
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
-   it, or when it stopped with a standing robot on its route within ``_BLOCK_REACH``. A cycle of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in
-   open space before one in a lane, then the lowest priority (the largest id) first. It
+   it, or when it stopped with a standing robot on its route within ``_BLOCK_REACH``. A cycle
+   of waiting robots that lasts ``deadlock_time`` is broken by one of them: one in open space
+   before one in a lane, then the lowest priority (the largest id) first. It
    *detours* (replans keeping out of the route of the robot waiting for it, and of the cells
    held or claimed by every robot whose waits lead to it, when such a way exists and is not
    much longer), or it drives into a *bay* (the nearest free cell off that
@@ -95,9 +96,9 @@ class TrafficParams(msgspec.Struct, frozen=True, kw_only=True):
     move_start: float = 3.0  # [s] a move directive whose mission has not begun by then is dropped
     detour_factor: float = 1.5  # a detour is taken when not longer than this x the bay's way + detour_slack
     detour_slack: float = 6.0  # [m]
-    # [s] a robot stopped waiting this long claims the lane stretch it waits for, up to horizon
-    # beyond its stop line: no robot that came later is granted a cell of it (robots that needed
-    # less of a junction got in first, again and again)
+    # [s] a robot stopped waiting this long claims the lane stretch it waits for, to its next
+    # place to stop: no robot that came later is granted a cell of it (robots that needed less
+    # of a junction got in first, again and again)
     claim_time: float = 10.0
 
 
@@ -352,7 +353,10 @@ class TrafficCore:
                 if other is not None:
                     r.waiting_for, r.wait_s = other, (first if tentative else si) - pos
                     if r.wait_since is not None and t - r.wait_since >= self.p.claim_time - 1e-9:
-                        lim = r.wait_s + pos + self.p.horizon
+                        # the whole stretch, to its next place to stop: a 5 m claim of a 55 m
+                        # stretch let robots enter it far beyond, one after the other, for a
+                        # minute and more (warehouse, 20 robots, row 10)
+                        lim = math.inf
                         for k in tentative + self._rest_of_stretch(r, cells, s_in, s_out, n, need, lim):
                             claims.setdefault(k, r.rid)
                     break

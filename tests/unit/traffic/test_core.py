@@ -638,3 +638,23 @@ def test_a_detour_keeps_out_of_the_cells_of_robots_that_wait_for_the_one_giving_
     y = b3.robots["agv3"]
     assert b3._give_way(y, b3.robots["agv2"], dict(b3.robots), 0.2)
     assert y.yield_kind == "detour" and not lower & {c[0] + c[1] * g.width for c in y.yield_avoid}
+
+
+def test_a_claim_covers_the_whole_stretch_not_only_its_first_metres() -> None:
+    # warehouse, 20 robots: a robot waiting to go west along a row that is one stretch for 55 m
+    # claimed 5 m of it; robots entering the row far beyond, one after the other, kept it
+    # waiting for a minute. The claim now runs to the stretch's next place to stop
+    from services.traffic.core import TrafficParams
+
+    g = corridor()
+    tc = TrafficCore(g, R, TrafficParams(horizon=2.0))  # a short horizon: the corridor is 10 m
+    tc.on_plan(_plan("agv3", [(9.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv1", [(4.0, 3.5), (19.5, 3.5)]))
+    for k in range(1, 112):
+        odoms = [_odom("agv1", 4.0, 3.5, k), _odom("agv3", 12.5 + 0.002 * k, 3.5, k, v=0.1)]
+        tc.update(odoms, k * 0.1)
+    assert tc.robots["agv1"].waiting_for == "agv3"
+    mine = {(c % g.width, c // g.width) for c, rid in tc._claims.items() if rid == "agv1"}
+    lane, _ = lane_cells(g, R)
+    corridor_cells = {(int(i), 3) for i in np.flatnonzero(lane[3])}
+    assert corridor_cells <= mine  # to the far end of the corridor, 10 m, beyond the 2 m horizon
