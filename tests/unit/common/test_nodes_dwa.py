@@ -148,6 +148,15 @@ def test_a_plan_that_comes_before_its_goal_is_not_awaited_again(core) -> None:
     assert core.holding()
 
 
+def _quiet_core() -> DWACore:
+    """A core on a fresh ``Bus`` (``c.bus``), with no debug messages and the wall clock."""
+    bus = Bus()
+    c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
+                bus.requests.append, debug_every=0)  # fmt: skip
+    c.bus = bus  # type: ignore[attr-defined]
+    return c
+
+
 def _drive(c: DWACore, steps: int, at: dict | None = None) -> list[tuple[float, float, int]]:
     """Lockstep cycles of ``c`` on the unicycle it commands; ``at``: step -> call made before it.
     Returns each step's command and the sub-target index of the status it published."""
@@ -171,10 +180,7 @@ def test_the_latched_map_again_mid_mission_changes_no_command(stamp: int) -> Non
     # a latched map reaches a subscriber twice at times (history and live): the controller was
     # rebuilt and its path set anew, back to the first sub-target, at a moment set by the load
     def run(again: bool) -> list:
-        bus = Bus()
-        c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
-                    bus.requests.append, debug_every=0)  # fmt: skip
-        c.bus = bus  # type: ignore[attr-defined]
+        c = _quiet_core()
         c.on_map(_open_grid())
         c.on_goal(Goal(stamp_ns=1, robot_id="r1", x=7.0, y=7.0, mission_id="m"))
         bent = [(1.5, 1.5), (6.0, 1.5), (7.0, 7.0)]
@@ -197,14 +203,11 @@ def _open_grid_at(stamp: int) -> OccupancyGrid:
     return msgspec.structs.replace(_open_grid(), stamp_ns=stamp)
 
 
-def test_a_goal_that_comes_after_its_plan_and_first_cycles_changes_no_command(core) -> None:
+def test_a_goal_that_comes_after_its_plan_and_first_cycles_changes_no_command() -> None:
     # goal and plan travel on different keys: when the plan came first and the controller ran
     # on it, the goal arriving later started the mission over (replan guard, avoided robots)
     def run(goal_at: int | None) -> list:
-        bus = Bus()
-        c = DWACore("r1", bus.cmds.append, bus.statuses.append, bus.debug.append, bus.updates.append,
-                    bus.requests.append, debug_every=0)  # fmt: skip
-        c.bus = bus  # type: ignore[attr-defined]
+        c = _quiet_core()
         c.on_map(_open_grid())
         goal = Goal(stamp_ns=1, robot_id="r1", x=8.0, y=1.5, mission_id="m")
         if goal_at is None:
@@ -219,6 +222,8 @@ def test_a_goal_that_comes_after_its_plan_and_first_cycles_changes_no_command(co
     assert first[0] == 1
     assert run(10) == first
 
+
+def test_the_same_plan_twice_is_applied_once(core) -> None:
     core.on_map(_open_grid())
     core.on_plan(_path())
     first = core.path
