@@ -397,7 +397,7 @@ def main(args: argparse.Namespace) -> int:
 
     from services.bench.progress import Progress
 
-    start = getattr(args, "swap_seed_start", 0)
+    start = args.swap_seed_start
     bad = args.swap_seeds < 0 or start < 0 or not args.duration > 0
     if bad or args.workers < 1 or args.dwa_processes < 1:
         print("agv-nav bench fleet: --swap-seeds >= 0, --swap-seed-start >= 0, --duration > 0, "

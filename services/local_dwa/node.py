@@ -188,7 +188,7 @@ class DWACore:
         from services.local_dwa import DWAController, DWAParams
 
         with self._lock:
-            if self.ctrl is not None and msg.same_map(self.map_msg):
+            if msg.same_map(self.map_msg):  # (set only once the controller is built on it)
                 log.info("%s: the same map again (latched history and live, or republished)", self.robot)
                 return  # nothing new: rebuilding would reset the path's progress mid-mission
             grid = msg.to_grid()
@@ -230,8 +230,9 @@ class DWACore:
             self.plan_arrived.set()
 
     def _start_mission(self) -> None:
-        """What a new mission starts without (the lock is held): called once per mission, by
-        its goal or by its first plan, whichever comes first."""
+        """What a new mission starts without (the lock is held). Its goal and its first plan
+        both call it, in either order; the second call clears what cycles ran between the two
+        (in real time, on the last path)."""
         self.cycle_ms.clear()  # cycle times are reported per mission
         self._avoided.clear()  # a new mission plans around whoever stands in its way anew
         self._bay = None

@@ -356,8 +356,7 @@ class TrafficCore:
                         # the whole stretch, to its next place to stop: a 5 m claim of a 55 m
                         # stretch let robots enter it far beyond, one after the other, for a
                         # minute and more (warehouse, 20 robots, row 10)
-                        lim = math.inf
-                        for k in tentative + self._rest_of_stretch(r, cells, s_in, s_out, n, need, lim):
+                        for k in tentative + self._rest_of_stretch(r, cells, s_in, s_out, n, need):
                             claims.setdefault(k, r.rid)
                     break
                 if not tentative:
@@ -395,16 +394,12 @@ class TrafficCore:
         s_out: np.ndarray,
         n: int,
         need: float,
-        lim: float,
     ) -> list[int]:
         """The controlled cells of the stretch from route index ``n`` on, to the next place to
-        stop (as ``_extend`` finds it) or the route length ``lim``, with the cells one robot
-        fills with them."""
+        stop (as ``_extend`` finds it), with the cells one robot fills with them."""
         out: list[int] = []
         last = len(cells) - 1
         for m in range(n, last + 1):
-            if float(s_in[m]) > lim:
-                break
             c = int(cells[m])
             if self._ctl_f[c] and c not in r.held:
                 out.extend(self._take(r, c))
@@ -616,10 +611,8 @@ class TrafficCore:
         goal = y.goal_cell
         # a detour through cells held or claimed by a robot that waits (in the end) for ``y``
         # would have ``y`` wait for it there: a new cycle (paper25, 4 robots, seed 16)
-        up = self._upstream(y.rid)
-        taken = {c for c, rid in self._claims.items() if rid in up}
-        for rid in up:
-            taken |= by_id[rid].held if rid in by_id else set()
+        up = self._upstream(y.rid)  # robots of this step's waits: all of them in ``by_id``
+        taken = {c for c, rid in self._claims.items() if rid in up}.union(*(by_id[rid].held for rid in up))
         keep_out = (w_route | others | taken) - mine
         detour = self._reachable(y, keep_out, goal)
         bay, to_bay = self._bay(y, others - mine, w_route | routes) if routes else (None, math.inf)
@@ -655,8 +648,7 @@ class TrafficCore:
                 chain.append(node)
                 node = self._wait[node]
             if node == rid:
-                up.update(chain)
-        up.discard(rid)
+                up.update(chain)  # never ``rid`` itself: the walk stops before it
         return up
 
     def _direct(self, r: _Robot, kind: str, avoid: Any, via: list, to: str, t: float) -> None:

@@ -61,7 +61,7 @@ class TrafficService:
         from services.traffic.core import TrafficCore
 
         with self._lock:
-            if self.core is not None and msg.same_map(self.map_msg):
+            if msg.same_map(self.map_msg):  # (set only once a core is built on it)
                 log.info("traffic: the same map again (latched history and live, or republished): kept")
                 return  # set_map would drop every robot's reservations
             grid = msg.to_grid()
