@@ -782,3 +782,51 @@ def test_no_following_a_robot_that_will_stop_at_the_end_of_the_stretch() -> None
     # short of agv3)
     assert free["waits"] == "" and corridor_a <= free["held"] and (5, 4) in free["granted"]
     assert blocked["waits"] == "agv3" and not corridor_a & (blocked["held"] | blocked["granted"])
+
+
+def test_a_leader_that_replans_back_towards_its_follower_stops_a_cell_short_of_it() -> None:
+    # a variant of the following tried before (commit 433e157) had a robot that replanned come
+    # back down the aisle, nose to nose with another. A leader shares only the cells ahead of
+    # it and gives back those behind it: turned back, it finds them its follower's and waits
+    tc = TrafficCore(corridor(), R)
+    tc.on_plan(_plan("agv3", [(8.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv1", [(3.5, 3.5), (19.5, 3.5)]))
+    x1, x3 = 3.5, 9.0
+    for k in range(1, 30):
+        x3 += 0.05
+        if k > 3:
+            x1 += 0.05
+        odoms = [_odom("agv1", x1, 3.5, k, v=0.5), _odom("agv3", x3, 3.5, k, v=0.5)]
+        _grants(tc, odoms, k * 0.1)
+    assert "agv3" in tc.robots["agv1"].follows
+    # agv3 turns back west, through where agv1 drives
+    tc.on_plan(_plan("agv3", [(x3, 3.5), (0.5, 3.5)], seq=2))
+    k = 30
+    odoms = [_odom("agv1", x1, 3.5, k, v=0.5), _odom("agv3", x3, 3.5, k, v=-0.1, seq=2)]
+    out = _grants(tc, odoms, k * 0.1)
+    i1 = int(x1)  # agv1 stands on cells i1 - 1 .. i1 + 1 at most
+    assert not {(i, 3) for i in range(i1 - 2, i1 + 3)} & _cells(out["agv3"])
+    assert out["agv3"].waiting_for == "agv1"
+
+
+def test_a_second_follower_keeps_its_cell_of_space_to_the_first() -> None:
+    tc = TrafficCore(corridor(), R)
+    tc.on_plan(_plan("agv3", [(8.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv1", [(3.5, 3.5), (19.5, 3.5)]))
+    tc.on_plan(_plan("agv2", [(1.5, 3.5), (19.5, 3.5)]))
+    x1, x2, x3 = 3.5, 1.5, 9.0
+    out: dict = {}
+    for k in range(1, 30):
+        x3 += 0.05
+        x1 += 0.05 if k > 3 else 0.0
+        x2 += 0.05 if k > 6 else 0.0
+        odoms = [_odom("agv1", x1, 3.5, k, v=0.5, fleet=3), _odom("agv2", x2, 3.5, k, v=0.5, fleet=3),
+                 _odom("agv3", x3, 3.5, k, v=0.5, fleet=3)]  # fmt: skip
+        out = _grants(tc, odoms, k * 0.1)
+    assert tc.robots["agv2"].follows and out["agv2"].waiting_for == ""
+    W = corridor().width
+    held = {(c % W, c // W) for c in tc.robots["agv2"].held}
+    i1 = int(x1)
+    near_agv1 = {(i, 3) for i in range(i1 - 2, i1 + 3)}  # agv1's cells and the next ones
+    # agv2 holds cells around agv1 (shared), but is granted none of them
+    assert near_agv1 & held and not near_agv1 & _cells(out["agv2"])
