@@ -23,8 +23,7 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    meet head-on inside a one-cell aisle, and nobody waiting at a lane's end closes it. A robot
    may *follow* another into a stretch: where that one is in it already, moving, goes the same
    way through the rest of it and on beyond its end, holds its way at least two robot lengths
-   past that end (it will not stop there), has its goal outside the controlled cells (it will
-   not stand in the lanes ahead), and nobody else has claimed a cell of it, the
+   past that end (it will not stop there), and nobody else has claimed a cell of it, the
    follower shares the cells the leader holds there and takes no free cell the leader's route
    needs next. The follower is not granted the cells under the leader and next to them: its
    controller's stop line keeps a cell of free space to the leader, whichever of them stops. One
@@ -447,11 +446,6 @@ class TrafficCore:
         through the rest of it and on beyond its end, and nobody else has claimed a cell of it.
         Returns ``o``'s route ahead (``r`` takes no free cell of it), or None."""
         if o.track is None or o.bay >= 0 or o.odom is None or o.odom.v <= self.p.still_speed:
-            return None
-        if self._ctl_f[o.goal_cell]:
-            # its goal is in the lanes: it will stand there, and its next mission may well turn
-            # it back towards its follower (warehouse, 20 robots: a robot followed one to its
-            # pick in an aisle, the other turned back for its drop, the two stood nose to nose)
             return None
         rest, m = self._rest_of_stretch(r, cells, s_in, s_out, n, need)
         if any(claims.get(k, o.rid) not in (o.rid, r.rid) for k in rest):

@@ -830,25 +830,3 @@ def test_a_second_follower_keeps_its_cell_of_space_to_the_first() -> None:
     near_agv1 = {(i, 3) for i in range(i1 - 2, i1 + 3)}  # agv1's cells and the next ones
     # agv2 holds cells around agv1 (shared), but is granted none of them
     assert near_agv1 & held and not near_agv1 & _cells(out["agv2"])
-
-
-def test_no_following_a_robot_whose_goal_is_in_the_lanes() -> None:
-    # warehouse, 20 robots: agv13 followed agv19 along an aisle to agv19's pick in it; agv19 then
-    # turned back for its drop, and the two stood nose to nose in the aisle for a minute
-    g = _corridors_in_a_row()
-
-    def run(goal: tuple[float, float]) -> tuple[str, set]:
-        tc = TrafficCore(g, R)
-        tc.on_plan(_plan("agv3", [(6.5, 4.5), goal]))
-        tc.on_plan(_plan("agv1", [(4.5, 4.5), (20.5, 4.5)]))
-        out: dict = {}
-        for k in range(1, 4):
-            odoms = [_odom("agv1", 4.5, 4.5, k), _odom("agv3", 9.5 + 0.05 * k, 4.5, k, v=0.5)]
-            out = _grants(tc, odoms, k * 0.1)
-        return out["agv1"].waiting_for, {(c % g.width, c // g.width) for c in tc.robots["agv1"].held}
-
-    corridor_a = {(i, 4) for i in range(6, 10)}
-    waits, held = run((20.5, 4.5))  # bound for the east room: agv1 follows it
-    assert waits == "" and corridor_a <= held
-    waits, held = run((16.5, 4.5))  # bound for a goal in corridor B: agv1 waits
-    assert waits == "agv3" and not corridor_a & held
