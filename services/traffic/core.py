@@ -20,13 +20,7 @@ plan each step runs under, and returns one ``Grant`` per robot. The rules (docs/
    cell the footprint touches until it has left the stretch (the junction, mouth or open space
    at its end), or not at all; a lane's mouth onto open space is no place to stop either. A
    robot therefore waits only where another can get by or is not on its way: two robots never
-   meet head-on inside a one-cell aisle, and nobody waiting at a lane's end closes it. A robot
-   may *follow* another into a stretch: where that one is in it already, moving, goes the same
-   way through the rest of it and on beyond its end, holds its way at least two robot lengths
-   past that end (it will not stop there), and nobody else has claimed a cell of it, the
-   follower shares the cells the leader holds there and takes no free cell the leader's route
-   needs next. The follower is not granted the cells under the leader and next to them: its
-   controller's stop line keeps a cell of free space to the leader, whichever of them stops. One
+   meet head-on inside a one-cell aisle, and nobody waiting at a lane's end closes it. One
    robot fills a lane's width and a small junction of several cells
    (``services.core.junctions``): a cell of either is taken with the rest of it.
 4. **Deadlocks are found and broken.** A robot waits for another when its next cell is held by
@@ -132,7 +126,6 @@ class _Robot:
     route_key: tuple = ()
     goal_cell: int = -1
     held: set[int] = field(default_factory=set)
-    follows: set[str] = field(default_factory=set)  # robots it follows and shares held cells with
     under: set[int] = field(default_factory=set)  # every cell under its footprint (this step)
     footprint: set[int] = field(default_factory=set)  # ... the controlled ones of them
     waiting_for: str = ""
@@ -205,7 +198,7 @@ class TrafficCore:
         # two cells wide), inside the lane
         self._stop_gap = 1.5 * min(0.1, 0.25 * grid.resolution)
         for r in self.robots.values():
-            r.track, r.route_key, r.held, r.follows = None, (), set(), set()
+            r.track, r.route_key, r.held = None, (), set()
 
     def on_plan(self, path: Path) -> None:
         r = self._robot(path.robot_id, 0.0)
@@ -336,7 +329,7 @@ class TrafficCore:
         was = r.waiting_for
         r.waiting_for, r.wait_s = "", math.inf
         if r.track is None:
-            r.wait_since, r.follows = None, set()
+            r.wait_since = None
             return
         idx = self._ahead(r)
         cells, s_in = r.track.ids[idx], r.track.cells.s_in[idx]
@@ -347,7 +340,6 @@ class TrafficCore:
         pos = r.track.s
         behind = 0.3 * self.grid.resolution
         need = -math.inf  # [m] the footprint leaves the lane stretch being granted only here
-        leaders: dict[str, set[int]] = {}  # robots it follows (rule 3): their routes ahead
         for n, (c, si) in enumerate(zip(cells.tolist(), s_in.tolist(), strict=True)):
             if not tentative and si > pos + self.p.horizon:
                 break  # the horizon, at a place where the robot may stop
@@ -355,27 +347,16 @@ class TrafficCore:
                 continue  # touched only where the robot is now: behind it, not on its way
             if self._ctl_f[c] and c not in r.held:
                 take = self._take(r, c)
-                other = None
-                for k in take:
-                    o = holder.get(k)
-                    if o is None:
-                        # a free cell the robot it follows goes through next is that robot's
-                        o = claims.get(k) or next((q for q, ahead in leaders.items() if k in ahead), None)
-                    elif o != r.rid and o not in leaders:
-                        ahead = self._leads(r, self.robots[o], cells, s_in, s_out, n, need, claims)
-                        if ahead is not None:
-                            leaders[o] = ahead
-                            continue
-                    if o is not None and o != r.rid and not (o in leaders and holder.get(k) == o):
-                        other = o
-                        break
+                other = next(
+                    (o for k in take if (o := holder.get(k, claims.get(k))) is not None and o != r.rid), None
+                )
                 if other is not None:
                     r.waiting_for, r.wait_s = other, (first if tentative else si) - pos
                     if r.wait_since is not None and t - r.wait_since >= self.p.claim_time - 1e-9:
                         # the whole stretch, to its next place to stop: a 5 m claim of a 55 m
                         # stretch let robots enter it far beyond, one after the other, for a
                         # minute and more (warehouse, 20 robots, row 10)
-                        for k in tentative + self._rest_of_stretch(r, cells, s_in, s_out, n, need)[0]:
+                        for k in tentative + self._rest_of_stretch(r, cells, s_in, s_out, n, need):
                             claims.setdefault(k, r.rid)
                     break
                 if not tentative:
@@ -385,9 +366,8 @@ class TrafficCore:
             if self._stop_after(n, last, s_in, need):
                 for k in tentative:
                     r.held.add(k)
-                    holder.setdefault(k, r.rid)  # a cell shared with a robot it follows stays its
+                    holder[k] = r.rid
                 tentative = []
-        r.follows = {q for q in r.follows | set(leaders) if self._shares(r, self.robots[q])}
         o = r.odom
         if not r.waiting_for and abs(o.v) <= self.p.still_speed:
             # stopped in front of a robot that stands on the way, in open space too: local
@@ -414,13 +394,11 @@ class TrafficCore:
         s_out: np.ndarray,
         n: int,
         need: float,
-    ) -> tuple[list[int], int]:
+    ) -> list[int]:
         """The controlled cells of the stretch from route index ``n`` on, to the next place to
-        stop (as ``_extend`` finds it), with the cells one robot fills with them; and the route
-        index of its last cell."""
+        stop (as ``_extend`` finds it), with the cells one robot fills with them."""
         out: list[int] = []
         last = len(cells) - 1
-        m = n
         for m in range(n, last + 1):
             c = int(cells[m])
             if self._ctl_f[c] and c not in r.held:
@@ -428,61 +406,7 @@ class TrafficCore:
             need = self._need(c, float(s_out[m]), need)
             if self._stop_after(m, last, s_in, need):
                 break
-        return out, m
-
-    def _leads(
-        self,
-        r: _Robot,
-        o: _Robot,
-        cells: np.ndarray,
-        s_in: np.ndarray,
-        s_out: np.ndarray,
-        n: int,
-        need: float,
-        claims: dict[int, str],
-    ) -> set[int] | None:
-        """May ``r`` follow ``o`` into the stretch from its route index ``n`` on, sharing the cells
-        ``o`` holds there (rule 3)? Yes where ``o`` is in it already, moving, and goes the same way
-        through the rest of it and on beyond its end, and nobody else has claimed a cell of it.
-        Returns ``o``'s route ahead (``r`` takes no free cell of it), or None."""
-        if o.track is None or o.bay >= 0 or o.odom is None or o.odom.v <= self.p.still_speed:
-            return None
-        rest, m = self._rest_of_stretch(r, cells, s_in, s_out, n, need)
-        if any(claims.get(k, o.rid) not in (o.rid, r.rid) for k in rest):
-            return None
-        idx = o.track.ahead()
-        ids, o_in = o.track.ids[idx], o.track.cells.s_in[idx]
-        if r.under & set(ids[o_in > o.track.s + 1e-9].tolist()):
-            return None  # it comes towards ``r``: its route runs through where ``r`` stands
-        at: dict[int, float] = {}
-        for c, si in zip(ids.tolist(), o_in.tolist(), strict=True):
-            at.setdefault(c, si)
-        mine = [int(c) for c in cells[n : m + 1]]
-        if any(c not in at for c in mine):
-            return None  # it leaves the stretch before its end
-        if at[mine[0]] > o.track.s + 1e-9:
-            return None  # not in it yet: it would come in behind or beside ``r``
-        # the same way: through the stretch's cells in ``r``'s order (give or take a cell), and
-        # on beyond its end by a robot's length
-        ats = [at[c] for c in mine]
-        if any(b < a - self.grid.resolution for a, b in zip(ats, ats[1:], strict=False)):
-            return None
-        if ats[-1] - ats[0] < 0.5 * float(s_in[m] - s_in[n]) or o.track.length - ats[-1] < 2 * o.radius:
-            return None
-        # and it drives on beyond the stretch's end without a stop: its reservations run at least
-        # two robot lengths past it (a leader that stopped at the end of the stretch, waiting for
-        # its next one, left its follower standing in the lane: paper25, 4 robots, seed 1)
-        gone = float(o.track.cells.s_out[idx][ids == mine[-1]].max()) + 2 * (o.radius + self.grid.resolution)
-        its = o.held | o.under
-        own = np.isin(ids, np.fromiter(its, dtype=np.int64, count=len(its)))
-        withheld = self._ctl_f[ids] & ~own & (o_in > o.track.s + 1e-9) & (o_in < gone)
-        if o.waiting_for or withheld.any():
-            return None
-        return self._route_ahead(o)
-
-    def _shares(self, r: _Robot, o: _Robot) -> bool:
-        """Does ``r`` hold a cell ``o`` holds or stands on (it follows ``o``)?"""
-        return bool(r.held & (o.held | o.under))
+        return out
 
     def _take(self, r: _Robot, c: int) -> list[int]:
         """Controlled cell ``c``, not ``r``'s yet, with the others of its passage's width or its
@@ -793,17 +717,9 @@ class TrafficCore:
     # -- output -------------------------------------------------------------------------------
     def _grant(self, r: _Robot) -> Grant:
         W = self.grid.width
-        cells = r.held
-        if r.follows:
-            # a robot it follows keeps a cell of free space before it: the cells under that one and
-            # next to them are not granted (the controller's stop line), wherever either stops
-            near: set[int] = set()
-            for q in r.follows:
-                near |= self._grown(self.robots[q].under)
-            cells = cells - (near - r.under)
         return Grant(
             robot_id=r.rid,
-            cells=[(c % W, c // W) for c in sorted(cells)],
+            cells=[(c % W, c // W) for c in sorted(r.held)],
             waiting_for=r.waiting_for,
             yield_seq=r.yield_seq,
             yield_kind=r.yield_kind if r.yield_seq else "",

@@ -525,14 +525,13 @@ def test_a_robot_moved_out_of_the_way_goes_back_only_when_no_route_runs_through_
 
 
 def _late_arrival(params=None) -> dict:
-    """agv3 drives east to a goal in the corridor; agv1 waits at its west mouth, bound east (the
-    corridor is one stretch, and agv3 does not leave it: agv1 waits until agv3 is out); 11 s
-    later agv2 comes to the same mouth, bound for a goal in the corridor's free west end, short
-    of agv3."""
+    """agv3 drives east through the corridor; agv1 waits at its west mouth, bound east (the
+    corridor is one stretch: it waits until agv3 is out); 11 s later agv2 comes to the same
+    mouth, bound for a goal in the corridor's free west end, short of agv3."""
     from services.traffic.core import TrafficParams
 
     tc = TrafficCore(corridor(), R, params or TrafficParams())
-    tc.on_plan(_plan("agv3", [(9.5, 3.5), (14.5, 3.5)]))
+    tc.on_plan(_plan("agv3", [(9.5, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv1", [(4.0, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv2", [(3.5, 1.5), (5.0, 3.5), (8.5, 3.5)]))
     out: dict = {}
@@ -649,8 +648,7 @@ def test_a_claim_covers_the_whole_stretch_not_only_its_first_metres() -> None:
 
     g = corridor()
     tc = TrafficCore(g, R, TrafficParams(horizon=2.0))  # a short horizon: the corridor is 10 m
-    # agv3's goal in the corridor: agv1 may not follow it in
-    tc.on_plan(_plan("agv3", [(9.5, 3.5), (14.5, 3.5)]))
+    tc.on_plan(_plan("agv3", [(9.5, 3.5), (19.5, 3.5)]))
     tc.on_plan(_plan("agv1", [(4.0, 3.5), (19.5, 3.5)]))
     for k in range(1, 112):
         odoms = [_odom("agv1", 4.0, 3.5, k), _odom("agv3", 12.5 + 0.002 * k, 3.5, k, v=0.1)]
@@ -660,125 +658,3 @@ def test_a_claim_covers_the_whole_stretch_not_only_its_first_metres() -> None:
     lane, _ = lane_cells(g, R)
     corridor_cells = {(int(i), 3) for i in np.flatnonzero(lane[3])}
     assert corridor_cells <= mine  # to the far end of the corridor, 10 m, beyond the 2 m horizon
-
-
-def _behind_in_corridor(leader_route, leader_at, v=0.5, dx=0.05) -> dict:
-    """agv1 at the corridor's west mouth bound for the east room, agv3 in the corridor."""
-    tc = TrafficCore(corridor(), R)
-    tc.on_plan(_plan("agv3", leader_route))
-    tc.on_plan(_plan("agv1", [(3.5, 3.5), (19.5, 3.5)]))
-    out: dict = {}
-    for k in range(1, 4):
-        odoms = [_odom("agv1", 3.5, 3.5, k), _odom("agv3", leader_at + dx * k, 3.5, k, v=v)]
-        out = _grants(tc, odoms, k * 0.1)
-    return out
-
-
-def test_a_robot_follows_one_going_the_same_way_through_a_lane_a_cell_behind_it() -> None:
-    # paper25, 4 robots, seed 4: two robots bound the same way through the one-cell lanes of
-    # the central junction went one after the other, each waiting for the other to have left the
-    # whole stretch, and the robots bound the other way waited for both in turn (60 s and more).
-    # agv3 drives east through the corridor and on into the east room: agv1 goes in behind it,
-    # sharing the corridor cells agv3 holds, and takes no free cell of agv3's route ahead
-    out = _behind_in_corridor([(8.5, 3.5), (19.5, 3.5)], 9.0)
-    mine, lead = _cells(out["agv1"]), _cells(out["agv3"])
-    assert out["agv1"].waiting_for == "" and {(5, 3), (6, 3)} <= mine
-    assert {c for c in mine if c[0] >= 9} <= lead
-    # agv3 stands on cells 8 and 9: agv1's grant stops short of the cell before them, so its
-    # controller's stop line keeps a cell of free space to the robot it follows
-    assert not {(7, 3), (8, 3), (9, 3), (10, 3)} & mine
-
-
-def test_a_follower_keeps_its_cell_of_space_when_the_robot_ahead_stops_in_the_lane() -> None:
-    tc = TrafficCore(corridor(), R)
-    tc.on_plan(_plan("agv3", [(8.5, 3.5), (19.5, 3.5)]))
-    tc.on_plan(_plan("agv1", [(3.5, 3.5), (19.5, 3.5)]))
-    x1 = 3.5
-    out: dict = {}
-    for k in range(1, 40):
-        # agv1 follows at 0.5 m/s; agv3 drives on to x = 11 and stops there
-        x3 = min(9.0 + 0.05 * k, 11.0)
-        if k > 3:
-            x1 += 0.05
-        v3 = 0.5 if x3 < 11.0 else 0.0
-        odoms = [_odom("agv1", x1, 3.5, k, v=0.5 if k > 3 else 0.0), _odom("agv3", x3, 3.5, k, v=v3)]
-        out = _grants(tc, odoms, k * 0.1)
-    mine = _cells(out["agv1"])
-    assert "agv3" in tc.robots["agv1"].follows
-    # the corridor ahead is still agv1's (nobody else gets it), but it is granted nothing from the
-    # cell before agv3's on: its controller stops a cell short of the standing robot
-    W = corridor().width
-    assert {(c % W, c // W) for c in tc.robots["agv1"].held} >= {(12, 3), (13, 3)}
-    assert not {(9, 3), (10, 3), (11, 3), (12, 3)} & mine
-
-
-def test_no_following_a_robot_that_stops_in_the_lane_or_comes_the_other_way() -> None:
-    # its goal in the corridor: agv1 would stand in the lane behind it
-    stops = _behind_in_corridor([(8.5, 3.5), (13.5, 3.5)], 9.0)
-    # coming west, towards agv1
-    head_on = _behind_in_corridor([(12.5, 3.5), (0.5, 3.5)], 9.0, dx=-0.05)
-    # standing still in the corridor
-    still = _behind_in_corridor([(8.5, 3.5), (19.5, 3.5)], 9.0, v=0.0, dx=0.0)
-    for out in (stops, head_on, still):
-        assert out["agv1"].waiting_for == "agv3"
-        assert not {c for c in _cells(out["agv1"]) if 6 <= c[0] <= 15}
-
-
-def test_no_following_a_robot_on_a_lane_mouth_bound_into_the_lane() -> None:
-    # agv1 in the corridor bound west for its mouth, agv3 on that mouth bound east into it: the
-    # mouth is the one cell left of agv1's stretch, agv3 holds it and moves on through the rest
-    # of it and beyond, but it comes towards agv1. It is a deadlock to break, not a robot to follow
-    tc = TrafficCore(corridor(), R)
-    tc.on_plan(_plan("agv1", [(12.5, 3.5), (5.5, 3.5)]))
-    tc.on_plan(_plan("agv3", [(3.5, 3.5), (19.5, 3.5)]))
-    out: dict = {}
-    for k in range(1, 4):
-        odoms = [_odom("agv1", 12.5 - 0.05 * k, 3.5, k, v=0.5), _odom("agv3", 5.6, 3.5, k, v=0.3)]
-        out = _grants(tc, odoms, k * 0.1)
-    assert out["agv1"].waiting_for == "agv3" and (5, 3) not in _cells(out["agv1"])
-    assert out["agv3"].waiting_for == "agv1"
-
-
-def _corridors_in_a_row():
-    """A west room, corridor A (y 4, x 6-9), a middle room (x 10-13), corridor B (x 14-17),
-    an east room."""
-    from services.core.grid import Grid
-
-    b = np.ones((9, 24), dtype=bool)
-    b[1:8, 1:6] = False
-    b[4, 6:10] = False
-    b[2:7, 10:14] = False
-    b[4, 14:18] = False
-    b[1:8, 18:23] = False
-    return Grid(b, 1.0)
-
-
-def test_no_following_a_robot_that_will_stop_at_the_end_of_the_stretch() -> None:
-    # paper25, 4 robots, seed 1: a robot followed another into the lane to the central junction;
-    # the other then stopped in the junction, its next stretch taken, and the follower stood in
-    # the lane behind it, in the way of everyone bound the other way. agv3 drives east through
-    # corridor A, but agv2 stands in corridor B: agv3 will stop in the middle room
-    g = _corridors_in_a_row()
-    route = [(4.5, 4.5), (20.5, 4.5)]
-
-    def run(blocked: bool) -> dict:
-        tc = TrafficCore(g, R)
-        tc.on_plan(_plan("agv3", [(6.5, 4.5), (20.5, 4.5)]))
-        tc.on_plan(_plan("agv1", route))
-        out: dict = {}
-        for k in range(1, 4):
-            odoms = [
-                _odom("agv1", 4.5, 4.5, k, fleet=3),
-                _odom("agv3", 8.0 + 0.05 * k, 4.5, k, v=0.5, fleet=3),
-                _odom("agv2", 15.5 if blocked else 21.0, 4.5 if blocked else 6.5, k, seq=0, fleet=3),
-            ]
-            out = _grants(tc, odoms, k * 0.1)
-        held = {(c % g.width, c // g.width) for c in tc.robots["agv1"].held}
-        return {"waits": out["agv1"].waiting_for, "held": held, "granted": _cells(out["agv1"])}
-
-    free, blocked = run(False), run(True)
-    corridor_a = {(i, 4) for i in range(6, 10)}
-    # corridor B free: agv1 follows, holding corridor A with agv3 (granted it up to a cell
-    # short of agv3)
-    assert free["waits"] == "" and corridor_a <= free["held"] and (5, 4) in free["granted"]
-    assert blocked["waits"] == "agv3" and not corridor_a & (blocked["held"] | blocked["granted"])
