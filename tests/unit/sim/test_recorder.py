@@ -318,8 +318,15 @@ def test_serve_refuses_a_port_in_use() -> None:
             Recorder(["agv1"], serve=True, serve_port=port)
 
 
-def test_a_late_viewer_gets_the_map_and_only_the_newest_steps_within_the_limit(tmp_path: Path) -> None:
+def test_a_late_viewer_gets_the_map_and_only_the_newest_steps_within_the_limit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The server's buffer is bounded: beyond memory_limit the oldest steps go, static data stays."""
+    # the server drops whole chunks; by default the SDK cuts them by time (8 ms), so how many
+    # steps a chunk holds, and how many a limit keeps, depended on the machine's load (700 to
+    # 1050 of 1500 in runs here). Chunks cut by rows make the test independent of timing
+    monkeypatch.setenv("RERUN_FLUSH_NUM_ROWS", "20")
+    monkeypatch.setenv("RERUN_FLUSH_TICK_SECS", "60")
     steps = 1500
     with Recorder(["agv1"], serve=True, serve_port=free_port(), memory_limit="200kB") as rec:
         rec.log_map(np.zeros((40, 40), dtype=bool), 0.5, 0.0, 0.0)
